@@ -1,0 +1,1 @@
+"""rosbag2 MCAP bags: recorder writer, reader (tolerates truncation), player."""

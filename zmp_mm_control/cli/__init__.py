@@ -1,0 +1,1 @@
+"""argparse entry points behind scripts/."""

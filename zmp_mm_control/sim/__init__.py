@@ -1,0 +1,1 @@
+"""The PyBullet world behind a small interface (reset / step / read); no rclpy."""
