@@ -1,0 +1,150 @@
+"""The nominal robot as the controller and observer believe it: a pinocchio model.
+
+Generalized coordinates ``q = [x0, y0, psi0, q1 .. q7]`` (10): the base as three virtual
+joints (prismatic x, prismatic y, revolute z, in ``odom``) and the seven arm joints. The wheels
+are locked out of the model (their mass and inertia ride on the base); they are the actuators
+of the base, see ``diffdrive.py``. Velocities ``v = dq/dt`` with the same layout.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+ARM_JOINTS = tuple(f'arm_joint_{i}' for i in range(1, 8))
+WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
+JOINT_NAMES = ARM_JOINTS + WHEEL_JOINTS    # the order of /joint_states and /joint_commands
+NQ = 10                                     # [x0, y0, psi0, q1..q7]
+BASE = slice(0, 3)
+ARM = slice(3, 10)
+EE_FRAME = 'ee_link'
+BASE_FRAME = 'base_link'
+
+
+def _planar_root() -> pin.JointModelComposite:
+    root = pin.JointModelComposite(3)
+    root.addJoint(pin.JointModelPX())
+    root.addJoint(pin.JointModelPY())
+    root.addJoint(pin.JointModelRZ())
+    return root
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Arm joint limits from the URDF: position [rad], velocity [rad/s], effort [N m]."""
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+
+class RobotModel:
+    """pinocchio model + data of the nominal robot (10 dof), with the quantities the core needs.
+
+    Follows pinocchio's style: one constant ``model``, one workspace ``data``; the methods
+    compute on ``data`` and return copies.
+    """
+
+    def __init__(self, urdf_text: str):
+        self.urdf_text = urdf_text
+        full = pin.buildModelFromXML(urdf_text, _planar_root())
+        wheel_ids = [full.getJointId(name) for name in WHEEL_JOINTS]
+        self.wheel_axle_inertia = float(np.mean(
+            [full.inertias[j].inertia[1, 1] for j in wheel_ids]))   # [kg m^2] about the axle
+        self.model: pin.Model = pin.buildReducedModel(full, wheel_ids, pin.neutral(full))
+        self.data: pin.Data = self.model.createData()
+        assert self.model.nq == NQ and self.model.nv == NQ, (self.model.nq, self.model.nv)
+        self.ee_frame_id = self.model.getFrameId(EE_FRAME)
+        self.base_frame_id = self.model.getFrameId(BASE_FRAME)
+        idx = [self.model.getJointId(n) for n in ARM_JOINTS]
+        lower = self.model.lowerPositionLimit[ARM]
+        upper = self.model.upperPositionLimit[ARM]
+        self.limits = JointLimits(lower=np.array(lower), upper=np.array(upper),
+                                  velocity=np.array(self.model.velocityLimit[ARM]),
+                                  effort=np.array(self.model.effortLimit[ARM]))
+        assert idx == list(range(2, 9)), idx
+        self.total_mass = float(sum(i.mass for i in self.model.inertias))
+        self.gravity = float(-self.model.gravity.linear[2])   # [m/s^2]
+
+    @classmethod
+    def from_urdf(cls, path: str | Path | None = None) -> 'RobotModel':
+        if path is None:
+            from ..paths import urdf_path  # the package's nominal robot
+            path = urdf_path()
+        return cls(Path(path).read_text())
+
+    # --- joint-space dynamics ---------------------------------------------------------
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """A(q) [kg, kg m, kg m^2], symmetric (10 x 10)."""
+        M = pin.crba(self.model, self.data, q)
+        return np.triu(M) + np.triu(M, 1).T
+
+    def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Coriolis, centrifugal and gravity generalized forces h(q, v) [N, N m]."""
+        return pin.nonLinearEffects(self.model, self.data, q, v).copy()
+
+    def gravity_torques(self, q: np.ndarray) -> np.ndarray:
+        return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+
+    # --- kinematics -------------------------------------------------------------------
+    def ee_placement(self, q: np.ndarray) -> pin.SE3:
+        """odom_T_ee: end-effector placement in odom."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return pin.SE3(self.data.oMf[self.ee_frame_id])
+
+    def frame_placement(self, q: np.ndarray, frame: str) -> pin.SE3:
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return pin.SE3(self.data.oMf[self.model.getFrameId(frame)])
+
+    def ee_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """6 x 10 Jacobian of the end-effector [linear; angular] in odom axes (at the tool point)."""
+        return pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id,
+                                        pin.LOCAL_WORLD_ALIGNED).copy()
+
+    def ee_velocity(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """[linear [m/s]; angular [rad/s]] of the tool point in odom axes."""
+        return self.ee_jacobian(q) @ v
+
+    def ee_drift(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Jdot v: the tool point's classical acceleration at zero joint acceleration [m/s^2]."""
+        pin.forwardKinematics(self.model, self.data, q, v, np.zeros(NQ))
+        pin.updateFramePlacements(self.model, self.data)
+        a = pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id,
+                                              pin.LOCAL_WORLD_ALIGNED)
+        return np.concatenate([a.linear, a.angular])
+
+    # --- mass distribution ------------------------------------------------------------
+    def center_of_mass(self, q: np.ndarray) -> np.ndarray:
+        """Whole-robot centre of mass in odom [m]."""
+        return pin.centerOfMass(self.model, self.data, q).copy()
+
+    def link_coms(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per body: masses [kg] (n,) and centres of mass in odom [m] (n, 3); bodies with mass."""
+        pin.forwardKinematics(self.model, self.data, q)
+        masses, coms = [], []
+        for j in range(1, self.model.njoints):
+            inertia = self.model.inertias[j]
+            if inertia.mass <= 0:
+                continue
+            masses.append(inertia.mass)
+            coms.append(self.data.oMi[j].act(inertia.lever))
+        return np.array(masses), np.array(coms)
+
+    # --- helpers ----------------------------------------------------------------------
+    @staticmethod
+    def configuration(base_xy_yaw, arm_q) -> np.ndarray:
+        """q from a base pose (x [m], y [m], yaw [rad]) and 7 arm angles [rad]."""
+        return np.concatenate([np.asarray(base_xy_yaw, float), np.asarray(arm_q, float)])
+
+    def random_configuration(self, rng: np.random.Generator, base_span: float = 2.0) -> np.ndarray:
+        base = np.array([rng.uniform(-base_span, base_span), rng.uniform(-base_span, base_span),
+                         rng.uniform(-np.pi, np.pi)])
+        arm = rng.uniform(self.limits.lower, self.limits.upper)
+        return self.configuration(base, arm)
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Heading [rad] of a rotation given as a quaternion (REP 103: about z)."""
+    return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
