@@ -1,0 +1,303 @@
+"""The PyBullet world: the true robot on flat ground, torque controlled, with friction.
+
+Small interface, no rclpy: ``World(config, urdf_text)``, ``reset(...)``, ``step(effort)``,
+``state()``. Joints in ``JOINT_NAMES`` order (7 arm joints, left wheel, right wheel).
+
+Friction is PyBullet's velocity motor with ``targetVelocity = 0`` and a force limit: a Coulomb
+friction that also sticks (static 0.5 N m below ``stiction_velocity``, dynamic 0.3 N m above).
+The wheels get rolling resistance the same way, ``c_rr * N * R`` with N the wheel's normal force.
+"""
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+
+from ..core.model import ARM_JOINTS, JOINT_NAMES, WHEEL_JOINTS
+
+N_JOINTS = len(JOINT_NAMES)
+WHEEL_LINKS = ('left_wheel_link', 'right_wheel_link')
+CASTER_LINKS = ('caster_1_link', 'caster_2_link')
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Physics settings; units in brackets. Validated by ``validate()``."""
+    dt: float = 1e-3                       # [s] physics step (1 kHz)
+    gravity: float = 9.81                  # [m/s^2]
+    static_friction: float = 0.5           # [N m] arm joints, below stiction_velocity
+    dynamic_friction: float = 0.3          # [N m] arm joints, moving
+    stiction_velocity: float = 1e-3        # [rad/s]
+    rolling_resistance: float = 0.01       # [-] wheel rolling resistance coefficient
+    wheel_friction: float = 1.0            # [-] wheel-ground Coulomb coefficient
+    tilt_limit: float = 0.1                # [rad] base tilt reported as tipped
+    lift_time: float = 0.02                # [s] a wheel off the ground this long is tipped
+    settle_time: float = 0.3               # [s] braked settling on the ground at reset
+    solver_iterations: int = 100           # [-] PyBullet constraint solver iterations
+    gui: bool = False
+
+    def validate(self) -> None:
+        positive = ('dt', 'gravity', 'stiction_velocity', 'tilt_limit', 'lift_time')
+        non_negative = ('static_friction', 'dynamic_friction', 'rolling_resistance',
+                        'wheel_friction', 'settle_time')
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == 'gui':
+                continue
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise ValueError(f'plant parameter {f.name} must be a finite number, got {value!r}')
+            if f.name in positive and value <= 0:
+                raise ValueError(f'plant parameter {f.name} must be > 0, got {value}')
+            if f.name in non_negative and value < 0:
+                raise ValueError(f'plant parameter {f.name} must be >= 0, got {value}')
+        if self.dt > 0.01:
+            raise ValueError(f'plant parameter dt must be <= 0.01 s, got {self.dt}')
+        if self.dynamic_friction > self.static_friction:
+            raise ValueError('plant parameter dynamic_friction must be <= static_friction')
+        if int(self.solver_iterations) < 1:
+            raise ValueError('plant parameter solver_iterations must be >= 1')
+
+
+@dataclass
+class PlantState:
+    """Ground truth at sim time t [s], read from the physics."""
+    t: float
+    position: np.ndarray            # (9,) joint angles [rad]
+    velocity: np.ndarray            # (9,) [rad/s]
+    effort: np.ndarray              # (9,) applied actuator torque [N m] (after saturation)
+    base_position: np.ndarray       # (3,) base_link origin in odom [m]
+    base_orientation: np.ndarray    # (4,) x y z w
+    base_linear_velocity: np.ndarray   # (3,) of the base_link origin, odom axes [m/s]
+    base_angular_velocity: np.ndarray  # (3,) odom axes [rad/s]
+    ee_position: np.ndarray         # (3,) ee_link origin in odom [m]
+    ee_orientation: np.ndarray      # (4,) x y z w
+    cop: np.ndarray                 # (3,) centre of pressure on the ground, odom [m] (nan: none)
+    normal_forces: dict = field(default_factory=dict)   # support link -> normal force [N]
+    tilt: float = 0.0               # [rad] angle of base z from vertical
+    tipped: bool = False
+    braking: bool = False
+
+    @property
+    def base_yaw(self) -> float:
+        x, y, z, w = self.base_orientation
+        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+class World:
+    """One PyBullet physics client with the ground plane and the true robot."""
+
+    def __init__(self, urdf_text: str, config: PlantConfig = PlantConfig()):
+        config.validate()
+        self.config = config
+        self.client = p.connect(p.GUI if config.gui else p.DIRECT)
+        self._tmp = tempfile.TemporaryDirectory(prefix='zmp_plant_')
+        urdf_file = Path(self._tmp.name) / 'true_robot.urdf'
+        urdf_file.write_text(urdf_text)
+        c = self.client
+        p.resetSimulation(physicsClientId=c)
+        p.setGravity(0, 0, -config.gravity, physicsClientId=c)
+        p.setPhysicsEngineParameter(fixedTimeStep=config.dt,
+                                    numSolverIterations=int(config.solver_iterations),
+                                    deterministicOverlappingPairs=1, physicsClientId=c)
+        plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
+        self.plane = p.createMultiBody(0, plane_shape, physicsClientId=c)
+        p.changeDynamics(self.plane, -1, lateralFriction=1.0, physicsClientId=c)
+        self.robot = p.loadURDF(str(urdf_file), [0, 0, 0], useFixedBase=False,
+                                flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        self.joint_index = {}
+        self.link_index = {}
+        for j in range(p.getNumJoints(self.robot, physicsClientId=c)):
+            info = p.getJointInfo(self.robot, j, physicsClientId=c)
+            self.joint_index[info[1].decode()] = j
+            self.link_index[info[12].decode()] = j
+        missing = [n for n in JOINT_NAMES if n not in self.joint_index]
+        if missing:
+            raise ValueError(f'URDF lacks joints {missing}')
+        self.indices = [self.joint_index[n] for n in JOINT_NAMES]
+        self.arm_indices = self.indices[:7]
+        self.wheel_indices = self.indices[7:]
+        self.effort_limit = np.array([p.getJointInfo(self.robot, j, physicsClientId=c)[10]
+                                      for j in self.indices])
+        self.ee_index = self.link_index['ee_link']
+        self.support_links = {self.link_index[n]: n for n in WHEEL_LINKS + CASTER_LINKS}
+        for link in [-1] + list(range(p.getNumJoints(self.robot, physicsClientId=c))):
+            p.changeDynamics(self.robot, link, linearDamping=0.0, angularDamping=0.0,
+                             jointDamping=0.0, physicsClientId=c)
+        for name in WHEEL_LINKS:
+            p.changeDynamics(self.robot, self.link_index[name],
+                             lateralFriction=config.wheel_friction, rollingFriction=0.0,
+                             spinningFriction=0.0, physicsClientId=c)
+        for name in CASTER_LINKS:   # passive casters: free to roll any way
+            p.changeDynamics(self.robot, self.link_index[name], lateralFriction=0.0,
+                             rollingFriction=0.0, spinningFriction=0.0, physicsClientId=c)
+        # Wheel radius [m] = height of the wheel axle above the ground in the URDF.
+        self.wheel_radius = _wheel_axle_height(urdf_text)
+        dyn = p.getDynamicsInfo(self.robot, -1, physicsClientId=c)
+        self._com_in_base = (dyn[3], dyn[4])   # base inertial frame in the base_link frame
+        self._base_from_com = p.invertTransform(*self._com_in_base)
+        self.t = 0.0
+        self._normal = {name: 0.0 for name in WHEEL_LINKS + CASTER_LINKS}
+        self._off_ground = {name: 0 for name in WHEEL_LINKS}
+        self._tipped = False
+        self._applied = np.zeros(N_JOINTS)
+        self._braking = False
+        self.reset()
+
+    # --- lifecycle --------------------------------------------------------------------
+    def reset(self, arm_positions=None, base_xy_yaw=(0.0, 0.0, 0.0)) -> PlantState:
+        """Put the robot at rest on the ground and let it settle, braked; t becomes 0."""
+        c = self.client
+        arm = np.zeros(7) if arm_positions is None else np.asarray(arm_positions, float)
+        if arm.shape != (7,) or not np.all(np.isfinite(arm)):
+            raise ValueError(f'initial arm positions must be 7 finite angles, got {arm}')
+        x, y, yaw = map(float, base_xy_yaw)
+        orn = p.getQuaternionFromEuler([0, 0, yaw])
+        com_pos, com_orn = p.multiplyTransforms([x, y, 0.0], orn, *self._com_in_base)
+        p.resetBasePositionAndOrientation(self.robot, com_pos, com_orn, physicsClientId=c)
+        p.resetBaseVelocity(self.robot, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+        for j, q in zip(self.arm_indices, arm):
+            p.resetJointState(self.robot, j, q, 0.0, physicsClientId=c)
+        for j in self.wheel_indices:
+            p.resetJointState(self.robot, j, 0.0, 0.0, physicsClientId=c)
+        self._tipped = False
+        self._off_ground = {name: 0 for name in WHEEL_LINKS}
+        for _ in range(int(round(self.config.settle_time / self.config.dt))):
+            self._apply_brake()
+            p.stepSimulation(physicsClientId=c)
+            self._read_contacts()
+        self.t = 0.0
+        self._braking = False
+        self._applied = np.zeros(N_JOINTS)
+        self._tipped = False
+        return self.state()
+
+    def close(self) -> None:
+        if self.client is not None:
+            try:
+                p.disconnect(physicsClientId=self.client)
+            except p.error:
+                pass
+            self.client = None
+            self._tmp.cleanup()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # --- stepping ---------------------------------------------------------------------
+    def saturate(self, effort: np.ndarray) -> np.ndarray:
+        """Efforts clipped to the URDF limits [N m]."""
+        return np.clip(effort, -self.effort_limit, self.effort_limit)
+
+    def step(self, effort: np.ndarray | None = None, brake: bool = False) -> PlantState:
+        """Apply `effort` [N m] (9, JOINT_NAMES order; saturated) for one dt, or brake."""
+        c = self.client
+        if brake or effort is None:
+            self._apply_brake()
+            self._braking = True
+        else:
+            effort = np.asarray(effort, float)
+            if effort.shape != (N_JOINTS,) or not np.all(np.isfinite(effort)):
+                raise ValueError(f'effort must be {N_JOINTS} finite torques, got {effort}')
+            self._apply_friction()
+            self._applied = self.saturate(effort)
+            p.setJointMotorControlArray(self.robot, self.indices, p.TORQUE_CONTROL,
+                                        forces=self._applied.tolist(), physicsClientId=c)
+            self._braking = False
+        p.stepSimulation(physicsClientId=c)
+        self.t += self.config.dt
+        self._read_contacts()
+        return self.state()
+
+    def _apply_friction(self) -> None:
+        cfg = self.config
+        c = self.client
+        velocities = [s[1] for s in p.getJointStates(self.robot, self.arm_indices,
+                                                     physicsClientId=c)]
+        arm = [cfg.static_friction if abs(v) < cfg.stiction_velocity else cfg.dynamic_friction
+               for v in velocities]
+        wheels = [cfg.rolling_resistance * self._normal[name] * self.wheel_radius
+                  for name in WHEEL_LINKS]
+        p.setJointMotorControlArray(self.robot, self.indices, p.VELOCITY_CONTROL,
+                                    targetVelocities=[0.0] * N_JOINTS, forces=arm + wheels,
+                                    physicsClientId=c)
+
+    def _apply_brake(self) -> None:
+        """Arm joints held and wheels braked by velocity motors at the effort limits."""
+        p.setJointMotorControlArray(self.robot, self.indices, p.VELOCITY_CONTROL,
+                                    targetVelocities=[0.0] * N_JOINTS,
+                                    forces=self.effort_limit.tolist(),
+                                    physicsClientId=self.client)
+
+    def _read_contacts(self) -> None:
+        normal = {name: 0.0 for name in self._normal}
+        force_sum = 0.0
+        moment = np.zeros(3)
+        for cp in p.getContactPoints(self.robot, self.plane, physicsClientId=self.client):
+            fn = cp[9]
+            name = self.support_links.get(cp[3])
+            if name is not None:
+                normal[name] += fn
+            force_sum += fn
+            moment += fn * np.asarray(cp[6])
+        self._normal = normal
+        self._cop = moment / force_sum if force_sum > 1e-9 else np.full(3, np.nan)
+        for name in WHEEL_LINKS:
+            self._off_ground[name] = self._off_ground[name] + 1 if normal[name] <= 0 else 0
+
+    # --- reading ----------------------------------------------------------------------
+    def state(self) -> PlantState:
+        c = self.client
+        joints = p.getJointStates(self.robot, self.indices, physicsClientId=c)
+        position = np.array([s[0] for s in joints])
+        velocity = np.array([s[1] for s in joints])
+        if self._braking:
+            applied = np.array([s[3] for s in joints])
+        else:
+            applied = self._applied.copy()
+        com_pos, com_orn = p.getBasePositionAndOrientation(self.robot, physicsClientId=c)
+        base_pos, base_orn = p.multiplyTransforms(com_pos, com_orn, *self._base_from_com)
+        v_com, omega = p.getBaseVelocity(self.robot, physicsClientId=c)
+        omega = np.asarray(omega)
+        v_base = np.asarray(v_com) + np.cross(omega, np.asarray(base_pos) - np.asarray(com_pos))
+        ee = p.getLinkState(self.robot, self.ee_index, computeForwardKinematics=1,
+                            physicsClientId=c)
+        rot = np.array(p.getMatrixFromQuaternion(base_orn)).reshape(3, 3)
+        tilt = float(math.acos(max(-1.0, min(1.0, rot[2, 2]))))
+        lift_steps = int(round(self.config.lift_time / self.config.dt))
+        lifted = any(n >= lift_steps for n in self._off_ground.values())
+        if tilt > self.config.tilt_limit or lifted:
+            self._tipped = True   # latched: a tipped robot stays reported as tipped
+        return PlantState(t=self.t, position=position, velocity=velocity, effort=applied,
+                          base_position=np.asarray(base_pos), base_orientation=np.asarray(base_orn),
+                          base_linear_velocity=v_base, base_angular_velocity=omega,
+                          ee_position=np.asarray(ee[4]), ee_orientation=np.asarray(ee[5]),
+                          cop=self._cop.copy(), normal_forces=dict(self._normal), tilt=tilt,
+                          tipped=self._tipped, braking=self._braking)
+
+    def model_configuration(self, state: PlantState | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The core model's (q, v): [x0, y0, psi0, q1..q7] and rates, from the ground truth."""
+        s = self.state() if state is None else state
+        yaw = s.base_yaw
+        q = np.concatenate([[s.base_position[0], s.base_position[1], yaw], s.position[:7]])
+        v = np.concatenate([[s.base_linear_velocity[0], s.base_linear_velocity[1],
+                             s.base_angular_velocity[2]], s.velocity[:7]])
+        return q, v
+
+
+def _wheel_axle_height(urdf_text: str) -> float:
+    import xml.etree.ElementTree as ET
+    root = ET.fromstring(urdf_text)
+    for joint in root.findall('joint'):
+        if joint.get('name') == WHEEL_JOINTS[0]:
+            return float(joint.find('origin').get('xyz').split()[2])
+    raise ValueError(f'URDF lacks {WHEEL_JOINTS[0]}')
+
+
+__all__ = ['World', 'PlantConfig', 'PlantState', 'JOINT_NAMES', 'ARM_JOINTS', 'WHEEL_JOINTS']
