@@ -115,7 +115,7 @@ class InfeasibleTiming(ValueError):
     def __init__(self, segment: int, given: float, needed: float, detail: str = ''):
         self.segment, self.given, self.needed = segment, given, needed
         super().__init__(
-            f'waypoint {segment}: {given:.4g} s given for its segment, at least {needed:.4g} s '
+            f'point {segment}: {given:.4g} s given for its segment, at least {needed:.4g} s '
             f'needed within the limits{detail}')
 
 

@@ -1,0 +1,326 @@
+"""Goal validation: a goal trajectory in plain data -> a verdict (code, reasons, plan).
+
+No exception leaves :func:`validate_goal`: every problem is a :class:`Problem` with a code and a
+one-line reason naming the culprit (point index, field, value, limit). The checks, in order:
+
+1. structure: points present, ``joint_names == ['ee_link']``, frame ``odom`` (or empty), one
+   transform per point, at most one velocity / acceleration per point;
+2. numbers: every float finite; every quaternion unit (``| |q| - 1 | <= tolerance``, a zero
+   quaternion has its own message); ``time_from_start`` all zero (the generator times the goal)
+   or strictly increasing from > 0; waypoint velocities / accelerations empty (pass through) or
+   zero (stop there) -- any other value is refused, the generator does not take via velocities;
+3. workspace (see :class:`Workspace`): each waypoint's height within the arm's reach, and its
+   distance from the shoulder, with the base following the end-effector along its heading,
+   within the arm's reach;
+4. timing: the plan from the start state within the limits (a timed segment too short is
+   ``INFEASIBLE_TIMING``); a stamp whose whole trajectory lies in the past is ``STAMP_IN_PAST``.
+
+Structural and numeric problems are all reported (one line each); the workspace and timing
+checks run only on a goal that passed them.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import struct
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .trajectory import InfeasibleTiming, Limits, ReferenceSample, Trajectory, Waypoint, plan
+
+EE_JOINT = 'ee_link'
+GOAL_FRAMES = ('odom', '')
+
+
+class Code(IntEnum):
+    """Verdict codes on /trajectory_status (``code`` is the name, ``code_value`` the number)."""
+    OK = 0
+    NO_POINTS = 1
+    INVALID_JOINT_NAMES = 2
+    INVALID_FRAME = 3
+    MALFORMED_POINT = 4
+    NON_FINITE = 5
+    INVALID_QUATERNION = 6
+    NON_INCREASING_TIMES = 7
+    UNSUPPORTED_WAYPOINT_MOTION = 8
+    OUT_OF_REACH_HEIGHT = 9
+    OUT_OF_REACH_HORIZONTAL = 10
+    INFEASIBLE_TIMING = 11
+    STAMP_IN_PAST = 12
+    NO_STATE = 13
+    INVALID_GOAL = 14
+
+
+@dataclass(frozen=True)
+class GoalPoint:
+    """One point of a /goal_trajectory message, as plain numbers."""
+    positions: tuple            # one (x, y, z) [m] per transform
+    quaternions: tuple          # one (x, y, z, w) per transform
+    velocities: tuple = ()      # one (vx, vy, vz, wx, wy, wz) per twist
+    accelerations: tuple = ()
+    time_from_start_ns: int = 0
+
+
+@dataclass(frozen=True)
+class Goal:
+    joint_names: tuple
+    frame_id: str
+    stamp_ns: int
+    points: tuple
+
+
+@dataclass(frozen=True)
+class Problem:
+    code: Code
+    reason: str
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """What the arm can reach, from the model (see :meth:`from_model`).
+
+    The base path: the base is taken to follow the end-effector's motion along its heading at
+    the start (eq. 28 feeds the end-effector velocity projected on the heading forward to the
+    base), and not across it (a differential drive cannot move sideways; the heading controller
+    of eq. 29 turns only to correct the ZMP). So the shoulder moves with the along-heading
+    displacement of the end-effector and each waypoint must lie within ``reach - margin`` of
+    where the shoulder will then be: forward motion is free, lateral and vertical motion
+    spend the arm's reach. Along a straight segment that distance is convex, so checking the
+    waypoints checks the segments.
+    """
+    shoulder_height: float      # [m] above the ground (arm_link_2's origin at q = 0)
+    shoulder_forward: float     # [m] ahead of the base origin along the base x axis
+    shoulder_lateral: float     # [m] left of the base origin
+    reach: float                # [m] shoulder to tool point, arm stretched (q = 0)
+    min_height: float = 0.05    # [m] ground clearance of the tool point
+    margin: float = 0.05        # [m] kept off the fully stretched (singular) arm
+
+    @classmethod
+    def from_model(cls, model, min_height: float = 0.05, margin: float = 0.05) -> 'Workspace':
+        q0 = np.zeros(model.model.nq)
+        shoulder = model.frame_placement(q0, 'arm_link_2').translation
+        tool = model.ee_placement(q0).translation
+        return cls(shoulder_height=float(shoulder[2]), shoulder_forward=float(shoulder[0]),
+                   shoulder_lateral=float(shoulder[1]),
+                   reach=float(np.linalg.norm(tool - shoulder)), min_height=min_height,
+                   margin=margin)
+
+    @property
+    def max_height(self) -> float:
+        return self.shoulder_height + self.reach - self.margin
+
+    def shoulder_at(self, base_x: float, base_y: float, base_yaw: float) -> np.ndarray:
+        c, s = math.cos(base_yaw), math.sin(base_yaw)
+        return np.array([base_x + c * self.shoulder_forward - s * self.shoulder_lateral,
+                         base_y + s * self.shoulder_forward + c * self.shoulder_lateral,
+                         self.shoulder_height])
+
+
+@dataclass(frozen=True)
+class Context:
+    """What the generator knows when a goal arrives."""
+    now_ns: int                                   # sim time of the latest tick [ns]
+    base_pose: tuple                              # (x [m], y [m], yaw [rad]) from /odom
+    state_at: Callable[[int], ReferenceSample]    # the current reference at a sim time [ns]
+
+
+@dataclass
+class Verdict:
+    code: Code
+    reason: str
+    problems: list = field(default_factory=list)
+    trajectory: Trajectory | None = None
+    start_ns: int = 0
+    waypoints: list = field(default_factory=list)
+    timed: bool = False
+
+    @property
+    def accepted(self) -> bool:
+        return self.code == Code.OK
+
+
+def goal_digest(goal: Goal) -> str:
+    """A short fingerprint of a goal's content (the same on both ends of the topic)."""
+    h = hashlib.sha256()
+    h.update(repr((tuple(goal.joint_names), goal.frame_id, int(goal.stamp_ns))).encode())
+    for pt in goal.points:
+        for seq in (pt.positions, pt.quaternions, pt.velocities, pt.accelerations):
+            for item in seq:
+                h.update(struct.pack(f'<{len(item)}d', *[float(x) for x in item]))
+            h.update(b'|')
+        h.update(struct.pack('<q', int(pt.time_from_start_ns)))
+    return h.hexdigest()[:12]
+
+
+def _reject(problems: list[Problem]) -> Verdict:
+    return Verdict(code=problems[0].code, reason='; '.join(p.reason for p in problems),
+                   problems=problems)
+
+
+def _finite(values) -> bool:
+    return all(isinstance(x, (int, float)) and math.isfinite(x) for x in values)
+
+
+def check_structure(goal: Goal, quaternion_tolerance: float) -> list[Problem]:
+    """Structural and numeric checks (1 and 2 above): every problem found, in order."""
+    out: list[Problem] = []
+    if not goal.points:
+        return [Problem(Code.NO_POINTS, 'goal has no points')]
+    names = list(goal.joint_names)
+    if names != [EE_JOINT]:
+        out.append(Problem(Code.INVALID_JOINT_NAMES,
+                           f"joint_names must be ['{EE_JOINT}'], got {names!r}"))
+    if goal.frame_id not in GOAL_FRAMES:
+        out.append(Problem(Code.INVALID_FRAME,
+                           f"header.frame_id must be 'odom' (or empty), got '{goal.frame_id}'"))
+    times = []
+    for i, pt in enumerate(goal.points):
+        if len(pt.positions) != 1 or len(pt.quaternions) != 1:
+            out.append(Problem(Code.MALFORMED_POINT,
+                               f'point {i}: needs exactly one transform, has '
+                               f'{len(pt.positions)}'))
+            continue
+        if len(pt.velocities) > 1 or len(pt.accelerations) > 1:
+            out.append(Problem(Code.MALFORMED_POINT,
+                               f'point {i}: at most one velocity and one acceleration '
+                               f'(for ee_link), has {len(pt.velocities)} and '
+                               f'{len(pt.accelerations)}'))
+        pos, quat = pt.positions[0], pt.quaternions[0]
+        numbers = list(pos) + list(quat) + [x for v in pt.velocities for x in v] + \
+            [x for a in pt.accelerations for x in a]
+        if not _finite(numbers):
+            bad = [f for f, seq in (('position', pos), ('orientation', quat),
+                                    ('velocity', [x for v in pt.velocities for x in v]),
+                                    ('acceleration', [x for a in pt.accelerations for x in a]))
+                   if not _finite(seq)]
+            out.append(Problem(Code.NON_FINITE,
+                               f'point {i}: non-finite value (NaN or Inf) in {", ".join(bad)}'))
+            continue
+        norm = math.sqrt(sum(x * x for x in quat))
+        if norm < 1e-9:
+            out.append(Problem(Code.INVALID_QUATERNION,
+                               f'point {i}: orientation is the zero quaternion'))
+        elif abs(norm - 1.0) > quaternion_tolerance:
+            out.append(Problem(Code.INVALID_QUATERNION,
+                               f'point {i}: orientation quaternion has norm {norm:.6g}, not 1 '
+                               f'(tolerance {quaternion_tolerance:g})'))
+        motion = [x for v in pt.velocities for x in v] + [x for a in pt.accelerations for x in a]
+        if any(x != 0.0 for x in motion):
+            out.append(Problem(Code.UNSUPPORTED_WAYPOINT_MOTION,
+                               f'point {i}: non-zero waypoint velocity/acceleration; give none '
+                               f'(pass through) or zeros (stop here)'))
+        times.append(pt.time_from_start_ns)
+    if times and any(t != 0 for t in times):
+        prev = 0
+        for i, t in enumerate(times):
+            if t <= prev:
+                out.append(Problem(
+                    Code.NON_INCREASING_TIMES,
+                    f'point {i}: time_from_start {t / 1e9:.9g} s is not after '
+                    f'{prev / 1e9:.9g} s (times must be all zero or strictly increasing '
+                    f'from > 0)'))
+                break
+            prev = t
+    return out
+
+
+def waypoints_of(goal: Goal, start_quaternion=None) -> tuple[list[Waypoint], bool]:
+    """The goal's waypoints (and whether it is timed). Assumes :func:`check_structure` passed.
+
+    Velocities empty: pass through (the last waypoint is always a stop); given (zero): stop.
+    """
+    timed = any(pt.time_from_start_ns != 0 for pt in goal.points)
+    out = []
+    n = len(goal.points)
+    for i, pt in enumerate(goal.points):
+        q = np.asarray(pt.quaternions[0], float)
+        q = q / np.linalg.norm(q)
+        stop = bool(pt.velocities) or bool(pt.accelerations) or i == n - 1
+        out.append(Waypoint(np.asarray(pt.positions[0], float), q, stop,
+                            pt.time_from_start_ns / 1e9 if timed else None))
+    return out, timed
+
+
+def check_workspace(waypoints: Sequence[Waypoint], start_position, base_pose,
+                    ws: Workspace) -> list[Problem]:
+    """Check 3 above: heights and distances from the shoulder along the base path."""
+    out = []
+    x, y, yaw = base_pose
+    shoulder0 = ws.shoulder_at(x, y, yaw)
+    heading = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    p0 = np.asarray(start_position, float)
+    limit = ws.reach - ws.margin
+    for i, wp in enumerate(waypoints):
+        z = float(wp.position[2])
+        if z < ws.min_height or z > ws.max_height:
+            out.append(Problem(
+                Code.OUT_OF_REACH_HEIGHT,
+                f'point {i}: height z = {z:.3f} m outside the arm\'s reach '
+                f'[{ws.min_height:.3f}, {ws.max_height:.3f}] m (shoulder '
+                f'{ws.shoulder_height:.3f} m + reach {ws.reach:.3f} m - margin '
+                f'{ws.margin:.3f} m)'))
+            continue
+        along = float((np.asarray(wp.position) - p0) @ heading)
+        shoulder = shoulder0 + along * heading
+        offset = np.asarray(wp.position, float) - shoulder
+        dist = float(np.linalg.norm(offset))
+        if dist > limit:
+            lateral = float(offset @ np.array([-heading[1], heading[0], 0.0]))
+            out.append(Problem(
+                Code.OUT_OF_REACH_HORIZONTAL,
+                f'point {i}: {dist:.3f} m from the shoulder on the base path (lateral offset '
+                f'{lateral:+.3f} m from the base heading {yaw:.3f} rad, height '
+                f'{offset[2]:+.3f} m); the arm reaches {limit:.3f} m'))
+    return out
+
+
+def validate_goal(goal: Goal, context: Context, limits: Limits, workspace: Workspace,
+                  quaternion_tolerance: float = 1e-3, blend: bool = True) -> Verdict:
+    """The verdict on `goal`: accepted with its plan, or rejected with codes and reasons."""
+    try:
+        problems = check_structure(goal, quaternion_tolerance)
+        if problems:
+            return _reject(problems)
+        waypoints, timed = waypoints_of(goal)
+        now = int(context.now_ns)
+        stamp = int(goal.stamp_ns)
+        if stamp < 0:
+            return _reject([Problem(Code.STAMP_IN_PAST, f'header.stamp {stamp} ns is negative')])
+        start_ns = stamp if stamp > now else now
+        late = (now - stamp) / 1e9 if 0 < stamp < now else 0.0      # [s]
+        if timed and late > 0:
+            last = waypoints[-1].time_from_start
+            if last <= late:
+                return _reject([Problem(
+                    Code.STAMP_IN_PAST,
+                    f'header.stamp is {late:.4g} s in the past: the whole trajectory '
+                    f'({last:.4g} s) lies in the past')])
+            due = [i for i, w in enumerate(waypoints) if w.time_from_start <= late]
+            if due:
+                return _reject([Problem(
+                    Code.INFEASIBLE_TIMING,
+                    f'header.stamp is {late:.4g} s in the past: point {due[-1]} was due '
+                    f'{late - waypoints[due[-1]].time_from_start:.4g} s ago')])
+            waypoints = [Waypoint(w.position, w.quaternion, w.stop, w.time_from_start - late)
+                         for w in waypoints]
+        start = context.state_at(start_ns)
+        problems = check_workspace(waypoints, start.position, context.base_pose, workspace)
+        if problems:
+            return _reject(problems)
+        try:
+            traj = plan(start, waypoints, limits, blend=blend)
+        except InfeasibleTiming as exc:
+            return _reject([Problem(Code.INFEASIBLE_TIMING, str(exc))])
+        if not timed and 0 < stamp < now and stamp + traj.duration * 1e9 <= now:
+            return _reject([Problem(
+                Code.STAMP_IN_PAST,
+                f'header.stamp is {late:.4g} s in the past: the whole trajectory '
+                f'({traj.duration:.4g} s) lies in the past')])
+        return Verdict(code=Code.OK, reason=f'{len(waypoints)} waypoints, '
+                       f'{traj.duration:.3f} s{" (timed)" if timed else ""}',
+                       trajectory=traj, start_ns=start_ns, waypoints=waypoints, timed=timed)
+    except Exception as exc:  # noqa: BLE001 -- a verdict, never an exception in the node loop
+        return _reject([Problem(Code.INVALID_GOAL, f'goal could not be processed: {exc!r}')])
