@@ -226,10 +226,10 @@ class BagReader:
             self._warn_once(f'enc:{channel.topic}', f"topic '{channel.topic}': message encoding "
                             f"'{channel.message_encoding}' is not cdr; its messages are skipped")
             return False
+        from .types import UnknownMessageType, message_class
         try:
-            from rosidl_runtime_py.utilities import get_message
-            return get_message(channel.type)
-        except (AttributeError, ModuleNotFoundError, ValueError, ImportError) as exc:
+            return message_class(channel.type)
+        except (UnknownMessageType, ValueError) as exc:
             self._warn_once(f'type:{channel.topic}', f"topic '{channel.topic}': message type "
                             f"'{channel.type}' is not installed ({exc}); its messages are "
                             f"skipped")

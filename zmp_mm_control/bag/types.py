@@ -16,6 +16,7 @@ No rclpy import at module level: the writer and the reader work without a ROS co
 """
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import re
@@ -51,6 +52,24 @@ def split_type(type_name: str) -> tuple[str, str, str]:
         raise ValueError(f"message type '{type_name}' is not of the form pkg/msg/Type")
     package, namespace, name = match.groups()
     return package, namespace or 'msg', name
+
+
+def message_class(type_name: str):
+    """The rclpy message class of ``pkg/msg/Type`` (``rosidl_runtime_py``'s ``get_message``).
+
+    ``rosidl_runtime_py`` is not among the PyPI ROS wheels this package pins, so the lookup is
+    done here the same way: import ``pkg.msg`` and take ``Type``. Raises
+    :class:`UnknownMessageType` when the type's Python package is not installed.
+    """
+    package, namespace, name = split_type(type_name)
+    try:
+        module = importlib.import_module(f'{package}.{namespace}')
+        cls = getattr(module, name)
+    except (ImportError, AttributeError) as exc:
+        raise UnknownMessageType(type_name, [f'python module {package}.{namespace} ({exc})'])
+    if not hasattr(cls, '_TYPE_SUPPORT') and not hasattr(type(cls), '_TYPE_SUPPORT'):
+        raise UnknownMessageType(type_name, [f'{package}.{namespace}.{name} is no message'])
+    return cls
 
 
 def full_type_name(type_name: str) -> str:
