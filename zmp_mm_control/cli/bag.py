@@ -1,0 +1,197 @@
+"""``scripts/bag``: inspect, repair, play and record rosbag2 MCAP bags (no ``ros2 bag`` needed).
+
+    scripts/bag info BAG                 topics, types, counts, QoS, duration, warnings
+    scripts/bag repair BAG               rebuild the index and metadata.yaml after a crash
+    scripts/bag play BAG [--rate 2] [--loop] [--topics /a /b] [--start-offset 1.5]
+    scripts/bag record [--output DIR] [--topics /a /b | --regex RE] [--use-sim-time]
+
+``play`` and ``record`` run the ``player`` / ``recorder`` node in this process; anything after
+``--ros-args`` goes to the node unchanged.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from zmp_mm_control.launch import format_parameter
+
+
+def _split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
+    if '--ros-args' in argv:
+        i = argv.index('--ros-args')
+        return argv[:i], argv[i:]
+    return argv, []
+
+
+def _ns(ns: int | None) -> str:
+    return '-' if ns is None else f'{ns / 1e9:.9f} s'
+
+
+def info_dict(path: str) -> dict:
+    from zmp_mm_control.bag.reader import BagReader
+
+    reader = BagReader(path)
+    counts = reader.message_counts()
+    topics = []
+    for topic, channel in sorted(reader.channels().items()):
+        qos = channel.offered_qos_profiles()
+        topics.append({
+            'topic': topic, 'type': channel.type, 'count': counts.get(topic, 0),
+            'reliability': sorted({q.get('reliability', '?') for q in qos}),
+            'durability': sorted({q.get('durability', '?') for q in qos}),
+            'publishers': len(qos), 'type_hash': channel.type_hash})
+    meta = reader.bag_metadata
+    meta_counts = None
+    if meta is not None:
+        meta_counts = {t['topic_metadata']['name']: t['message_count']
+                       for t in meta.get('topics_with_message_count') or []}
+    warnings = list(reader.warnings)
+    if meta_counts is not None and meta_counts != counts:
+        warnings.append(f'metadata.yaml counts {meta_counts} differ from the file {counts}')
+    return {'bag': str(reader.bag_dir), 'file': str(reader.mcap_path),
+            'size_bytes': reader.size, 'indexed': reader.has_summary,
+            'version': None if meta is None else meta.get('version'),
+            'storage': None if meta is None else meta.get('storage_identifier'),
+            'start_ns': reader.start_time_ns, 'end_ns': reader.end_time_ns,
+            'duration_ns': reader.duration_ns, 'messages': sum(counts.values()),
+            'topics': topics, 'warnings': warnings}
+
+
+def cmd_info(args) -> int:
+    info = info_dict(args.bag)
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"bag:       {info['bag']}")
+    print(f"file:      {info['file']} ({info['size_bytes']} bytes, "
+          f"{'indexed' if info['indexed'] else 'NOT indexed'})")
+    print(f"metadata:  " + (f"rosbag2 version {info['version']}, storage {info['storage']}"
+                             if info['version'] is not None else 'missing'))
+    print(f"start:     {_ns(info['start_ns'])}   end: {_ns(info['end_ns'])}   "
+          f"duration: {info['duration_ns'] / 1e9:.3f} s")
+    print(f"messages:  {info['messages']}")
+    width = max([len(t['topic']) for t in info['topics']] + [5])
+    twidth = max([len(t['type']) for t in info['topics']] + [4])
+    print(f"topics:    {len(info['topics'])}")
+    for t in info['topics']:
+        qos = '/'.join(t['reliability'] + t['durability'])
+        print(f"  {t['topic']:<{width}}  {t['type']:<{twidth}}  {t['count']:>8}  {qos}")
+    for w in info['warnings']:
+        print(f'warning:   {w}')
+    return 0
+
+
+def cmd_repair(args) -> int:
+    from zmp_mm_control.bag.repair import repair_bag
+
+    report = repair_bag(args.bag, force=args.force, keep_damaged=not args.no_backup)
+    print(report.summary())
+    return 0
+
+
+def _node_args(params: dict, ros_args: list[str]) -> list[str]:
+    out = ['--ros-args']
+    for name, value in params.items():
+        out += ['-p', f'{name}:={format_parameter(value)}']
+    if ros_args:
+        out += ros_args[1:]
+    return out
+
+
+def cmd_play(args, ros_args) -> int:
+    from zmp_mm_control.nodes import player
+
+    params = {'bag': args.bag, 'rate': float(args.rate), 'loop': args.loop,
+              'start_offset': float(args.start_offset), 'publish_clock': not args.no_clock,
+              'delay': float(args.delay), 'wait_for_subscribers': args.wait_for_subscribers}
+    if args.topics:
+        params['topics'] = args.topics
+    return player.main(['player'] + _node_args(params, ros_args))
+
+
+def cmd_record(args, ros_args) -> int:
+    from zmp_mm_control.nodes import recorder
+
+    params = {'flush_interval': float(args.flush_interval), 'use_sim_time': args.use_sim_time}
+    for name in ('output', 'scenario', 'regex', 'exclude_regex'):
+        value = getattr(args, name)
+        if value:
+            params[name] = value
+    if args.topics:
+        params['topics'] = args.topics
+    return recorder.main(['recorder'] + _node_args(params, ros_args))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='scripts/bag', description='Inspect, repair, play and record rosbag2 MCAP bags.',
+        epilog='Bags are rosbag2 version 9 folders (metadata.yaml + NAME_0.mcap); see '
+               'docs/bags.md.')
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+
+    p = sub.add_parser('info', help='topics, types, counts, QoS, duration, warnings',
+                       description='Print what a bag holds, read from its MCAP file (works on '
+                                   'a bag whose recorder was killed, with warnings).')
+    p.add_argument('bag', help='bag folder or .mcap file')
+    p.add_argument('--json', action='store_true', help='print JSON instead of a table')
+
+    p = sub.add_parser('repair', help='rebuild index and metadata.yaml of a killed bag',
+                       description='Rewrite the readable records of a bag into a finished, '
+                                   'indexed MCAP file and write metadata.yaml. The damaged '
+                                   'file is kept as NAME_0.mcap.damaged.')
+    p.add_argument('bag', help='bag folder or .mcap file')
+    p.add_argument('--force', action='store_true', help='rewrite even a complete bag')
+    p.add_argument('--no-backup', action='store_true', help='do not keep the damaged file')
+
+    p = sub.add_parser('play', help='publish a bag with its timing and /clock',
+                       description='Run the player node on a bag. Extra node arguments after '
+                                   '--ros-args.')
+    p.add_argument('bag', help='bag folder or .mcap file')
+    p.add_argument('--rate', type=float, default=1.0, help='speed factor, > 0 (default 1)')
+    p.add_argument('--loop', action='store_true', help='play again at the end, until Ctrl-C')
+    p.add_argument('--topics', nargs='+', metavar='TOPIC', help='topics to play (default all)')
+    p.add_argument('--start-offset', type=float, default=0.0, metavar='SECONDS',
+                   help='skip the first seconds of the bag (log time)')
+    p.add_argument('--no-clock', action='store_true', help='do not publish /clock')
+    p.add_argument('--delay', type=float, default=0.5, metavar='SECONDS',
+                   help='wall-clock wait before the first message (default 0.5)')
+    p.add_argument('--wait-for-subscribers', type=int, default=0, metavar='N',
+                   help='wait (max 10 s) until the publishers have N subscriptions in total')
+
+    p = sub.add_parser('record', help='record topics to a new bag (the recorder node)',
+                       description='Run the recorder node until Ctrl-C / SIGTERM. Extra node '
+                                   'arguments after --ros-args.')
+    p.add_argument('--output', '-o', metavar='DIR',
+                   help='bag folder to create (default bags/<date>_<time>_<scenario>)')
+    p.add_argument('--scenario', help='scenario name for the default output name')
+    p.add_argument('--topics', nargs='+', metavar='TOPIC', help='topics (default all)')
+    p.add_argument('--regex', help='record the topics this regex finds')
+    p.add_argument('--exclude-regex', help='do not record the topics this regex finds')
+    p.add_argument('--flush-interval', type=float, default=0.5, metavar='SECONDS',
+                   help='log time a chunk may span before it is written, in (0, 1]')
+    p.add_argument('--use-sim-time', action='store_true',
+                   help='log time from /clock (as the nodes of the graph)')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    argv, ros_args = _split_ros_args(argv)
+    args = build_parser().parse_args(argv)
+    from zmp_mm_control.bag.reader import NotMcapError
+    try:
+        if args.command == 'info':
+            return cmd_info(args)
+        if args.command == 'repair':
+            return cmd_repair(args)
+        if args.command == 'play':
+            return cmd_play(args, ros_args)
+        return cmd_record(args, ros_args)
+    except (FileNotFoundError, NotMcapError, ValueError) as exc:
+        print(f'scripts/bag {args.command}: error: {exc}', file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
