@@ -349,8 +349,9 @@ class _Component:
 class Trajectory:
     """A planned end-effector trajectory: ``sample(t)`` for t [s] from its start.
 
-    ``waypoint_times[k]`` is when waypoint k is reached (its segment ends);
-    ``waypoint_deviation[k]`` is how far [m] the path passes from it (0 for stops).
+    ``waypoint_times[k]`` is when waypoint k is reached (a stop: its segment ends; a blended
+    waypoint: the closest approach); ``waypoint_deviation[k]`` is how far [m] the path passes
+    from it then (0 for stops).
     """
     start_state: ReferenceSample
     components: list = field(default_factory=list)
@@ -620,9 +621,15 @@ def plan(start: ReferenceSample, waypoints: list[Waypoint], limits: Limits,
             seg.start = prev_end - chosen
             comps.append(seg)
             if prev_seg is not None and not prev_stop and chosen > 0:
-                # how far the corner is cut: the position when the previous segment ends
-                x, _, _ = seg.evaluate(np.array([prev_end]))
-                deviations[-1] = float(np.linalg.norm(dp) * x[0])
+                # how far the corner is cut: the closest approach to the waypoint while the
+                # two segments overlap, and when it happens
+                window = np.linspace(seg.start, prev_end,
+                                     int(math.ceil(chosen / CHECK_STEP)) + 2)
+                pos = traj._evaluate(window, components=comps)[0]
+                dist = np.linalg.norm(pos - prev_p, axis=1)
+                i_min = int(np.argmin(dist))
+                deviations[-1] = float(dist[i_min])
+                times[-1] = float(window[i_min])
             prev_end = seg.end
             times.append(float(seg.end))
             deviations.append(0.0)
