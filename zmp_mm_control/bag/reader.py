@@ -377,6 +377,10 @@ class BagReader:
                 except (struct.error, ValueError, UnicodeDecodeError) as exc:
                     self._warn(f"'{self.mcap_path}': the record at byte {pos} is corrupt "
                                f'({exc}); skipped')
+                if opcode == Opcode.DATA_END and not self.has_summary:
+                    self.truncated = True
+                    self._warn(f"'{self.mcap_path}': the data section is complete but the "
+                               f'summary and footer are missing or damaged (file cut short)')
         finally:
             if isinstance(buf, mmap.mmap):
                 buf.close()

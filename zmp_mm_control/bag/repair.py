@@ -92,8 +92,7 @@ def repair_bag(path: str | Path, force: bool = False, keep_damaged: bool = True)
         ordered = [topics[c] for c in sorted(topics)]
         info = metadata_document(ordered, mcap_path.name, start or 0,
                                  0 if start is None else end - start,
-                                 custom_data={'repaired_from': mcap_path.name + '.damaged'}
-                                 if keep_damaged else None)
+                                 custom_data={'repaired': 'true'})
         writer.flush()
         writer.add_metadata('rosbag2', {'serialized_metadata': '\n'.join(yaml_lines(info)),
                                         'ROS_DISTRO': ROS_DISTRO})
@@ -104,6 +103,10 @@ def repair_bag(path: str | Path, force: bool = False, keep_damaged: bool = True)
     damaged = None
     if keep_damaged:
         damaged = mcap_path.with_name(mcap_path.name + '.damaged')
+        n = 2
+        while damaged.exists():  # an earlier repair's copy is never overwritten
+            damaged = mcap_path.with_name(f'{mcap_path.name}.damaged.{n}')
+            n += 1
         os.replace(mcap_path, damaged)
     os.replace(tmp, mcap_path)
     if info['relative_file_paths'] != [mcap_path.name]:  # pragma: no cover - defensive
