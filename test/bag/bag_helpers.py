@@ -35,6 +35,23 @@ def wait_exit(node, timeout: float) -> int | None:
     return None
 
 
+def wait_traffic_done(node, timeout: float) -> dict:
+    """Wait until the traffic node printed its counts (it lingers after that); the counts.
+
+    The traffic node stays up (``linger``) so that reliable DDS can repair what a burst lost on
+    the way (Fast DDS repairs on its heartbeat, every few seconds): the test stops it once the
+    recorder has everything.
+    """
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if 'TRAFFIC_DONE ' in node.log_text():
+            return traffic_counts(node)
+        if node.popen.poll() is not None:
+            break
+        time.sleep(0.05)
+    return traffic_counts(node)
+
+
 def traffic_counts(node) -> dict:
     """The counts the traffic node printed (``TRAFFIC_DONE {json}``)."""
     for line in node.log_text().splitlines():
