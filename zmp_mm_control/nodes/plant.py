@@ -1,0 +1,701 @@
+"""plant: the PyBullet world (``sim/world.py``) behind ROS topics.
+
+A thin shell around ``World``: parameters -> ``PlantConfig`` + model errors + initial pose,
+``/joint_commands`` -> ``World.step(effort)``, ``PlantState`` -> state messages. Publishes
+``/clock`` (every step), ``/joint_states``, ``/odom``, ``/ground_truth/ee_pose``,
+``/ground_truth/cop`` (all stamped with the sim time t_k they describe), ``/plant/status``
+(DiagnosticArray) and ``/robot_description`` (the nominal URDF, latched).
+
+Modes (docs/conventions.md, "Lockstep"; docs/plant.md):
+- ``lockstep``: publish t_k, wait for a valid command stamped exactly t_k, step, publish
+  t_{k+1}. Stepping happens in the command callback (event driven). While waiting, the state of
+  t_k is re-published (same stamp) every ``REPUBLISH_PERIOD`` of wall time for late joiners.
+- ``realtime``: a steady wall timer steps at ``dt / realtime_factor`` (catching up a few steps
+  when late) with the newest valid command; no command yet, or one older than
+  ``watchdog_timeout`` of sim time, brakes the robot (``World.step(brake=True)``).
+
+Bad commands (non-finite efforts, unknown / missing / duplicate joint names, wrong array
+lengths) are dropped whole, counted and logged (throttled) with the culprit named; commands with
+a stamp the mode cannot use are counted separately as stale.
+"""
+from __future__ import annotations
+
+import array
+import math
+import time
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import yaml
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from ..core.model import JOINT_NAMES
+from ..paths import scenario_path, urdf_path
+from ..sim.model_errors import ModelErrors, apply_model_errors
+from ..sim.world import WHEEL_LINKS, CASTER_LINKS, PlantConfig, PlantState, World
+from ._common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
+                      declare_parameters, non_negative, one_of, positive, run_node,
+                      stamp_to_ns)
+
+NODE_NAME = 'plant'
+N_JOINTS = len(JOINT_NAMES)
+REPUBLISH_PERIOD = 0.5      # [s wall] lockstep: re-publish the waiting state this often
+MAX_CATCH_UP = 10           # [steps] realtime: most steps taken in one timer callback
+LOG_THROTTLE = 1.0          # [s wall] at most one rejection / stale log line this often
+TIMING_WINDOW = 1000        # [steps] ring buffer of step timings for the status medians
+STATUS_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+PLANT_SECTION_KEYS = ('model_errors', 'initial_arm_positions', 'initial_base_pose')
+
+# PlantConfig fields exposed as parameters (same names): unit, description.
+_PHYSICS = {
+    'gravity': ('m/s^2', 'gravitational acceleration'),
+    'static_friction': ('N m', 'arm joint Coulomb friction below stiction_velocity'),
+    'dynamic_friction': ('N m', 'arm joint Coulomb friction when moving (<= static_friction)'),
+    'stiction_velocity': ('rad/s', 'arm joint speed below which static friction holds'),
+    'rolling_resistance': ('-', 'wheel rolling resistance coefficient c_rr (torque c_rr N R)'),
+    'wheel_friction': ('-', 'wheel-ground Coulomb friction coefficient'),
+    'tilt_limit': ('rad', 'base tilt from vertical reported as tipped'),
+    'lift_time': ('s sim time', 'a wheel off the ground this long is reported as tipped'),
+    'settle_time': ('s sim time', 'braked settling on the ground at start (before t = 0)'),
+    'solver_iterations': ('-', 'PyBullet constraint solver iterations (>= 1)'),
+}
+
+
+def _is_bool(v) -> str | None:
+    return None if isinstance(v, bool) else 'must be a boolean'
+
+
+def _is_str(v) -> str | None:
+    return None if isinstance(v, str) else 'must be a string'
+
+
+def _dt_check(v) -> str | None:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+            or not (0 < v <= 0.01):
+        return 'must be a finite number in (0, 0.01] [s]'
+    ns = v * 1e9
+    if ns < 1000 or abs(ns - round(ns)) > 1e-3:
+        return 'must be a whole number of nanoseconds, at least 1 us [s]'
+    return None
+
+
+def _int_at_least_one(v) -> str | None:
+    return None if isinstance(v, int) and not isinstance(v, bool) and v >= 1 \
+        else 'must be an integer >= 1'
+
+
+def parameter_specs() -> list[ParameterSpec]:
+    """Every plant parameter: name, default, description with its unit, check."""
+    defaults = PlantConfig()
+    specs = [
+        ParameterSpec('mode', 'lockstep',
+                      'lockstep: step on each command stamped with the current sim time; '
+                      'realtime: step on the wall clock with the newest command [-]',
+                      one_of('lockstep', 'realtime'), read_only=True),
+        ParameterSpec('dt', defaults.dt, 'physics step, one tick of sim time [s]', _dt_check,
+                      read_only=True),
+        ParameterSpec('gui', False, 'open the PyBullet GUI (needs a display) [-]', _is_bool,
+                      read_only=True),
+        ParameterSpec('scenario', '',
+                      "scenario whose 'plant:' section sets model errors and the initial pose: "
+                      "a name under config/scenarios/ or a path; '' = none [-]", _is_str,
+                      read_only=True),
+        ParameterSpec('model_errors', 'default',
+                      "model errors of the true robot when the scenario gives none: "
+                      "'default' or 'none' [-]", one_of('default', 'none'), read_only=True),
+        ParameterSpec('watchdog_timeout', 0.02,
+                      'realtime: brake when the newest valid command is older than this '
+                      '[s sim time]', positive),
+        ParameterSpec('realtime_factor', 1.0,
+                      'realtime: sim time per wall time the plant aims at [-]', positive),
+        ParameterSpec('status_period', 0.1, 'period of /plant/status [s wall time]', positive,
+                      read_only=True),
+        ParameterSpec('duration', 0.0,
+                      'stop stepping (braked, final status) at this sim time; 0 = forever '
+                      '[s sim time]', non_negative, read_only=True),
+    ]
+    for name, (unit, text) in _PHYSICS.items():
+        check = _int_at_least_one if name == 'solver_iterations' else non_negative
+        specs.append(ParameterSpec(name, getattr(defaults, name), f'{text} [{unit}]', check,
+                                   read_only=True))
+    return specs
+
+
+# --- scenario ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PlantConditions:
+    """What a scenario's ``plant:`` section sets (None: not given)."""
+    model_errors: ModelErrors | None = None
+    model_errors_label: str | None = None     # 'default', 'none', 'scenario'
+    initial_arm_positions: tuple | None = None   # (7,) [rad]
+    initial_base_pose: tuple | None = None       # (x [m], y [m], yaw [rad])
+
+
+def _numbers(value, n: int, what: str) -> tuple:
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise ValueError(f'{what} must be a list of {n} numbers, got {value!r}')
+    out = []
+    for x in value:
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+            raise ValueError(f'{what} must be {n} finite numbers, got {value!r}')
+        out.append(float(x))
+    return tuple(out)
+
+
+def plant_conditions(scenario: dict, source: str = 'scenario') -> PlantConditions:
+    """The ``plant:`` section of a parsed scenario (other top-level sections are ignored)."""
+    if not isinstance(scenario, dict):
+        raise ValueError(f'{source}: not a YAML mapping')
+    section = scenario.get('plant')
+    if section is None:
+        return PlantConditions()
+    if not isinstance(section, dict):
+        raise ValueError(f"{source}: 'plant' must be a mapping")
+    unknown = set(section) - set(PLANT_SECTION_KEYS)
+    if unknown:
+        raise ValueError(f"{source}: unknown keys in 'plant': {sorted(unknown)} "
+                         f'(known: {list(PLANT_SECTION_KEYS)})')
+    errors = label = None
+    if 'model_errors' in section:
+        raw = section['model_errors']
+        if raw in ('default', 'none'):
+            label = raw
+        elif isinstance(raw, dict):
+            label = 'scenario'
+        else:
+            raise ValueError(f"{source}: plant.model_errors must be 'default', 'none' or a "
+                             f'mapping, got {raw!r}')
+        try:
+            errors = ModelErrors.from_dict(raw)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f'{source}: plant.{exc}') from None
+    arm = base = None
+    if 'initial_arm_positions' in section:
+        arm = _numbers(section['initial_arm_positions'], 7,
+                       f'{source}: plant.initial_arm_positions [rad]')
+    if 'initial_base_pose' in section:
+        base = _numbers(section['initial_base_pose'], 3,
+                        f'{source}: plant.initial_base_pose [x m, y m, yaw rad]')
+    return PlantConditions(errors, label, arm, base)
+
+
+def load_plant_conditions(name_or_path: str) -> PlantConditions:
+    path = scenario_path(name_or_path)
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f'{path}: not valid YAML: {exc}') from None
+    return plant_conditions(data, str(path))
+
+
+def _arm_limits(urdf_text: str) -> tuple[np.ndarray, np.ndarray]:
+    import xml.etree.ElementTree as ET
+    joints = {j.get('name'): j for j in ET.fromstring(urdf_text).findall('joint')}
+    lower, upper = [], []
+    for name in JOINT_NAMES[:7]:
+        limit = joints[name].find('limit')
+        lower.append(float(limit.get('lower', '-inf')))
+        upper.append(float(limit.get('upper', 'inf')))
+    return np.array(lower), np.array(upper)
+
+
+# --- command validation --------------------------------------------------------------------
+class CommandCheck:
+    """Validates a /joint_commands message and puts its efforts in JOINT_NAMES order.
+
+    ``check(names, effort, n_position, n_velocity)`` returns ``(effort, None)`` with `effort`
+    the (9,) torques [N m] in JOINT_NAMES order (a reused buffer), or ``(None, reason)``.
+    The usual case (names exactly in JOINT_NAMES order) costs one list comparison; other
+    orders are resolved once and cached.
+    """
+
+    def __init__(self, joint_names=JOINT_NAMES):
+        self.joint_names = list(joint_names)
+        self._index = {n: i for i, n in enumerate(self.joint_names)}
+        self._orders: dict[tuple, np.ndarray] = {}
+        self._out = np.zeros(len(self.joint_names))
+
+    def check(self, names, effort, n_position: int = 0, n_velocity: int = 0):
+        n = len(self.joint_names)
+        if names == self.joint_names:
+            order = None
+        else:
+            key = tuple(names)
+            order = self._orders.get(key)
+            if order is None:
+                reason = self._names_problem(key)
+                if reason:
+                    return None, reason
+                order = np.array([self._index[x] for x in key])
+                if len(self._orders) < 64:
+                    self._orders[key] = order
+        if len(effort) != n:
+            return None, f'effort has {len(effort)} values for {n} joint names'
+        if n_position not in (0, n):
+            return None, f'position has {n_position} values for {n} joint names (0 or {n})'
+        if n_velocity not in (0, n):
+            return None, f'velocity has {n_velocity} values for {n} joint names (0 or {n})'
+        values = np.frombuffer(effort, dtype=np.float64) if isinstance(effort, array.array) \
+            else np.asarray(effort, dtype=np.float64)
+        if not np.isfinite(values).all():
+            bad = [(names[i], values[i]) for i in range(n) if not math.isfinite(values[i])]
+            return None, 'non-finite effort: ' + ', '.join(f'{j}={v}' for j, v in bad)
+        if order is None:
+            self._out[:] = values
+        else:
+            self._out[order] = values
+        return self._out, None
+
+    def _names_problem(self, names: tuple) -> str | None:
+        problems = []
+        seen, dup = set(), []
+        for x in names:
+            if x in seen and x not in dup:
+                dup.append(x)
+            seen.add(x)
+        if dup:
+            problems.append(f'duplicate joint names {dup}')
+        unknown = [x for x in names if x not in self._index]
+        if unknown:
+            problems.append(f'unknown joint names {unknown}')
+        missing = [x for x in self.joint_names if x not in seen]
+        if missing:
+            problems.append(f'missing joint names {missing}')
+        return '; '.join(problems) if problems else None
+
+
+class _Throttled:
+    """At most one log line per `period` [s wall]; says how many were suppressed."""
+
+    def __init__(self, log, period: float = LOG_THROTTLE):
+        self._log = log
+        self._period = period
+        self._last = -math.inf
+        self._suppressed = 0
+
+    def __call__(self, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last < self._period:
+            self._suppressed += 1
+            return
+        more = f' ({self._suppressed} more since the last report)' if self._suppressed else ''
+        self._log(text + more)
+        self._last = now
+        self._suppressed = 0
+
+
+def _stamp(ns: int) -> TimeMsg:
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _quat_to_matrix(q) -> np.ndarray:
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+# --- the node ------------------------------------------------------------------------------
+class PlantNode(Node):
+    """The plant: one World, its publishers, the command subscription, the mode's timers.
+
+    No module state: several instances can live in one process (composed mode).
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        try:
+            self._p = declare_parameters(self, parameter_specs(), self._on_parameters)
+        except ParameterException as exc:   # e.g. a wrong type given with -p
+            raise ParameterError(f'parameter refused: {exc}') from None
+        p = self._p
+        self.mode = p['mode']
+        self.lockstep = self.mode == 'lockstep'
+        try:
+            config = PlantConfig(dt=float(p['dt']), gui=bool(p['gui']),
+                                 **{k: (int(p[k]) if k == 'solver_iterations' else float(p[k]))
+                                    for k in _PHYSICS})
+            config.validate()
+        except ValueError as exc:   # PlantConfig's cross checks name the parameter
+            raise ParameterError(str(exc)) from None
+        self.config = config
+        self._dt_ns = int(round(config.dt * 1e9))
+
+        # Scenario, model errors, initial pose.
+        nominal = urdf_path().read_text()
+        conditions = PlantConditions()
+        if p['scenario']:
+            try:
+                conditions = load_plant_conditions(p['scenario'])
+            except (OSError, ValueError) as exc:
+                raise ParameterError(f"parameter 'scenario' = {p['scenario']!r} refused: "
+                                     f'{exc}') from None
+        if conditions.model_errors is not None:
+            errors, self.model_errors_label = (conditions.model_errors,
+                                               conditions.model_errors_label)
+        else:
+            self.model_errors_label = p['model_errors']
+            errors = ModelErrors.from_dict(p['model_errors'])
+        arm = conditions.initial_arm_positions or (0.0,) * 7
+        lower, upper = _arm_limits(nominal)
+        outside = [f'{JOINT_NAMES[i]}={a:.4g} not in [{lower[i]:.4g}, {upper[i]:.4g}]'
+                   for i, a in enumerate(arm) if not (lower[i] <= a <= upper[i])]
+        if outside:
+            raise ParameterError(f"parameter 'scenario' = {p['scenario']!r} refused: "
+                                 f"plant.initial_arm_positions outside the joint limits: "
+                                 f"{', '.join(outside)}")
+        base = conditions.initial_base_pose or (0.0, 0.0, 0.0)
+        try:
+            true_urdf = apply_model_errors(nominal, errors)
+        except ValueError as exc:
+            raise ParameterError(f"parameter 'scenario' = {p['scenario']!r} refused: "
+                                 f'{exc}') from None
+        self.world = World(true_urdf, config)
+        self._state: PlantState = self.world.reset(arm, base)
+
+        # Counters and flags (the status).
+        self._steps = 0
+        self._t_ns = 0
+        self._duration_steps = (int(round(p['duration'] * 1e9)) // self._dt_ns
+                                if p['duration'] > 0 else 0)
+        self.finished = False
+        self.accepted = 0
+        self.rejected = 0
+        self.last_reject_reason = ''
+        self.stale = 0
+        self.last_stale_reason = ''
+        self.braking = not self.lockstep      # realtime: braked until the first command
+        self.braking_reason = 'no command yet' if not self.lockstep else ''
+        self._tipped_reported = False
+        self._cmd = np.zeros(N_JOINTS)        # realtime: the newest valid command [N m]
+        self._cmd_ns: int | None = None
+        self._check = CommandCheck()
+        log = self.get_logger()
+        self._log_reject = _Throttled(log.warning)
+        self._log_stale = _Throttled(log.warning)
+        self._world_us = np.zeros(TIMING_WINDOW)   # [us] World.step per step
+        self._node_us = np.zeros(TIMING_WINDOW)    # [us] whole step incl. publishing
+        self._timing_i = 0
+        self._timing_n = 0
+        self._rtf_wall = time.monotonic()
+        self._rtf_steps = 0
+        self.real_time_factor = 0.0
+
+        # Publishers and preallocated messages.
+        self.pub_clock = self.create_publisher(ClockMsg, 'clock', CLOCK_QOS)
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', STATE_QOS)
+        self.pub_odom = self.create_publisher(Odometry, 'odom', STATE_QOS)
+        self.pub_ee = self.create_publisher(PoseStamped, 'ground_truth/ee_pose', STATE_QOS)
+        self.pub_cop = self.create_publisher(PointStamped, 'ground_truth/cop', STATE_QOS)
+        self.pub_status = self.create_publisher(DiagnosticArray, 'plant/status', STATUS_QOS)
+        self.pub_description = self.create_publisher(String, 'robot_description', LATCHED_QOS)
+        self._make_messages()
+        self.pub_description.publish(String(data=nominal))
+
+        self.create_subscription(JointState, 'joint_commands', self._on_command, STATE_QOS)
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(p['status_period'], self.publish_status, clock=self._wall)
+        self._step_timer = None
+        if self.lockstep:
+            self._last_published_steps = -1
+            self.create_timer(REPUBLISH_PERIOD, self._republish, clock=self._wall)
+        else:
+            self._start_step_timer()
+        self.publish_state()
+        self._last_published_steps = self._steps
+        log.info(f'plant up: mode {self.mode}, dt {config.dt * 1e3:g} ms, model errors '
+                 f"{self.model_errors_label}, scenario {p['scenario'] or 'none'}, "
+                 f"duration {p['duration'] or 'forever'}"
+                 + ('' if self.lockstep else '; braked until the first command'))
+
+    # --- parameters --------------------------------------------------------------------
+    def _on_parameters(self, changed: dict) -> None:
+        self._p.update(changed)
+        if 'realtime_factor' in changed and not self.lockstep:
+            self._start_step_timer()
+
+    def _start_step_timer(self) -> None:
+        if self._step_timer is not None:
+            self.destroy_timer(self._step_timer)
+        self._rt_anchor_wall = time.monotonic()
+        self._rt_anchor_steps = self._steps
+        self._step_timer = self.create_timer(self.config.dt / self._p['realtime_factor'],
+                                             self._on_step_timer, clock=self._wall)
+
+    # --- messages ----------------------------------------------------------------------
+    def _make_messages(self) -> None:
+        self._clock_msg = ClockMsg()
+        js = JointState()
+        js.name = list(JOINT_NAMES)
+        js.position = array.array('d', bytes(8 * N_JOINTS))
+        js.velocity = array.array('d', bytes(8 * N_JOINTS))
+        js.effort = array.array('d', bytes(8 * N_JOINTS))
+        # Views on the message's own buffers: filled without per-element Python work.
+        self._js_q = np.frombuffer(js.position, dtype=np.float64)
+        self._js_v = np.frombuffer(js.velocity, dtype=np.float64)
+        self._js_e = np.frombuffer(js.effort, dtype=np.float64)
+        self._js_msg = js
+        od = Odometry()
+        od.header.frame_id = 'odom'
+        od.child_frame_id = 'base_link'
+        self._odom_msg = od
+        ee = PoseStamped()
+        ee.header.frame_id = 'odom'
+        self._ee_msg = ee
+        cop = PointStamped()
+        cop.header.frame_id = 'odom'
+        self._cop_msg = cop
+        self._status_values = {}
+        keys = ['mode', 'tipped', 'braking', 'braking_reason', 'finished', 'commands_accepted',
+                'commands_rejected', 'last_reject_reason', 'stale_commands',
+                'last_stale_reason', 'real_time_factor', 'sim_time', 'steps', 'dt', 'tilt']
+        keys += [f'normal_force.{n}' for n in WHEEL_LINKS + CASTER_LINKS]
+        keys += ['world_step_us', 'node_step_us', 'model_errors', 'watchdog_timeout']
+        status = DiagnosticStatus(name='plant', hardware_id='pybullet')
+        for k in keys:
+            kv = KeyValue(key=k, value='')
+            self._status_values[k] = kv
+            status.values.append(kv)
+        self._status = status
+        self._status_msg = DiagnosticArray(status=[status])
+
+    def publish_state(self) -> None:
+        """Publish /clock, then the state messages, all for the current sim time t_k."""
+        s = self._state
+        stamp = _stamp(self._t_ns)
+        self._clock_msg.clock = stamp
+        self.pub_clock.publish(self._clock_msg)
+        js = self._js_msg
+        js.header.stamp = stamp
+        self._js_q[:] = s.position
+        self._js_v[:] = s.velocity
+        self._js_e[:] = s.effort
+        self.pub_joints.publish(js)
+        od = self._odom_msg
+        od.header.stamp = stamp
+        pos, orn = s.base_position, s.base_orientation
+        pose = od.pose.pose
+        pose.position.x, pose.position.y, pose.position.z = float(pos[0]), float(pos[1]), \
+            float(pos[2])
+        pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = (
+            float(orn[0]), float(orn[1]), float(orn[2]), float(orn[3]))
+        rot_t = _quat_to_matrix(orn).T          # odom -> base_link axes
+        v = rot_t @ s.base_linear_velocity
+        w = rot_t @ s.base_angular_velocity
+        tw = od.twist.twist
+        tw.linear.x, tw.linear.y, tw.linear.z = float(v[0]), float(v[1]), float(v[2])
+        tw.angular.x, tw.angular.y, tw.angular.z = float(w[0]), float(w[1]), float(w[2])
+        self.pub_odom.publish(od)
+        ee = self._ee_msg
+        ee.header.stamp = stamp
+        p, q = s.ee_position, s.ee_orientation
+        ee.pose.position.x, ee.pose.position.y, ee.pose.position.z = float(p[0]), float(p[1]), \
+            float(p[2])
+        ee.pose.orientation.x, ee.pose.orientation.y, ee.pose.orientation.z, \
+            ee.pose.orientation.w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+        self.pub_ee.publish(ee)
+        cop = self._cop_msg
+        cop.header.stamp = stamp
+        c = s.cop
+        cop.point.x, cop.point.y, cop.point.z = float(c[0]), float(c[1]), float(c[2])
+        self.pub_cop.publish(cop)
+
+    def publish_status(self) -> None:
+        now = time.monotonic()
+        wall = now - self._rtf_wall
+        if wall > 0:
+            self.real_time_factor = (self._steps - self._rtf_steps) * self.config.dt / wall
+        self._rtf_wall, self._rtf_steps = now, self._steps
+        s = self._state
+        tipped = bool(s.tipped)
+        v = self._status_values
+        v['mode'].value = self.mode
+        v['tipped'].value = 'true' if tipped else 'false'
+        v['braking'].value = 'true' if self.braking else 'false'
+        v['braking_reason'].value = self.braking_reason
+        v['finished'].value = 'true' if self.finished else 'false'
+        v['commands_accepted'].value = str(self.accepted)
+        v['commands_rejected'].value = str(self.rejected)
+        v['last_reject_reason'].value = self.last_reject_reason
+        v['stale_commands'].value = str(self.stale)
+        v['last_stale_reason'].value = self.last_stale_reason
+        v['real_time_factor'].value = f'{self.real_time_factor:.4f}'
+        v['sim_time'].value = f'{self._t_ns * 1e-9:.9f}'
+        v['steps'].value = str(self._steps)
+        v['dt'].value = f'{self.config.dt:g}'
+        v['tilt'].value = f'{s.tilt:.6f}'
+        for name, force in s.normal_forces.items():
+            kv = v.get(f'normal_force.{name}')
+            if kv is not None:
+                kv.value = f'{force:.3f}'
+        n = self._timing_n
+        v['world_step_us'].value = f'{np.median(self._world_us[:n]):.1f}' if n else ''
+        v['node_step_us'].value = f'{np.median(self._node_us[:n]):.1f}' if n else ''
+        v['model_errors'].value = self.model_errors_label
+        v['watchdog_timeout'].value = f"{self._p['watchdog_timeout']:g}"
+        st = self._status
+        if tipped:
+            st.level, st.message = DiagnosticStatus.ERROR, 'tipped'
+        elif self.finished:
+            st.level, st.message = DiagnosticStatus.OK, 'finished: duration reached'
+        elif self.braking:
+            st.level, st.message = DiagnosticStatus.WARN, f'braking: {self.braking_reason}'
+        elif self.lockstep and self.accepted == 0:
+            st.level, st.message = DiagnosticStatus.OK, 'waiting for the first command'
+        else:
+            st.level, st.message = DiagnosticStatus.OK, 'running'
+        self._status_msg.header.stamp = _stamp(self._t_ns)
+        self.pub_status.publish(self._status_msg)
+
+    # --- stepping ----------------------------------------------------------------------
+    def _step(self, effort: np.ndarray | None) -> None:
+        """One physics step (effort [N m] in JOINT_NAMES order, or None: brake), publish."""
+        t0 = time.perf_counter()
+        self._state = self.world.step(effort, brake=effort is None)
+        t1 = time.perf_counter()
+        self._steps += 1
+        self._t_ns = self._steps * self._dt_ns
+        self.publish_state()
+        i = self._timing_i
+        self._world_us[i] = (t1 - t0) * 1e6
+        self._node_us[i] = (time.perf_counter() - t0) * 1e6
+        self._timing_i = (i + 1) % TIMING_WINDOW
+        if self._timing_n < TIMING_WINDOW:
+            self._timing_n += 1
+        if self._state.tipped and not self._tipped_reported:
+            self._tipped_reported = True
+            self.get_logger().warning(
+                f'robot tipped at t = {self._t_ns * 1e-9:.3f} s (tilt {self._state.tilt:.3f} '
+                f'rad, limit {self.config.tilt_limit} rad, normal forces '
+                + ', '.join(f'{k} {f:.1f} N' for k, f in self._state.normal_forces.items())
+                + ')')
+        if self._duration_steps and self._steps >= self._duration_steps:
+            self._finish()
+
+    def _finish(self) -> None:
+        self.finished = True
+        self._set_braking(True, 'duration reached')
+        self.get_logger().info(f'duration reached at t = {self._t_ns * 1e-9:.3f} s after '
+                               f'{self._steps} steps: braked, no further steps')
+        if self._step_timer is not None:
+            self.destroy_timer(self._step_timer)
+            self._step_timer = None
+        self.publish_status()
+
+    def _set_braking(self, on: bool, reason: str = '') -> None:
+        if on and not self.braking:
+            self.get_logger().warning(f'braking at t = {self._t_ns * 1e-9:.3f} s: {reason}')
+        elif not on and self.braking:
+            self.get_logger().info(f'fresh commands at t = {self._t_ns * 1e-9:.3f} s: '
+                                   'brake released')
+        self.braking, self.braking_reason = on, reason
+
+    def _reject(self, reason: str) -> None:
+        self.rejected += 1
+        self.last_reject_reason = reason
+        self._log_reject(f'/joint_commands dropped: {reason}')
+
+    def _stale(self, reason: str) -> None:
+        self.stale += 1
+        self.last_stale_reason = reason
+        self._log_stale(f'/joint_commands ignored (stale): {reason}')
+
+    def _on_command(self, msg: JointState) -> None:
+        effort, reason = self._check.check(msg.name, msg.effort, len(msg.position),
+                                           len(msg.velocity))
+        if effort is None:
+            self._reject(reason)
+            return
+        ns = stamp_to_ns(msg.header.stamp)
+        if self.finished:
+            return
+        if self.lockstep:
+            if ns != self._t_ns:
+                self._stale(f'stamp {ns} ns is not the current sim time {self._t_ns} ns')
+                return
+            self.accepted += 1
+            self._step(effort)
+            return
+        # realtime: keep the newest valid command; the step timer applies it
+        if ns > self._t_ns:
+            self._stale(f'stamp {ns} ns is ahead of the sim time {self._t_ns} ns')
+            return
+        if self._cmd_ns is not None and ns < self._cmd_ns:
+            self._stale(f'stamp {ns} ns is older than the command held ({self._cmd_ns} ns)')
+            return
+        self.accepted += 1
+        self._cmd[:] = effort
+        self._cmd_ns = ns
+
+    def _republish(self) -> None:
+        """lockstep: while waiting for the command of t_k, say t_k again (same stamp)."""
+        if self._steps == self._last_published_steps:
+            self.publish_state()
+        self._last_published_steps = self._steps
+
+    def _on_step_timer(self) -> None:
+        if self.finished:
+            return
+        now = time.monotonic()
+        target = int((now - self._rt_anchor_wall) * self._p['realtime_factor']
+                     / self.config.dt)
+        due = target - (self._steps - self._rt_anchor_steps)
+        if due <= 0:
+            return
+        if due > MAX_CATCH_UP:   # overloaded: do not burst forever, fall behind honestly
+            due = MAX_CATCH_UP
+            self._rt_anchor_wall = now
+            self._rt_anchor_steps = self._steps + due
+        watchdog_ns = int(round(self._p['watchdog_timeout'] * 1e9))
+        for _ in range(due):
+            if self._cmd_ns is None:
+                self._set_braking(True, 'no command yet')
+                self._step(None)
+            elif self._t_ns - self._cmd_ns > watchdog_ns:
+                self._set_braking(True, f'newest command (stamp {self._cmd_ns * 1e-9:.3f} s) '
+                                        f"older than the watchdog {self._p['watchdog_timeout']} "
+                                        's of sim time')
+                self._step(None)
+            else:
+                self._set_braking(False)
+                self._step(self._cmd)
+            if self.finished:
+                return
+
+    # --- reading -----------------------------------------------------------------------
+    @property
+    def sim_time_ns(self) -> int:
+        return self._t_ns
+
+    @property
+    def steps(self) -> int:
+        return self._steps
+
+    @property
+    def state(self) -> PlantState:
+        return self._state
+
+    def close(self) -> None:
+        if getattr(self, 'world', None) is not None:
+            self.world.close()
+            self.world = None
+
+
+def main(args=None) -> None:
+    raise SystemExit(run_node(PlantNode, args=args))
+
+
+if __name__ == '__main__':
+    main()
