@@ -51,7 +51,7 @@ from ._common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, Paramet
 NODE_NAME = 'plant'
 N_JOINTS = len(JOINT_NAMES)
 REPUBLISH_PERIOD = 0.5      # [s wall] lockstep: re-publish the waiting state this often
-MAX_CATCH_UP = 10           # [steps] realtime: most steps taken in one timer callback
+MAX_CATCH_UP = 20           # [steps] realtime: most steps taken in one timer callback
 LOG_THROTTLE = 1.0          # [s wall] at most one rejection / stale log line this often
 TIMING_WINDOW = 1000        # [steps] ring buffer of step timings for the status medians
 STATUS_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
@@ -376,6 +376,7 @@ class PlantNode(Node):
         self.last_reject_reason = ''
         self.stale = 0
         self.last_stale_reason = ''
+        self.overruns = 0     # realtime: times the wall clock ran away (sim time dropped)
         self.braking = not self.lockstep      # realtime: braked until the first command
         self.braking_reason = 'no command yet' if not self.lockstep else ''
         self._tipped_reported = False
@@ -462,7 +463,8 @@ class PlantNode(Node):
                 'commands_rejected', 'last_reject_reason', 'stale_commands',
                 'last_stale_reason', 'real_time_factor', 'sim_time', 'steps', 'dt', 'tilt']
         keys += [f'normal_force.{n}' for n in WHEEL_LINKS + CASTER_LINKS]
-        keys += ['world_step_us', 'node_step_us', 'model_errors', 'watchdog_timeout']
+        keys += ['world_step_us', 'node_step_us', 'overruns', 'model_errors',
+                 'watchdog_timeout']
         status = DiagnosticStatus(name='plant', hardware_id='pybullet')
         for k in keys:
             kv = KeyValue(key=k, value='')
@@ -543,6 +545,7 @@ class PlantNode(Node):
         n = self._timing_n
         v['world_step_us'].value = f'{np.median(self._world_us[:n]):.1f}' if n else ''
         v['node_step_us'].value = f'{np.median(self._node_us[:n]):.1f}' if n else ''
+        v['overruns'].value = str(self.overruns)
         v['model_errors'].value = self.model_errors_label
         v['watchdog_timeout'].value = f"{self._p['watchdog_timeout']:g}"
         st = self._status
@@ -656,6 +659,7 @@ class PlantNode(Node):
             return
         if due > MAX_CATCH_UP:   # overloaded: do not burst forever, fall behind honestly
             due = MAX_CATCH_UP
+            self.overruns += 1
             self._rt_anchor_wall = now
             self._rt_anchor_steps = self._steps + due
         watchdog_ns = int(round(self._p['watchdog_timeout'] * 1e9))
