@@ -1,0 +1,182 @@
+"""start: the node graph in the foreground, one process per node, until SIGINT (or SIGTERM).
+
+    scripts/start                          # lockstep, the paper scenario's plant conditions
+    scripts/start --realtime --duration 10
+    ROS_DOMAIN_ID=7 scripts/start --scenario tipover --log-dir /tmp/run1
+    scripts/start --lease-domain           # a ROS domain no other graph on this machine holds
+
+Every node gets its ``config/<node>.yaml`` (when there is one) and the options below as
+parameter overrides. The domain is ``ROS_DOMAIN_ID`` (0 when unset, like ROS itself) unless
+``--lease-domain``; discovery is localhost-only unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says
+otherwise. Node output goes to ``LOG_DIR/<node>.log`` and is echoed here with the node's name.
+If a node exits on its own, everything is stopped and the exit status is non-zero.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from zmp_mm_control.launch import DomainLease, ProcessGraph
+
+
+@dataclass(frozen=True)
+class NodeEntry:
+    """One node of the graph: executable, its parameter overrides from the options, whether
+    it runs with these options."""
+    executable: str
+    params: Callable[[argparse.Namespace], dict] = lambda a: {}
+    enabled: Callable[[argparse.Namespace], bool] = lambda a: True
+    config: str | None = None          # config/<name>.yaml; None: config/<executable>.yaml
+    extra: dict = field(default_factory=dict)
+
+
+def _plant_params(a: argparse.Namespace) -> dict:
+    p = {'mode': 'realtime' if a.realtime else 'lockstep', 'scenario': a.scenario,
+         'gui': a.gui}
+    if a.duration is not None:
+        p['duration'] = float(a.duration)
+    return p
+
+
+# The graph, in start order (stopped in reverse). One line per node.
+NODES: list[NodeEntry] = [
+    NodeEntry('plant', _plant_params),
+    # NodeEntry('zmp_observer', lambda a: {'use_sim_time': True}),
+    # NodeEntry('trajectory_generator', lambda a: {'use_sim_time': True}),
+    # NodeEntry('controller', lambda a: {'use_sim_time': True}),
+]
+
+
+def config_file(entry: NodeEntry) -> list[Path]:
+    from zmp_mm_control.paths import config_path
+    try:
+        path = config_path(f'{entry.config or entry.executable}.yaml')
+    except FileNotFoundError:
+        return []
+    return [path] if path.exists() else []
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog='scripts/start', description=__doc__.split('\n')[0],
+                                 epilog=__doc__.split('\n\n', 2)[2],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--scenario', default='paper',
+                    help="scenario for the plant conditions: a name under config/scenarios/ or "
+                         "a path; 'none' for none (default: paper)")
+    ap.add_argument('--realtime', action='store_true',
+                    help='the plant steps on the wall clock (default: lockstep)')
+    ap.add_argument('--gui', action='store_true', help='PyBullet GUI (needs a display)')
+    ap.add_argument('--duration', type=float, default=None, metavar='S',
+                    help='the plant stops stepping at this sim time [s] (braked); '
+                         'default: forever')
+    ap.add_argument('--log-dir', default=None, metavar='DIR',
+                    help='where node logs go (default: a new directory under the temp dir)')
+    ap.add_argument('--lease-domain', action='store_true',
+                    help='use a ROS domain id no other graph on this machine holds (printed)')
+    ap.add_argument('--quiet', action='store_true', help="do not echo the nodes' output")
+    return ap
+
+
+class _LogFollower:
+    """Echoes what the nodes write to their log files, each line prefixed with the node."""
+
+    def __init__(self, graph: ProcessGraph):
+        self.graph = graph
+        self.offsets: dict[str, int] = {}
+
+    def poll(self) -> None:
+        for name, node in self.graph.nodes.items():
+            try:
+                with open(node.log_path, 'rb') as f:
+                    f.seek(self.offsets.get(name, 0))
+                    data = f.read()
+            except OSError:
+                continue
+            end = data.rfind(b'\n') + 1      # whole lines only
+            if end:
+                self.offsets[name] = self.offsets.get(name, 0) + end
+                for line in data[:end].decode(errors='replace').splitlines():
+                    print(f'[{name}] {line}', flush=True)
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+    if args.scenario.lower() in ('none', ''):
+        args.scenario = ''
+    else:
+        from zmp_mm_control.paths import scenario_path
+        try:
+            args.scenario = str(scenario_path(args.scenario))
+        except FileNotFoundError as exc:
+            print(f'scripts/start: {exc}', file=sys.stderr)
+            return 2
+    if args.duration is not None and not args.duration >= 0:
+        print('scripts/start: --duration must be >= 0 [s]', file=sys.stderr)
+        return 2
+
+    lease = None
+    if args.lease_domain:
+        lease = DomainLease()
+        domain_id = lease.domain_id
+    else:
+        raw = os.environ.get('ROS_DOMAIN_ID', '') or '0'
+        try:
+            domain_id = int(raw)
+        except ValueError:
+            print(f'scripts/start: ROS_DOMAIN_ID={raw!r} is not an integer', file=sys.stderr)
+            return 2
+    log_dir = Path(args.log_dir) if args.log_dir else Path(
+        tempfile.mkdtemp(prefix='zmp_start_'))
+    discovery = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+    stop = {'signal': None}
+
+    def on_signal(signum, _frame):
+        stop['signal'] = signum
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+
+    graph = ProcessGraph(domain_id, log_dir)
+    follower = None if args.quiet else _LogFollower(graph)
+    code = 0
+    try:
+        for entry in NODES:
+            if not entry.enabled(args):
+                continue
+            params = entry.params(args)
+            node = graph.start(entry.executable, params=params, params_files=config_file(entry),
+                               **entry.extra)
+            shown = ' '.join(f'{k}:={v}' for k, v in params.items())
+            print(f'started {entry.executable} (pid {node.pid}) {shown}', flush=True)
+        print(f'ROS_DOMAIN_ID={domain_id} (discovery {discovery}); logs in {log_dir}; '
+              'Ctrl-C stops everything', flush=True)
+        while stop['signal'] is None:
+            if follower:
+                follower.poll()
+            dead = graph.dead()
+            if dead:
+                for node in dead:
+                    print(f'{node.name} exited with status {node.popen.returncode}; stopping '
+                          f'the graph (log: {node.log_path})', file=sys.stderr, flush=True)
+                code = 1
+                break
+            time.sleep(0.2)
+    finally:
+        codes = graph.stop(timeout=5.0)
+        if follower:
+            follower.poll()
+        if lease is not None:
+            lease.release()
+    print('stopped: ' + ', '.join(f'{n} (exit {c})' for n, c in codes.items()), flush=True)
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
