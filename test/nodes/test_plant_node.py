@@ -354,3 +354,27 @@ def test_config_file_lists_every_parameter_with_its_default():
     assert set(values) == set(specs)
     for name, default in specs.items():
         assert values[name] == default and type(values[name]) is type(default), name
+
+
+def test_parameter_changes_are_validated(ros_domain):
+    from rclpy.parameter import Parameter
+
+    from zmp_mm_control.nodes.plant import PlantNode
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    try:
+        node = PlantNode(context=context, parameter_overrides=[
+            Parameter('mode', value='realtime')])
+        bad = node.set_parameters([Parameter('watchdog_timeout', value=-1.0)])[0]
+        assert not bad.successful and 'watchdog_timeout' in bad.reason
+        frozen = node.set_parameters([Parameter('dt', value=0.002)])[0]
+        assert not frozen.successful                       # read-only after start
+        assert node.config.dt == 1e-3
+        ok = node.set_parameters([Parameter('realtime_factor', value=2.0),
+                                  Parameter('watchdog_timeout', value=0.05)])
+        assert all(r.successful for r in ok)
+        assert node._step_timer.timer_period_ns == 500_000   # dt / realtime_factor
+        node.close()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
