@@ -1,0 +1,159 @@
+"""The closed loop without ROS: the core controller and the PyBullet world in one Python loop.
+
+Used by the in-process tests and as the floor of the speed benchmark. Errors are measured
+against the world's ground truth at equal instants: the state at t_k (read before the step)
+against the reference sampled at t_k.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..core.controller import (BaseCommand, ControllerConfig, Observation, Reference,
+                               WholeBodyController)
+from ..core.model import RobotModel
+from ..core.trajectory import Limits, ReferenceSample, Trajectory, Waypoint, plan
+from .model_errors import ModelErrors, apply_model_errors
+from .world import PlantConfig, PlantState, World
+
+
+@dataclass
+class LoopLog:
+    """Per-tick arrays of one run (SI units, odom unless named)."""
+    t: list = field(default_factory=list)
+    ref_position: list = field(default_factory=list)
+    ref_velocity: list = field(default_factory=list)
+    ref_acceleration: list = field(default_factory=list)
+    ee_position: list = field(default_factory=list)       # ground truth
+    cop: list = field(default_factory=list)               # ground truth, odom
+    base_pose: list = field(default_factory=list)         # x, y, yaw (ground truth)
+    base_velocity: list = field(default_factory=list)     # v0, psi0_dot (ground truth)
+    base_command: list = field(default_factory=list)      # v0_cmd, psi0dot_cmd
+    effort: list = field(default_factory=list)
+    mode: list = field(default_factory=list)
+    tipped: list = field(default_factory=list)
+    compute_time: list = field(default_factory=list)
+
+    def arrays(self) -> dict:
+        return {k: np.asarray(v) for k, v in self.__dict__.items()}
+
+
+def observation_from_state(state: PlantState, previous_effort: np.ndarray | None) -> Observation:
+    yaw = state.base_yaw
+    heading = np.array([np.cos(yaw), np.sin(yaw)])
+    return Observation(
+        t=state.t, arm_position=state.position[:7].copy(), arm_velocity=state.velocity[:7].copy(),
+        wheel_velocity=state.velocity[7:9].copy(),
+        base_pose=np.array([state.base_position[0], state.base_position[1], yaw]),
+        base_velocity=np.array([heading @ state.base_linear_velocity[:2],
+                                state.base_angular_velocity[2]]),
+        applied_effort=previous_effort)
+
+
+def reference_from_sample(s: ReferenceSample) -> Reference:
+    return Reference(position=s.position, quaternion=s.quaternion,
+                     linear_velocity=s.linear_velocity, angular_velocity=s.angular_velocity,
+                     linear_acceleration=s.linear_acceleration,
+                     angular_acceleration=s.angular_acceleration)
+
+
+def straight_line(start: ReferenceSample, offset, limits: Limits) -> Trajectory:
+    """A rest-to-rest line from the start pose by `offset` [m], orientation kept."""
+    end = np.asarray(start.position, float) + np.asarray(offset, float)
+    return plan(start, [Waypoint(position=end, quaternion=start.quaternion, stop=True)], limits)
+
+
+class ClosedLoop:
+    """World + controller; ``run(trajectory, seconds)`` logs every tick."""
+
+    def __init__(self, arm_positions, model_errors: ModelErrors | None = None,
+                 plant: PlantConfig = PlantConfig(),
+                 controller: ControllerConfig = ControllerConfig(), base_command_fn=None):
+        self.model = RobotModel.from_urdf()
+        errors = ModelErrors.default() if model_errors is None else model_errors
+        self.world = World(apply_model_errors(self.model.urdf_text, errors), plant)
+        self.state = self.world.reset(arm_positions)
+        self.controller = WholeBodyController(self.model, controller)
+        self.base_command_fn = base_command_fn   # (state, reference) -> BaseCommand | None
+        self.dt = plant.dt
+        self._applied = None
+
+    def start_sample(self) -> ReferenceSample:
+        q, _ = self.world.model_configuration(self.state)
+        oMe = self.model.ee_placement(q)
+        import pinocchio as pin
+        return ReferenceSample.at_rest(oMe.translation, pin.Quaternion(oMe.rotation).coeffs())
+
+    def run(self, trajectory: Trajectory | None, seconds: float,
+            log: LoopLog | None = None, start_time: float = 0.0) -> LoopLog:
+        """Run for `seconds` of sim time; the trajectory's time 0 is sim time `start_time`
+        [s] (before it: hold). Ticks with a trajectory sample are logged."""
+        log = LoopLog() if log is None else log
+        for _ in range(int(round(seconds / self.dt))):
+            state = self.state
+            sample = None
+            if trajectory is not None and state.t >= start_time - 1e-9:
+                sample = trajectory.sample(state.t - start_time)
+            reference = reference_from_sample(sample) if sample is not None else None
+            obs = observation_from_state(state, self._applied)
+            base_cmd: BaseCommand | None = None
+            if self.base_command_fn is not None and reference is not None:
+                base_cmd = self.base_command_fn(state, reference)
+            cmd = self.controller.step(obs, reference, base_cmd, self.dt)
+            if sample is not None:
+                log.t.append(state.t)
+                log.ref_position.append(sample.position)
+                log.ref_velocity.append(sample.linear_velocity)
+                log.ref_acceleration.append(sample.linear_acceleration)
+                log.ee_position.append(state.ee_position)
+                log.cop.append(state.cop)
+                log.base_pose.append(obs.base_pose)
+                log.base_velocity.append(obs.base_velocity)
+                log.base_command.append([cmd.base_command.v0, cmd.base_command.psi0_dot])
+                log.effort.append(cmd.effort)
+                log.mode.append(cmd.mode)
+                log.tipped.append(state.tipped)
+                log.compute_time.append(cmd.compute_time)
+            self.state = self.world.step(cmd.effort)
+            self._applied = self.state.effort.copy()
+        return log
+
+    def close(self) -> None:
+        self.world.close()
+
+
+def tracking_errors(log: LoopLog, dt: float, accel_threshold: float = 0.05,
+                    settle: float = 0.0) -> dict:
+    """Position and velocity errors [m], [m/s] against ground truth, split into phases.
+
+    Acceleration phases: |reference acceleration| > accel_threshold [m/s^2]; constant-velocity
+    phases: the rest while the reference moves (|v| > 1 mm/s). The ground-truth velocity is the
+    central difference of the ground-truth positions.
+    """
+    a = log.arrays()
+    t = a['t']
+    keep = t >= settle
+    err = np.linalg.norm(a['ee_position'] - a['ref_position'], axis=1)
+    v_gt = np.gradient(a['ee_position'], dt, axis=0)
+    verr = np.linalg.norm(v_gt - a['ref_velocity'], axis=1)
+    acc = np.linalg.norm(a['ref_acceleration'], axis=1) > accel_threshold
+    moving = np.linalg.norm(a['ref_velocity'], axis=1) > 1e-3
+    const = moving & ~acc
+    out = {
+        'max_position_error': float(err[keep].max()),
+        'max_position_error_accel': float(err[keep & acc].max()) if np.any(keep & acc) else 0.0,
+        'max_position_error_const': float(err[keep & const].max()) if np.any(keep & const) else 0.0,
+        'rms_position_error_const': float(np.sqrt(np.mean(err[keep & const] ** 2)))
+        if np.any(keep & const) else 0.0,
+        'max_velocity_error': float(verr[keep][1:-1].max()),
+    }
+    return out
+
+
+def run_timed(loop: ClosedLoop, trajectory: Trajectory, seconds: float,
+              start_time: float = 0.0) -> tuple[LoopLog, float]:
+    start = time.perf_counter()
+    log = loop.run(trajectory, seconds, start_time=start_time)
+    return log, time.perf_counter() - start
