@@ -87,6 +87,7 @@ class _Probe:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
+        from diagnostic_msgs.msg import DiagnosticArray
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
 
@@ -100,7 +101,9 @@ class _Probe:
         self.sim_ns = -1
         self.first: tuple[int, float] | None = None   # (sim ns, wall s) of the first new tick
         self._stamp_to_ns = stamp_to_ns
+        self.status: dict = {}
         self.node.create_subscription(Clock, 'clock', self._on_clock, CLOCK_QOS)
+        self.node.create_subscription(DiagnosticArray, 'plant/status', self._on_status, 10)
         if respond:
             self.pub = self.node.create_publisher(JointState, 'joint_commands', STATE_QOS)
             self.cmd = JointState(name=list(JOINT_NAMES), effort=[0.0] * 9)
@@ -114,6 +117,10 @@ class _Probe:
             self.sim_ns = ns
             if self.first is None:
                 self.first = (ns, time.monotonic())
+
+    def _on_status(self, msg) -> None:
+        if msg.status:
+            self.status = {kv.key: kv.value for kv in msg.status[0].values}
 
     def _on_state(self, msg) -> None:
         ns = self._stamp_to_ns(msg.header.stamp)
@@ -153,14 +160,17 @@ def bench_process(mode: str, seconds: float, realtime_factor: float = 1.0) -> di
             probe.spin_until_sim(0.0, 30.0)
             probe.spin_until_sim(1e9, WARM_UP)     # discovery and first-call costs: not timed
             probe.first = None
+            overruns0 = int(probe.status.get('overruns', 0))
             sim, wall = probe.spin_until_sim(seconds * realtime_factor * 10, seconds)
+            overruns = int(probe.status.get('overruns', 0)) - overruns0
             log = graph.nodes['plant'].log_text()
         finally:
             graph.stop(timeout=5.0)
             probe.close()
     if wall <= 0:
         raise RuntimeError(f'plant did not run; its log:\n{log}')
-    return dict(sim_s=sim, wall_s=wall, rtf=sim / wall, step_us=wall / max(sim / DT, 1) * 1e6)
+    return dict(sim_s=sim, wall_s=wall, rtf=sim / wall, step_us=wall / max(sim / DT, 1) * 1e6,
+                overruns=overruns)
 
 
 def main(argv=None) -> int:
@@ -190,7 +200,8 @@ def main(argv=None) -> int:
                                 ('lockstep + in-process responder', 'lockstep', 1.0)):
         r = bench_process(mode, args.seconds, factor)
         rows.append((label, f"{r['step_us']:8.1f}", '       -', f"{r['rtf']:7.2f}",
-                     f"{r['sim_s']:.2f} s sim in {r['wall_s']:.2f} s wall"))
+                     f"{r['sim_s']:.2f} s sim in {r['wall_s']:.2f} s wall"
+                     + (f", {r['overruns']} overruns" if mode == 'realtime' else '')))
     header = ('case', 'med [us]', 'p99 [us]', '    RTF', 'notes')
     width = max(len(r[0]) for r in rows + [header])
     print()
