@@ -8,7 +8,7 @@ Runs on a ROS domain of its own (leased, printed), localhost discovery; the node
 ``--log-dir`` (default: a new temp directory). Progress (sim time of the total, real-time
 factor) comes from ``/clock`` and ``/plant/status`` read by a probe node in this process.
 Exit status: 0 when the run completed and the robot stood; 1 if it tipped or a node failed;
-2 on bad options.
+2 on bad options; 130 when interrupted (Ctrl-C), after stopping every process.
 """
 from __future__ import annotations
 
@@ -177,6 +177,11 @@ def main(argv=None) -> int:
     bad_exit = {n: c for n, c in codes.items() if c not in (0, None)}
     if failure is None and bad_exit:
         failure = f'unclean stop: {bad_exit}'
+    if failure == 'interrupted':
+        sim = watcher.sim_ns * 1e-9 if watcher.sim_ns is not None else 0.0
+        print(f'demo: interrupted at {sim:.2f} s of sim time; every process stopped '
+              f'({", ".join(f"{n} exit {c}" for n, c in codes.items())})', file=sys.stderr)
+        return 130
     if failure is not None:
         print(f'demo: FAILED: {failure}', file=sys.stderr)
         return 1
