@@ -1,0 +1,200 @@
+"""The support polygon and the stability margins a ZMP controller's users need.
+
+* ``SupportPolygon``: the convex hull of the ground contacts in base_link (x forward, z up,
+  origin on the ground in the middle of the wheel axle), counter-clockwise seen from above.
+  From the URDF: a wheel touches the ground under its axle, a caster under the centre of its
+  collision sphere (the ground is z = 0).
+* ``edge_distances(point)``: signed distance [m] of a ground point to each edge's line,
+  positive inside; ``margin(point)``: the smallest one and its edge (the least-stable edge).
+  Edge i runs from vertex i to vertex i + 1.
+* ``force_angle(...)``: the force-angle stability measure of Papadopoulos and Rey (ICRA 1996).
+  For each edge (tip-over axis) with unit direction a (counter-clockwise), l the perpendicular
+  from the COM to the axis, f_r and n_r the net force on the robot at its COM and the net moment
+  about its COM *without the support reactions* (gravity, inertia, external wrench):
+  ``f = (I - a a^T) f_r``, ``n = (a a^T) n_r``, ``f* = f + (l^ x n) / |l|`` (the moment as an
+  equivalent force couple), ``theta = sigma acos(f*^ . l^)`` with ``sigma = +1`` when f* points
+  to the inside of l (``(l^ x f*^) . a > 0`` for a counter-clockwise polygon; Papadopoulos
+  number clockwise and write the test the other way), ``d = -l + (l . f*^) f*^`` the shortest
+  vector from the axis to the line of f*, and ``beta = theta |d| |f*|`` [rad N m]. beta < 0 on
+  an edge: tipping about it. From the ZMP estimate: the ground reaction F_g acts at the ZMP (plus
+  a free moment about z, which has no component along a ground edge), so ``f_r = -F_g`` and
+  ``n_r = -(zmp - com) x F_g``.
+"""
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import numpy as np
+
+WHEEL_LINKS = ('left_wheel_link', 'right_wheel_link')
+CASTER_LINKS = ('caster_1_link', 'caster_2_link')
+SUPPORT_LINKS = WHEEL_LINKS + CASTER_LINKS
+BASE_LINK = 'base_link'
+
+
+@dataclass(frozen=True)
+class SupportPolygon:
+    """Convex, counter-clockwise vertices (n, 2) [m] in base_link and the links they come from."""
+    vertices: np.ndarray
+    names: tuple
+
+    def __post_init__(self):
+        v = np.asarray(self.vertices, float)
+        if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3 or not np.all(np.isfinite(v)):
+            raise ValueError(f'support polygon needs >= 3 finite (x, y) vertices, got {v.shape}')
+        if _signed_area(v) <= 0:
+            raise ValueError('support polygon vertices must be counter-clockwise and not '
+                             'degenerate')
+        object.__setattr__(self, 'vertices', v)
+        edges = np.roll(v, -1, axis=0) - v
+        lengths = np.linalg.norm(edges, axis=1)
+        object.__setattr__(self, '_p0', v)
+        object.__setattr__(self, '_dir', edges / lengths[:, None])
+
+    @property
+    def edge_names(self) -> tuple:
+        n = len(self.names)
+        return tuple(f'{self.names[i]}--{self.names[(i + 1) % n]}' for i in range(n))
+
+    def edge_distances(self, point) -> np.ndarray:
+        """Signed distance [m] of the ground point (x, y[, z]) to each edge line; > 0 inside."""
+        d = np.asarray(point, float)[:2] - self._p0
+        return self._dir[:, 0] * d[:, 1] - self._dir[:, 1] * d[:, 0]
+
+    def margin(self, point) -> tuple[float, int]:
+        """(smallest signed distance [m], index of that least-stable edge)."""
+        dist = self.edge_distances(point)
+        i = int(np.argmin(dist))
+        return float(dist[i]), i
+
+    def contains(self, point, margin: float = 0.0) -> bool:
+        return bool(np.all(self.edge_distances(point) >= margin))
+
+
+def _signed_area(v: np.ndarray) -> float:
+    x, y = v[:, 0], v[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def convex_hull(points: np.ndarray) -> list[int]:
+    """Indices of the convex hull of 2-D points, counter-clockwise (Andrew's monotone chain)."""
+    pts = np.asarray(points, float)
+    order = sorted(range(len(pts)), key=lambda i: (pts[i, 0], pts[i, 1]))
+
+    def cross(o, a, b):
+        return ((pts[a, 0] - pts[o, 0]) * (pts[b, 1] - pts[o, 1])
+                - (pts[a, 1] - pts[o, 1]) * (pts[b, 0] - pts[o, 0]))
+    lower, upper = [], []
+    for i in order:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], i) <= 1e-12:
+            lower.pop()
+        lower.append(i)
+    for i in reversed(order):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], i) <= 1e-12:
+            upper.pop()
+        upper.append(i)
+    return lower[:-1] + upper[:-1]
+
+
+def polygon_from_points(points, names) -> SupportPolygon:
+    pts = np.asarray(points, float)[:, :2]
+    hull = convex_hull(pts)
+    return SupportPolygon(pts[hull], tuple(names[i] for i in hull))
+
+
+def _rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
+    cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p),
+                              math.cos(y), math.sin(y))
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def _origin(elem) -> tuple[np.ndarray, np.ndarray]:
+    o = elem.find('origin') if elem is not None else None
+    xyz = np.zeros(3) if o is None else np.array([float(s) for s in o.get('xyz', '0 0 0').split()])
+    rpy = (0.0, 0.0, 0.0) if o is None else tuple(float(s) for s in o.get('rpy', '0 0 0').split())
+    return _rpy_matrix(*rpy), xyz
+
+
+def contact_points_from_urdf(urdf_text: str, links=SUPPORT_LINKS) -> dict[str, np.ndarray]:
+    """Ground contact point (x, y, 0) [m] in base_link of each support link at the neutral pose:
+    the ground under the centre of its (first) collision geometry, i.e. under a wheel's axle
+    and under a caster's sphere."""
+    root = ET.fromstring(urdf_text)
+    parent_of = {}
+    for joint in root.findall('joint'):
+        child = joint.find('child').get('link')
+        parent_of[child] = (joint.find('parent').get('link'), *_origin(joint))
+    link_elems = {link.get('name'): link for link in root.findall('link')}
+    out = {}
+    for name in links:
+        if name not in link_elems:
+            raise ValueError(f'URDF lacks support link {name!r}')
+        R, p = _origin(link_elems[name].find('collision'))
+        link = name
+        while link != BASE_LINK:
+            if link not in parent_of:
+                raise ValueError(f'support link {name!r} is not below {BASE_LINK!r}')
+            parent, Rj, pj = parent_of[link]
+            R, p = Rj @ R, Rj @ p + pj
+            link = parent
+        out[name] = np.array([p[0], p[1], 0.0])
+    return out
+
+
+def support_polygon_from_urdf(urdf_text: str) -> SupportPolygon:
+    contacts = contact_points_from_urdf(urdf_text)
+    names = list(contacts)
+    return polygon_from_points(np.array([contacts[n] for n in names]), names)
+
+
+@dataclass(frozen=True)
+class ForceAngle:
+    """Force-angle measure per edge (same order as the polygon's edges)."""
+    beta: np.ndarray       # (n,) theta |d| |f*| [rad N m]
+    theta: np.ndarray      # (n,) signed angle [rad]
+    minimum: float         # min beta [rad N m]
+    edge: int              # its edge index
+
+
+def force_angle(polygon: SupportPolygon, com, net_force, net_moment) -> ForceAngle:
+    """Papadopoulos-Rey measure for the COM (3,) [m], the net force [N] on the robot at its COM
+    and the net moment [N m] about it, support reactions excluded, all in base_link."""
+    c = np.asarray(com, float)
+    f_r = np.asarray(net_force, float)
+    n_r = np.asarray(net_moment, float)
+    n = len(polygon.vertices)
+    beta, theta = np.zeros(n), np.zeros(n)
+    for i in range(n):
+        p0 = np.array([*polygon.vertices[i], 0.0])
+        p1 = np.array([*polygon.vertices[(i + 1) % n], 0.0])
+        a = (p1 - p0) / np.linalg.norm(p1 - p0)
+        P = np.eye(3) - np.outer(a, a)
+        l_vec = P @ (p1 - c)
+        l_norm = np.linalg.norm(l_vec)
+        l_hat = l_vec / l_norm
+        f_i = P @ f_r
+        n_i = a * (a @ n_r)
+        f_star = f_i + np.cross(l_hat, n_i) / l_norm
+        f_norm = np.linalg.norm(f_star)
+        if f_norm < 1e-12:
+            continue
+        f_hat = f_star / f_norm
+        sigma = 1.0 if np.cross(l_hat, f_hat) @ a > 0 else -1.0
+        theta[i] = sigma * math.acos(max(-1.0, min(1.0, float(f_hat @ l_hat))))
+        d = -l_vec + (l_vec @ f_hat) * f_hat
+        beta[i] = theta[i] * np.linalg.norm(d) * f_norm
+    k = int(np.argmin(beta))
+    return ForceAngle(beta=beta, theta=theta, minimum=float(beta[k]), edge=k)
+
+
+def force_angle_from_zmp(polygon: SupportPolygon, com, zmp, ground_force) -> ForceAngle:
+    """The measure from a ZMP estimate: the ground reaction `ground_force` [N] acts at `zmp`;
+    COM, ZMP and force in base_link."""
+    c = np.asarray(com, float)
+    F = np.asarray(ground_force, float)
+    z = np.array([zmp[0], zmp[1], 0.0])
+    return force_angle(polygon, c, -F, -np.cross(z - c, F))

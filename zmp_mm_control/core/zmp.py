@@ -1,0 +1,238 @@
+"""The multi-body zero moment point (eqs. 9-10) and the centre of mass (eq. 32), nominal model.
+
+Ground plane z = 0; odom axes; g = the model's gravity [m/s^2]. Everything is written as the two
+sums of eqs. 9-10 so that the observer can add its correction either the paper's way (eqs.
+16-19: ``N/D + delta``) or as one fraction (``(N + dN) / (D + dD)``)::
+
+    N_x = sum m_i x_i (zdd_i + g) - sum m_i xdd_i z_i - sum kdot_iy      [N m]
+    N_y = sum m_i y_i (zdd_i + g) - sum m_i ydd_i z_i + sum kdot_ix      [N m]
+    D   = sum m_i (zdd_i + g)                                            [N]
+    ZMP = (N_x / D, N_y / D, 0)
+
+``kdot_i = I_i omegadot_i + omega_i x I_i omega_i`` is the rate of body i's angular momentum
+about its own centre of mass in odom axes: the paper's ``I_iy thetadd_iy`` with the full
+inertia tensor and the gyroscopic term (they coincide for a body turning about one principal
+axis). ``D`` is also the vertical ground reaction, ``N`` the ground reaction's moment about the
+odom origin (up to sign): the sums are the centroidal momentum rate in disguise,
+
+    D = m (cdd_z + g),  N_x = c_x D - c_z m cdd_x - kdot_G,y,  N_y = c_y D - c_z m cdd_y + kdot_G,x
+
+with c the whole-body COM and kdot_G pinocchio's centroidal angular momentum rate
+(``computeCentroidalMomentumTimeVariation``). Both are implemented (``zmp_sums_multibody``,
+``zmp_sums_centroidal``) and agree to rounding (test/core/test_zmp.py); the centroidal one is
+one pinocchio call and is what the observer uses.
+
+Where the observer's accelerations come from
+--------------------------------------------
+``AccelerationEstimator``: the backward difference of the measured velocities,
+``a_k = (v_k - v_{k-1}) / dt``, optionally low-passed (first order, cut-off in rad/s; 0 = none),
+used with the configuration of the *previous* sample. Why:
+
+* The nominal forward dynamics of the applied torque cannot give the base's acceleration: the
+  base is driven through wheel-ground contact forces the model does not have, and for the arm
+  it would return the *nominal* acceleration, hiding exactly the inertia and COM errors the
+  disturbance observer is there to see.
+* The ground reaction over a step is what changes the momentum over that step: the momentum at
+  two samples differenced over dt is the mean external force of the interval. ``(v_k -
+  v_{k-1}) / dt`` at ``q_{k-1}`` is that same momentum difference to first order in dt, for a
+  semi-implicit (symplectic Euler) integrator as a physics engine's exactly the acceleration the
+  contact forces of the step produced, and it is consistent with the joint disturbance
+  observer, whose raw estimate is the momentum difference of the same interval (core/dob.py).
+  So the ZMP stamped t_k is the ZMP of the interval (t_{k-1}, t_k], the one the plant's contact
+  solver reports as the centre of pressure at t_k.
+* No filter by default: a differentiated velocity is noisy on a real robot, but a lag on the
+  acceleration is a lag on the ZMP exactly when it matters (at the acceleration peaks). A
+  velocity that is measured noisily needs the cut-off (parameter ``acceleration_cutoff``).
+
+The wheels are not coordinates of the model (their mass rides on the base), but their spin
+angular momentum ``I_W (thetad_l + thetad_r)`` about the axle is real: at 1 m/s^2 it moves the
+ZMP by about 0.5 mm. ``wheel_momentum_rate`` adds it from the measured wheel rates.
+
+Frames: ``to_base_frame(point_odom, q)`` maps an odom point to ``base_link`` (origin on the
+ground in the middle of the wheel axle, x forward) with the base pose ``q[:3] = (x0, y0, psi0)``;
+z is unchanged (the ground is z = 0 in both).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .model import NQ, RobotModel
+
+
+@dataclass(frozen=True)
+class ZmpSums:
+    """Numerators [N m] and denominator [N] of eqs. 9-10, and the COM they came with (odom)."""
+    num_x: float
+    num_y: float
+    den: float
+    com: np.ndarray            # (3,) whole-body centre of mass in odom [m]
+    momentum_rate: np.ndarray  # (6,) [m cdd (N); kdot_G (N m)] odom axes, at the COM
+
+    @property
+    def zmp(self) -> np.ndarray:
+        """(x, y, 0) in odom [m]; nan when D <= 0 (no weight on the ground)."""
+        if not self.den > 0:
+            return np.array([math.nan, math.nan, 0.0])
+        return np.array([self.num_x / self.den, self.num_y / self.den, 0.0])
+
+    def plus_angular(self, kdot: np.ndarray) -> 'ZmpSums':
+        """The sums with an extra angular momentum rate kdot [N m] (odom axes) on the robot."""
+        kdot = np.asarray(kdot, float)
+        rate = self.momentum_rate.copy()
+        rate[3:] += kdot
+        return ZmpSums(self.num_x - kdot[1], self.num_y + kdot[0], self.den, self.com, rate)
+
+
+def _sums_from_centroidal(mass: float, g: float, com: np.ndarray, dh: np.ndarray) -> ZmpSums:
+    """Eqs. 9-10 from the centroidal momentum rate dh = [m cdd; kdot_G] (odom axes)."""
+    den = float(dh[2] + mass * g)
+    num_x = float(com[0] * den - com[2] * dh[0] - dh[4])
+    num_y = float(com[1] * den - com[2] * dh[1] + dh[3])
+    return ZmpSums(num_x, num_y, den, np.array(com, float), np.array(dh, float))
+
+
+class ZmpCalculator:
+    """Eqs. 9-10 and eq. 32 on the nominal model, with its own pinocchio workspace.
+
+    Owning a `pin.Data` keeps it from disturbing (or being disturbed by) other users of the
+    same `RobotModel` in one process (the controller and the observer share one model).
+    """
+
+    def __init__(self, model: RobotModel):
+        self.robot = model
+        self.model = model.model
+        self.data = self.model.createData()
+        self.mass = float(sum(i.mass for i in self.model.inertias))
+        self.g = float(-self.model.gravity.linear[2])
+
+    # -- eqs. 9-10 ------------------------------------------------------------------------
+    def sums_centroidal(self, q, v, a) -> ZmpSums:
+        """From pinocchio's centroidal momentum rate (ccrba/dccrba); one call, O(n)."""
+        pin.computeCentroidalMomentumTimeVariation(self.model, self.data, q, v, a)
+        dh = np.concatenate([self.data.dhg.linear, self.data.dhg.angular])
+        return _sums_from_centroidal(self.mass, self.g, self.data.com[0], dh)
+
+    def sums_multibody(self, q, v, a) -> ZmpSums:
+        """Eqs. 9-10 literally: per body mass, COM, COM acceleration and kdot_i (full inertia)."""
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q, v, a)
+        g = self.g
+        num_x = num_y = den = 0.0
+        m_sum, mc, mcdd = 0.0, np.zeros(3), np.zeros(3)
+        kdot_g_terms = []
+        for j in range(1, model.njoints):
+            inertia = model.inertias[j]
+            m = inertia.mass
+            if m <= 0:
+                continue
+            oMi = data.oMi[j]
+            R = oMi.rotation
+            c_local = inertia.lever
+            vel, acc = data.v[j], data.a[j]            # spatial, local frame
+            w = vel.angular
+            v_c = vel.linear + np.cross(w, c_local)
+            a_c = acc.linear + np.cross(acc.angular, c_local) + np.cross(w, v_c)  # classical
+            x = oMi.act(c_local)                       # COM in odom
+            xdd = R @ a_c
+            I = inertia.inertia                        # about the COM, local axes
+            kdot = R @ (I @ acc.angular + np.cross(w, I @ w))
+            num_x += m * x[0] * (xdd[2] + g) - m * xdd[0] * x[2] - kdot[1]
+            num_y += m * x[1] * (xdd[2] + g) - m * xdd[1] * x[2] + kdot[0]
+            den += m * (xdd[2] + g)
+            m_sum += m
+            mc += m * x
+            mcdd += m * xdd
+            kdot_g_terms.append((m, x, xdd, kdot))
+        com = mc / m_sum
+        kdot_g = np.zeros(3)       # about the whole-body COM, for momentum_rate
+        for m, x, xdd, kdot in kdot_g_terms:
+            kdot_g += kdot + m * np.cross(x - com, xdd)
+        return ZmpSums(num_x, num_y, den, com, np.concatenate([mcdd, kdot_g]))
+
+    # -- eq. 32 ---------------------------------------------------------------------------
+    def com_eq32(self, q) -> np.ndarray:
+        """sum m_i x_i / sum m_i over the bodies (odom) [m]; = pinocchio's centerOfMass."""
+        pin.forwardKinematics(self.model, self.data, q)
+        mc, m_sum = np.zeros(3), 0.0
+        for j in range(1, self.model.njoints):
+            inertia = self.model.inertias[j]
+            if inertia.mass <= 0:
+                continue
+            mc += inertia.mass * self.data.oMi[j].act(inertia.lever)
+            m_sum += inertia.mass
+        return mc / m_sum
+
+    def com(self, q) -> np.ndarray:
+        return pin.centerOfMass(self.model, self.data, q).copy()
+
+
+def wheel_momentum_rate(wheel_inertia: float, psi_prev: float, wheel_rates_prev,
+                        psi: float, wheel_rates, dt: float) -> np.ndarray:
+    """d/dt of the wheels' spin angular momentum [N m] (odom axes), over one interval.
+
+    Each wheel spins about the base y axis: L = I_W (thetad_l + thetad_r) (-sin psi, cos psi, 0).
+    """
+    def momentum(psi_, rates):
+        s = wheel_inertia * (float(rates[0]) + float(rates[1]))
+        return np.array([-s * math.sin(psi_), s * math.cos(psi_), 0.0])
+    return (momentum(psi, wheel_rates) - momentum(psi_prev, wheel_rates_prev)) / dt
+
+
+class AccelerationEstimator:
+    """a_k = (v_k - v_{k-1}) / dt, optionally low-passed at `cutoff` [rad/s] (0: not filtered).
+
+    ``update(q, v, dt)`` returns ``(q_prev, v_prev, a)``: the acceleration of the interval
+    and the sample it starts from (see the module docstring), or None at the first sample.
+    """
+
+    def __init__(self, n: int = NQ, cutoff: float = 0.0):
+        if not (math.isfinite(cutoff) and cutoff >= 0):
+            raise ValueError(f'acceleration cutoff must be >= 0 [rad/s], got {cutoff}')
+        self.n = n
+        self.cutoff = float(cutoff)
+        self.reset()
+
+    def reset(self) -> None:
+        self._q = None
+        self._v = None
+        self._a = None
+
+    def update(self, q: np.ndarray, v: np.ndarray, dt: float):
+        out = None
+        if self._v is not None:
+            raw = (v - self._v) / dt
+            if self.cutoff > 0 and self._a is not None:
+                alpha = math.exp(-self.cutoff * dt)
+                a = alpha * self._a + (1.0 - alpha) * raw
+            else:
+                a = raw
+            self._a = a
+            out = (self._q, self._v, a)
+        self._q = np.array(q, float)
+        self._v = np.array(v, float)
+        return out
+
+
+def to_base_frame(point_odom: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """An odom point [m] in base_link, the base at q[:3] = (x0 [m], y0 [m], psi0 [rad])."""
+    c, s = math.cos(q[2]), math.sin(q[2])
+    dx, dy = point_odom[0] - q[0], point_odom[1] - q[1]
+    return np.array([c * dx + s * dy, -s * dx + c * dy, point_odom[2]])
+
+
+def vector_to_base_frame(vec_odom: np.ndarray, psi: float) -> np.ndarray:
+    """A free vector (force, moment) from odom axes to base_link axes."""
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([c * vec_odom[0] + s * vec_odom[1], -s * vec_odom[0] + c * vec_odom[1],
+                     vec_odom[2]])
+
+
+def to_odom_frame(point_base: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """A base_link point [m] in odom, the base at q[:3]."""
+    c, s = math.cos(q[2]), math.sin(q[2])
+    return np.array([q[0] + c * point_base[0] - s * point_base[1],
+                     q[1] + s * point_base[0] + c * point_base[1], point_base[2]])

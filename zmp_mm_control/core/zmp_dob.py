@@ -1,0 +1,282 @@
+"""The ZMP disturbance observer (eqs. 11-19): the ZMP corrected for what the nominal model misses.
+
+One sample at a time, ``ZmpObserver(model, params).update(q, v, tau_arm, dt, wheel_rates)``:
+
+1. Accelerations: the backward difference of the measured velocities (see ``core/zmp.py`` for
+   why), and the classic multi-body ZMP of eqs. 9-10 as the sums N_x, N_y, D at the *previous*
+   sample: the estimate returned at t_k is the one of the interval (t_{k-1}, t_k], with
+   positions at its start (which is where a physics engine's contact solver puts the contact
+   points it reports for that step).
+2. Joint disturbance torques of the 7 arm joints (eqs. 11-14) with ``core.dob``'s momentum
+   observer over the *arm rows* of the 10-dof nominal dynamics: ``p_a = A[3:, :] v`` (so the
+   inertial coupling with the accelerating base is part of the nominal model, and what the
+   payload and the link errors add to it is in the estimate). The observer is told
+   ``h' = g - C^T v`` instead of ``h``: with ``p' = A v' + Adot v`` and ``Adot = C + C^T`` this
+   makes its momentum balance exact at any joint speed (the plain ``h`` leaves ``-Adot v`` in
+   the estimate). The torque is the applied one (/joint_states.effort: the torque that acted
+   over the interval) minus the identified friction ``tau_fri = coulomb sign(qd)`` for a joint
+   moving faster than ``friction_velocity_threshold``. At rest the static friction is anywhere
+   in its band (+-0.5 N m in the plant) and cannot be identified: it is taken as 0, the middle
+   of the band, so a joint at rest contributes its stuck friction (at most the band's half
+   width) to the estimate. What remains is eq. 14: tau_(H-H_n) + (M - M_n) qdd.
+3. Eq. 15: the equivalent end-effector wrench. With ``A v' + h + d = tau`` (core.dob's sign),
+   ``d = J^T w_robot`` for the wrench the arm *applies* at the tool; the paper's eqs. 18-19 want
+   the wrench *on the robot* (with ``- p_x f_z`` and ``D - f_z``, a payload hanging at the tool
+   must have f_z = - m g), so ``w = [f; m] = - (J^T)^+ d`` with J the arm's 6 x 7 tool-point
+   Jacobian (odom axes, LOCAL_WORLD_ALIGNED) and ``(J^T)^+ = (J J^T + lambda^2 I)^-1 J`` (the
+   least-squares pseudo-inverse; ``lambda`` = ``wrench_damping`` keeps it bounded at a
+   singularity, 0 = exact pseudo-inverse).
+4. Eqs. 16-19 as in the paper, ``ZMP = N / D + (p_z f_x - p_x f_z + m_y) / (D - f_z)``
+   (``zmp``), and the exact single fraction of the note under eq. 19,
+   ``(N_x + p_z f_x - p_x f_z + m_y) / (D - f_z)`` (``zmp_exact``), which is the moment balance
+   of the robot with that wrench on it. The paper's sum counts the disturbance's weight in the
+   denominator of the correction but not of the classic part: it overstates the classic ZMP's
+   share. ``params.zmp_form`` says which one ``estimate.zmp_selected`` (and so /zmp) is.
+
+All positions in odom [m] (ground plane z = 0) and converted to base_link; forces [N], moments
+[N m]. The first sample after a reset has no acceleration yet: it is quasi-static (a = 0) and
+flagged ``dynamic = False``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .dob import JointDisturbanceObserver
+from .model import ARM, NQ, RobotModel
+from .zmp import (AccelerationEstimator, ZmpCalculator, ZmpSums, to_base_frame, to_odom_frame,
+                  vector_to_base_frame, wheel_momentum_rate)
+
+ZMP_FORMS = ('paper', 'exact')
+
+
+@dataclass(frozen=True)
+class ZmpObserverParams:
+    """Observer settings; units in brackets. ``validate()`` names the culprit."""
+    dob_cutoff: float = 100.0                  # [rad/s] joint DOB low-pass cut-off
+    coulomb_friction: float = 0.3              # [N m] identified arm-joint friction, moving
+    friction_velocity_threshold: float = 1e-3  # [rad/s] below it a joint is at rest
+    acceleration_cutoff: float = 0.0          # [rad/s] low-pass on the differenced v; 0 = none
+    wrench_damping: float = 1e-3               # [-] lambda of the damped pseudo-inverse
+    wheel_spin: bool = True                    # add the wheels' spin momentum rate
+    zmp_form: str = 'exact'                    # which form zmp_selected is: paper | exact
+    max_dt: float = 0.1                        # [s] a longer gap between samples resets
+
+    def validate(self) -> None:
+        checks = (
+            ('dob_cutoff', self.dob_cutoff > 0 if _num(self.dob_cutoff) else False, '> 0'),
+            ('coulomb_friction', _num(self.coulomb_friction) and self.coulomb_friction >= 0,
+             '>= 0'),
+            ('friction_velocity_threshold', _num(self.friction_velocity_threshold)
+             and self.friction_velocity_threshold > 0, '> 0'),
+            ('acceleration_cutoff', _num(self.acceleration_cutoff)
+             and self.acceleration_cutoff >= 0, '>= 0'),
+            ('wrench_damping', _num(self.wrench_damping) and self.wrench_damping >= 0, '>= 0'),
+            ('max_dt', _num(self.max_dt) and self.max_dt > 0, '> 0'),
+        )
+        for name, ok, rule in checks:
+            if not ok:
+                raise ValueError(f'ZMP observer parameter {name} must be a finite number {rule}, '
+                                 f'got {getattr(self, name)!r}')
+        if self.zmp_form not in ZMP_FORMS:
+            raise ValueError(f'ZMP observer parameter zmp_form must be one of {list(ZMP_FORMS)}, '
+                             f'got {self.zmp_form!r}')
+        if not isinstance(self.wheel_spin, bool):
+            raise ValueError(f'ZMP observer parameter wheel_spin must be a boolean, '
+                             f'got {self.wheel_spin!r}')
+
+
+def _num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+@dataclass
+class ZmpEstimate:
+    """One sample of the observer. Points (3,) [m]: odom and ``*_base`` (base_link), z = 0 for
+    ZMPs. The base pose they were converted with is ``base_pose`` = (x0, y0, psi0)."""
+    zmp: np.ndarray              # DOB-corrected, paper's additive form (eqs. 16-19), odom
+    zmp_exact: np.ndarray        # DOB-corrected, single fraction (note under eq. 19), odom
+    zmp_classic: np.ndarray      # eqs. 9-10 only, odom
+    com: np.ndarray              # eq. 32 (with z), odom
+    zmp_base: np.ndarray
+    zmp_exact_base: np.ndarray
+    zmp_classic_base: np.ndarray
+    com_base: np.ndarray
+    wrench: np.ndarray           # (6,) [f (N); m (N m)] estimated on the robot at the tool, odom
+    tool_position: np.ndarray    # (3,) p of eqs. 18-19, odom [m]
+    disturbance: np.ndarray      # (7,) joint disturbance torques of eq. 14 [N m]
+    ground_force: np.ndarray     # (3,) total ground reaction force, odom [N]
+    ground_force_classic: np.ndarray   # (3,) the same without the disturbance [N]
+    base_pose: np.ndarray        # (3,) x0 [m], y0 [m], psi0 [rad] of the conversion
+    form: str = 'exact'          # which of zmp / zmp_exact is selected
+    dynamic: bool = True         # False: first sample after a reset (no acceleration yet)
+    sums: ZmpSums | None = field(default=None, repr=False)
+
+    @property
+    def zmp_selected(self) -> np.ndarray:
+        return self.zmp_exact if self.form == 'exact' else self.zmp
+
+    @property
+    def zmp_selected_base(self) -> np.ndarray:
+        return self.zmp_exact_base if self.form == 'exact' else self.zmp_base
+
+    @property
+    def ground_force_base(self) -> np.ndarray:
+        return vector_to_base_frame(self.ground_force, self.base_pose[2])
+
+
+def corrected_zmp(sums: ZmpSums, wrench: np.ndarray, p: np.ndarray, base_pose=None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Eqs. 16-19 (paper, additive) and the single fraction, for a wrench [f; m] on the robot
+    at the point p (odom). Returns (zmp_paper, zmp_exact), both in odom [m].
+
+    The single fraction is the moment balance: it does not depend on the frame it is written
+    in. The paper's sum ``N/D + dN/(D - f_z)`` does: it differs from the single fraction by
+    ``(N/D) (-f_z)/(D - f_z)``, proportional to the classic ZMP's distance from the origin of
+    the frame "o" the sums are taken in. In odom that grows with the distance travelled, so the
+    additive form is evaluated in base_link (``base_pose`` = (x0, y0, psi0); None: in odom),
+    the frame the paper's controller uses the ZMP in.
+    """
+    f, m = wrench[:3], wrench[3:]
+    den = sums.den - f[2]
+    if not (sums.den > 0 and den > 0):
+        nan = np.array([math.nan, math.nan, 0.0])
+        return nan, nan.copy()
+    dn_x = p[2] * f[0] - p[0] * f[2] + m[1]
+    dn_y = p[2] * f[1] - p[1] * f[2] - m[0]
+    exact = np.array([(sums.num_x + dn_x) / den, (sums.num_y + dn_y) / den, 0.0])
+    classic = np.array([sums.num_x / sums.den, sums.num_y / sums.den, 0.0])
+    if base_pose is None:
+        paper = np.array([classic[0] + dn_x / den, classic[1] + dn_y / den, 0.0])
+        return paper, exact
+    pose = np.asarray(base_pose, float)
+    p_b = to_base_frame(p, pose)
+    f_b = vector_to_base_frame(f, pose[2])
+    m_b = vector_to_base_frame(m, pose[2])
+    classic_b = to_base_frame(classic, pose)
+    paper_b = np.array([classic_b[0] + (p_b[2] * f_b[0] - p_b[0] * f_b[2] + m_b[1]) / den,
+                        classic_b[1] + (p_b[2] * f_b[1] - p_b[1] * f_b[2] - m_b[0]) / den,
+                        0.0])
+    return to_odom_frame(paper_b, pose), exact
+
+
+class ZmpObserver:
+    """Eqs. 9-19 sample by sample on the nominal model (its own pinocchio workspace)."""
+
+    def __init__(self, model: RobotModel, params: ZmpObserverParams = ZmpObserverParams()):
+        params.validate()
+        self.robot = model
+        self.params = params
+        self.calc = ZmpCalculator(model)
+        self.model = model.model
+        self.data = self.calc.data
+        self.ee_frame_id = model.ee_frame_id
+        self.wheel_inertia = float(model.wheel_axle_inertia)
+        self.mass = self.calc.mass
+        self.g = self.calc.g
+        self.dob = JointDisturbanceObserver(7, params.dob_cutoff)
+        self.accel = AccelerationEstimator(NQ, params.acceleration_cutoff)
+        self._prev = None          # (q, v, wheel_rates) of the previous sample
+        self._samples = 0
+
+    def reset(self) -> None:
+        self.dob.reset()
+        self.accel.reset()
+        self._prev = None
+
+    def set_params(self, params: ZmpObserverParams) -> None:
+        """New settings; the filters restart when their cut-offs change."""
+        params.validate()
+        old = self.params
+        self.params = params
+        if params.dob_cutoff != old.dob_cutoff:
+            self.dob = JointDisturbanceObserver(7, params.dob_cutoff)
+            self.reset()
+        if params.acceleration_cutoff != old.acceleration_cutoff:
+            self.accel = AccelerationEstimator(NQ, params.acceleration_cutoff)
+            self.reset()
+
+    def friction(self, qd_arm: np.ndarray) -> np.ndarray:
+        """Identified arm-joint friction [N m] (the sign of d in A qdd + h + d = tau)."""
+        p = self.params
+        moving = np.abs(qd_arm) >= p.friction_velocity_threshold
+        return np.where(moving, p.coulomb_friction * np.sign(qd_arm), 0.0)
+
+    def update(self, q, v, tau_arm, dt: float, wheel_rates=None) -> ZmpEstimate:
+        """Advance to the sample (q, v) reached after `tau_arm` [N m] (7) acted for `dt` [s].
+
+        q, v: the core model's coordinates (10): base x0, y0 [m], psi0 [rad] in odom, arm
+        angles [rad] and their rates (base rates in odom axes). wheel_rates: (left, right)
+        [rad/s] or None. Raises ValueError on non-finite input or dt <= 0 (nothing changes).
+        """
+        q = np.asarray(q, float)
+        v = np.asarray(v, float)
+        tau_arm = np.asarray(tau_arm, float)
+        if q.shape != (NQ,) or v.shape != (NQ,) or tau_arm.shape != (7,):
+            raise ValueError(f'q, v must be ({NQ},) and tau_arm (7,), got {q.shape}, '
+                             f'{v.shape}, {tau_arm.shape}')
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))
+                and np.all(np.isfinite(tau_arm))):
+            raise ValueError('non-finite q, v or tau_arm')
+        wheels = None if wheel_rates is None else np.asarray(wheel_rates, float)
+        if wheels is not None and (wheels.shape != (2,) or not np.all(np.isfinite(wheels))):
+            raise ValueError(f'wheel_rates must be 2 finite rates, got {wheel_rates!r}')
+        if self._prev is not None:
+            if not (math.isfinite(dt) and dt > 0):
+                raise ValueError(f'dt must be > 0 [s], got {dt}')
+            if dt > self.params.max_dt:
+                self.reset()
+        p = self.params
+        model, data = self.model, self.data
+
+        # eqs. 11-14 at this sample: the arm rows of the nominal momentum balance
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        C = pin.computeCoriolisMatrix(model, data, q, v)
+        gvec = pin.computeGeneralizedGravity(model, data, q)
+        h_momentum = (gvec - C.T @ v)[ARM]
+        prev = self._prev
+        if prev is None:
+            tau_net = tau_arm - self.friction(v[ARM])   # unused by the first DOB update
+        else:
+            tau_net = tau_arm - self.friction(prev[1][ARM])
+        d = self.dob.update(M[ARM, :], h_momentum, tau_net, v, dt).copy()
+
+        # eqs. 9-10 over the interval, at its start
+        acc = self.accel.update(q, v, dt)
+        if acc is None:
+            q0, v0, a = q, v, np.zeros(NQ)
+            dynamic = False
+        else:
+            q0, v0, a = acc
+            dynamic = True
+        sums = self.calc.sums_centroidal(q0, v0, a)
+        if dynamic and p.wheel_spin and wheels is not None and prev[2] is not None:
+            sums = sums.plus_angular(wheel_momentum_rate(self.wheel_inertia, prev[0][2],
+                                                         prev[2], q[2], wheels, dt))
+        self._prev = (q, v, wheels)
+
+        # eq. 15: the wrench on the robot at the tool (kinematics at q0, as the sums)
+        J = pin.computeFrameJacobian(model, data, q0, self.ee_frame_id,
+                                     pin.LOCAL_WORLD_ALIGNED)[:, ARM]
+        tool = data.oMf[self.ee_frame_id].translation.copy()
+        lam2 = p.wrench_damping ** 2
+        wrench = -np.linalg.solve(J @ J.T + lam2 * np.eye(6), J @ d)
+
+        # eqs. 16-19
+        zmp_paper, zmp_exact = corrected_zmp(sums, wrench, tool, q0[:3])
+        zmp_classic = sums.zmp
+        com = sums.com
+        weight = np.array([0.0, 0.0, self.mass * self.g])
+        ground_classic = sums.momentum_rate[:3] + weight
+        pose = q0[:3].copy()
+        return ZmpEstimate(
+            zmp=zmp_paper, zmp_exact=zmp_exact, zmp_classic=zmp_classic, com=com.copy(),
+            zmp_base=to_base_frame(zmp_paper, q0), zmp_exact_base=to_base_frame(zmp_exact, q0),
+            zmp_classic_base=to_base_frame(zmp_classic, q0), com_base=to_base_frame(com, q0),
+            wrench=wrench, tool_position=tool, disturbance=d, ground_force=ground_classic
+            - wrench[:3], ground_force_classic=ground_classic, base_pose=pose, form=p.zmp_form,
+            dynamic=dynamic, sums=sums)
