@@ -23,7 +23,7 @@ from __future__ import annotations
 import array
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +43,7 @@ from std_msgs.msg import String
 from ..core.model import JOINT_NAMES
 from ..paths import scenario_path, urdf_path
 from ..sim.model_errors import ModelErrors, apply_model_errors
-from ..sim.world import WHEEL_LINKS, CASTER_LINKS, PlantConfig, PlantState, World
+from ..sim.world import CASTER_LINKS, WHEEL_LINKS, PlantConfig, PlantState, World
 from ._common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
                       declare_parameters, non_negative, one_of, positive, run_node,
                       stamp_to_ns)
