@@ -1,0 +1,28 @@
+# Whole-body controller (zmp_mm_control/nodes/controller.py, core/controller.py).
+controller:
+  ros__parameters:
+    use_sim_time: true
+    mode: lockstep               # lockstep | realtime (docs/conventions.md)
+    dt: 0.001                    # [s] control period (= the plant step)
+    use_reference: true          # wait for /reference each tick (false: hold in place)
+    use_zmp: false               # wait for /zmp and /com, steer the base by eqs. 28-31
+    stability_enabled: true      # false: the reference's feed-forward only (paper's ablation)
+    watchdog_timeout: 0.02       # [s sim time] realtime: older inputs are stale -> brake
+    status_period: 0.1           # [s sim time] /controller/status period
+    task: pose                   # pose (6-dof) | position (3-dof) end-effector task
+    kp_position: 1600.0          # [1/s^2] K_Pr, eq. 20
+    kd_position: 80.0            # [1/s] K_Dr, eq. 20 (critically damped: 2 sqrt(K_Pr))
+    kp_orientation: 400.0        # [1/s^2]
+    kd_orientation: 40.0         # [1/s]
+    base_share: consistent       # consistent (null-space inertia) | paper (B_n, eq. 26)
+    wheel_velocity_gain: 20.0    # [1/s] K_v, eq. 27
+    manipulability_p: 25.0       # [1/s^2] P, eq. 40 (acceleration level)
+    manipulability_d: 10.0       # [1/s] D, eq. 40
+    manipulability_period: 10    # [ticks] between manipulability observer updates
+    joint_damping: 2.0           # [1/s] arm damping in the last null space
+    dob_enabled: true            # joint disturbance observer on every coordinate
+    dob_cutoff: 100.0            # [rad/s] DOB cut-off
+    torque_rate_limit: 20000.0   # [N m/s] largest torque change (20 N m per 1 ms tick)
+    max_condition: 100000000.0   # [-] cond(J M^-1 J^T) beyond which the task is singular
+    brake_arm_damping: 20.0      # [N m s/rad] safe brake: arm damping
+    brake_wheel_damping: 20.0    # [N m s/rad] safe brake: wheel damping

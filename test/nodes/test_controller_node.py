@@ -1,0 +1,113 @@
+"""The controller node with the plant node as separate processes over DDS, in lockstep."""
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Transform
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from zmp_mm_control.nodes._common import stamp_to_ns
+from zmp_mm_control.paths import config_path
+
+
+def ns(msg):
+    return stamp_to_ns(msg.header.stamp)
+
+
+def status_values(msg):
+    return {kv.key: kv.value for kv in msg.status[0].values}
+
+
+def start_loop(graph, extra_controller=None, with_generator=False):
+    graph.start('plant', params={'scenario': 'paper'})
+    params = {'use_reference': with_generator, **(extra_controller or {})}
+    graph.start('controller', params_files=[config_path('controller.yaml')], params=params)
+    if with_generator:
+        graph.start('trajectory_generator',
+                    params_files=[config_path('trajectory_generator.yaml')],
+                    params={'use_sim_time': True})
+
+
+def test_plant_and_controller_alone_make_a_working_loop(graph, probe):
+    start_loop(graph)
+    probe.subscribe('/clock', Clock)
+    probe.subscribe('/joint_commands', JointState)
+    probe.subscribe('/ground_truth/ee_pose', PoseStamped)
+    probe.subscribe('/controller/status', DiagnosticArray)
+    assert probe.spin_until(lambda: len(probe.messages['/clock']) > 1500, 60), \
+        graph.nodes['controller'].log_text()
+    assert not graph.dead()
+    cmds = probe.messages['/joint_commands']
+    assert cmds and all(len(c.effort) == 9 for c in cmds)
+    # every command answers a state: its stamp is one the clock published
+    clock = {stamp_to_ns(c.clock) for c in probe.messages['/clock']}
+    assert {ns(c) for c in cmds[:-1]} <= clock
+    poses = probe.messages['/ground_truth/ee_pose']
+    p = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in poses])
+    assert np.linalg.norm(p[-1] - p[0]) < 1e-3           # holds the tool within 1 mm
+    status = status_values(probe.messages['/controller/status'][-1])
+    assert status['mode'] == 'hold'
+    assert float(status['step_time_us']) > 0
+
+
+def test_line_goal_tracked_through_the_node_graph(graph, probe):
+    """Plant, trajectory generator and controller as processes: a 1 m line, errors measured
+    against the plant's ground truth at equal stamps."""
+    start_loop(graph, with_generator=True)
+    probe.subscribe('/reference', MultiDOFJointTrajectory, depth=5000)
+    probe.subscribe('/ground_truth/ee_pose', PoseStamped, depth=5000)
+    probe.subscribe('/clock', Clock)
+    goal_pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
+    # wait for the hold reference: the generator knows the current pose; let the DOB settle
+    assert probe.spin_until(lambda: len(probe.messages['/reference']) > 500, 60), \
+        graph.nodes['trajectory_generator'].log_text()
+    r0 = probe.messages['/reference'][-1].points[0].transforms[0]
+    goal = MultiDOFJointTrajectory()
+    goal.header.frame_id = 'odom'
+    goal.joint_names = ['ee_link']
+    point = MultiDOFJointTrajectoryPoint()
+    tf = Transform()
+    tf.translation.x = r0.translation.x + 1.0
+    tf.translation.y = r0.translation.y
+    tf.translation.z = r0.translation.z
+    tf.rotation = r0.rotation
+    point.transforms = [tf]
+    goal.points = [point]
+    goal_pub.publish(goal)
+    start_ns = stamp_to_ns(probe.messages['/clock'][-1].clock)
+    # about 5 s of motion at the generator's default limits, then 1 s of rest
+    assert probe.spin_until(
+        lambda: stamp_to_ns(probe.messages['/clock'][-1].clock) > start_ns + 7e9, 150)
+    refs = {ns(m): m.points[0] for m in probe.messages['/reference']}
+    truth = {ns(m): m.pose.position for m in probe.messages['/ground_truth/ee_pose']}
+    stamps = sorted(s for s in refs if s in truth and s > start_ns)
+    assert len(stamps) > 5000
+    ref_p = np.array([[refs[s].transforms[0].translation.x, refs[s].transforms[0].translation.y,
+                       refs[s].transforms[0].translation.z] for s in stamps])
+    ref_v = np.array([[refs[s].velocities[0].linear.x, refs[s].velocities[0].linear.y,
+                       refs[s].velocities[0].linear.z] for s in stamps])
+    ref_a = np.array([[refs[s].accelerations[0].linear.x, refs[s].accelerations[0].linear.y,
+                       refs[s].accelerations[0].linear.z] for s in stamps])
+    gt = np.array([[truth[s].x, truth[s].y, truth[s].z] for s in stamps])
+    t = np.array(stamps) * 1e-9
+    assert ref_p[-1, 0] - ref_p[0, 0] > 0.99                     # the goal was executed
+    err = np.linalg.norm(gt - ref_p, axis=1)
+    contiguous = np.diff(stamps) == 1_000_000
+    v_gt = np.gradient(gt, t, axis=0)
+    verr = np.linalg.norm(v_gt - ref_v, axis=1)
+    accel = np.linalg.norm(ref_a, axis=1) > 0.05
+    const = (np.linalg.norm(ref_v, axis=1) > 1e-3) & ~accel
+    interior = np.concatenate([[False], contiguous[1:] & contiguous[:-1], [False]])
+    print(f'max err accel {err[accel].max() * 1e3:.4f} mm, const {err[const].max() * 1e3:.4f} '
+          f'mm, max verr {verr[interior].max():.5f} m/s')
+    assert err[accel].max() < 1e-3
+    assert err[const].max() < 0.2e-3
+    assert verr[interior].max() < 0.01
+    assert not graph.dead()
+
+
+def test_bad_parameter_exits_naming_it(graph):
+    node = graph.start('controller', params={'kp_position': -5.0})
+    assert node.popen.wait(timeout=30) != 0
+    assert 'kp_position' in node.log_text()

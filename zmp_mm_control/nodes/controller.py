@@ -1,0 +1,396 @@
+"""controller: the whole-body controller (``core/controller.py``) behind ROS topics.
+
+Inputs: ``/joint_states`` + ``/odom`` (always), ``/reference`` (``use_reference``), ``/zmp`` +
+``/com`` (``use_zmp``, for the stability controller). Output every control tick:
+``/joint_commands`` stamped with the stamp of the state it answers, plus
+``/controller/ee_pose``, ``/controller/ee_twist``, ``/controller/base_command`` and, every
+``status_period``, ``/controller/status``.
+
+- lockstep: for each state stamp t_k the node waits until it holds every configured input
+  stamped t_k, then answers once; a state re-published with the same stamp gets the same answer
+  again (the core is not stepped twice).
+- realtime: it answers each state with the newest other inputs; an input older than
+  ``watchdog_timeout`` (sim time) is stale: a stale reference or state brakes and holds, a stale
+  ZMP brakes the base (the controller never steers the base on old ZMP data).
+"""
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import fields
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from ..core.controller import (BaseCommand, Command, ControllerConfig, Observation, Reference,
+                               WholeBodyController)
+from ..core.model import JOINT_NAMES, RobotModel, yaw_from_quaternion
+from ._common import (STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
+                      non_negative, one_of, positive, run_node, stamp_to_ns)
+
+NODE_NAME = 'controller'
+PENDING_LIMIT = 200   # [stamps] inputs kept while waiting for the rest of a tick
+
+_UNITS = {
+    'task': "'pose' (6-dof) or 'position' (3-dof) end-effector task",
+    'kp_position': '[1/s^2] K_Pr of eq. 20', 'kd_position': '[1/s] K_Dr of eq. 20',
+    'kp_orientation': '[1/s^2] orientation stiffness', 'kd_orientation': '[1/s]',
+    'base_share': "'consistent' (null-space inertia) or 'paper' (B_n of eq. 26)",
+    'wheel_velocity_gain': '[1/s] K_v of eq. 27',
+    'manipulability_p': '[1/s^2] P of eq. 40', 'manipulability_d': '[1/s] D of eq. 40',
+    'manipulability_period': '[ticks] between manipulability observer updates',
+    'joint_damping': '[1/s] arm damping in the last null space',
+    'dob_enabled': 'joint disturbance observer on every coordinate',
+    'dob_cutoff': '[rad/s] DOB cut-off', 'torque_rate_limit': '[N m/s] torque rate limit',
+    'max_condition': '[-] task singularity threshold',
+    'brake_arm_damping': '[N m s/rad] arm damping in the safe brake',
+    'brake_wheel_damping': '[N m s/rad] wheel damping in the safe brake',
+}
+
+
+def _check_config_field(name):
+    def check(value):
+        try:
+            ControllerConfig(**{name: value}).validate()
+        except (ValueError, TypeError) as exc:
+            return str(exc)
+        return None
+    return check
+
+
+def _is_bool(v):
+    return None if isinstance(v, bool) else 'must be a boolean'
+
+
+class ControllerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        defaults = ControllerConfig()
+        specs = [ParameterSpec(f.name, getattr(defaults, f.name), _UNITS.get(f.name, f.name),
+                               _check_config_field(f.name)) for f in fields(ControllerConfig)]
+        specs += [
+            ParameterSpec('mode', 'lockstep', 'lockstep or realtime (docs/conventions.md)',
+                          one_of('lockstep', 'realtime'), read_only=True),
+            ParameterSpec('dt', 0.001, '[s] control period (the plant step, or a multiple)',
+                          positive, read_only=True),
+            ParameterSpec('use_reference', True, 'wait for /reference (false: hold in place)',
+                          _is_bool, read_only=True),
+            ParameterSpec('use_zmp', False, 'wait for /zmp and /com and steer the base with the '
+                          'stability controller (eqs. 28-31)', _is_bool, read_only=True),
+            ParameterSpec('stability_enabled', True, 'stability controller on (false: the '
+                          "reference's feed-forward only, the paper's ablation)", _is_bool),
+            ParameterSpec('watchdog_timeout', 0.02, '[s sim time] realtime: inputs older than '
+                          'this are stale', positive),
+            ParameterSpec('status_period', 0.1, '[s sim time] /controller/status period',
+                          positive),
+        ]
+        self.values = declare_parameters(self, specs, on_change=self._on_change)
+        self.model = RobotModel.from_urdf()
+        self.core = WholeBodyController(self.model, self._config())
+        self.stability = self._make_stability()
+        self.mode = self.values['mode']
+        self.dt = float(self.values['dt'])
+        self._joint_index = None
+        self._pending = {name: OrderedDict() for name in ('state', 'odom', 'ref', 'zmp', 'com')}
+        self._answered: tuple[int, JointState] | None = None
+        self._last_status_ns = None
+        self._stats = {'stale_inputs': 0, 'dropped_inputs': 0, 'ticks': 0, 'saturated': 0}
+        self._last_command: Command | None = None
+        self._stale = ''
+        self._latest = {}
+
+        self.pub_cmd = self.create_publisher(JointState, 'joint_commands', STATE_QOS)
+        self.pub_pose = self.create_publisher(PoseStamped, 'controller/ee_pose', STATE_QOS)
+        self.pub_twist = self.create_publisher(TwistStamped, 'controller/ee_twist', STATE_QOS)
+        self.pub_base = self.create_publisher(TwistStamped, 'controller/base_command', STATE_QOS)
+        self.pub_status = self.create_publisher(DiagnosticArray, 'controller/status', 10)
+        self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+        self.create_subscription(Odometry, 'odom', self._on_odom, STATE_QOS)
+        if self.values['use_reference']:
+            self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
+                                     STATE_QOS)
+        if self.values['use_zmp']:
+            self.create_subscription(PointStamped, 'zmp', self._on_zmp, STATE_QOS)
+            self.create_subscription(PointStamped, 'com', self._on_com, STATE_QOS)
+        self._cmd_msg = JointState()
+        self._cmd_msg.name = list(JOINT_NAMES)
+        self.get_logger().info(
+            f"controller ready: mode={self.mode}, task={self.core.config.task}, "
+            f"use_reference={self.values['use_reference']}, use_zmp={self.values['use_zmp']}, "
+            f"stability={'on' if self._stability_active() else 'off'}")
+
+    # --- configuration ----------------------------------------------------------------
+    def _config(self, overrides: dict | None = None) -> ControllerConfig:
+        values = {**self.values, **(overrides or {})}
+        cfg = ControllerConfig(**{f.name: values[f.name] for f in fields(ControllerConfig)})
+        cfg.validate()
+        return cfg
+
+    def _on_change(self, changed: dict) -> None:
+        names = {f.name for f in fields(ControllerConfig)}
+        if names & set(changed):
+            try:
+                config = self._config(changed)
+            except ValueError as exc:
+                raise ParameterError(str(exc)) from None
+            self.core.config = config
+            self.core.wheel_controller.K_v = config.wheel_velocity_gain
+            self.core.dob.cutoff = config.dob_cutoff
+        if self.stability is not None:
+            try:
+                self.stability.update_parameters(changed)
+            except ValueError as exc:
+                raise ParameterError(str(exc)) from None
+
+    def _make_stability(self):
+        """The stability controller (eqs. 28-31) when the ZMP observer feeds this node."""
+        if not self.values['use_zmp']:
+            return None
+        from .stability_binding import StabilityBinding
+        return StabilityBinding(self)
+
+    def _stability_active(self) -> bool:
+        return self.stability is not None and bool(self.values['stability_enabled'])
+
+    # --- inputs -----------------------------------------------------------------------
+    def _store(self, kind: str, stamp_ns: int, value) -> None:
+        pending = self._pending[kind]
+        pending[stamp_ns] = value
+        while len(pending) > PENDING_LIMIT:
+            pending.popitem(last=False)
+        self._latest[kind] = (stamp_ns, value)
+
+    def _on_state(self, msg: JointState) -> None:
+        parsed = self._parse_state(msg)
+        if parsed is None:
+            return
+        self._store('state', stamp_to_ns(msg.header.stamp), parsed)
+        self._try_answer()
+
+    def _on_odom(self, msg: Odometry) -> None:
+        p = msg.pose.pose
+        yaw = yaw_from_quaternion(p.orientation.x, p.orientation.y, p.orientation.z,
+                                  p.orientation.w)
+        tw = msg.twist.twist
+        value = (np.array([p.position.x, p.position.y, yaw]),
+                 np.array([tw.linear.x, tw.angular.z]))
+        self._store('odom', stamp_to_ns(msg.header.stamp), value)
+        self._try_answer()
+
+    def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+        if not msg.points or not msg.points[0].transforms:
+            self._stats['dropped_inputs'] += 1
+            return
+        pt = msg.points[0]
+        tf = pt.transforms[0]
+        z3 = np.zeros(3)
+        vel = pt.velocities[0] if pt.velocities else None
+        acc = pt.accelerations[0] if pt.accelerations else None
+        ref = Reference(
+            position=np.array([tf.translation.x, tf.translation.y, tf.translation.z]),
+            quaternion=np.array([tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w]),
+            linear_velocity=_vec(vel.linear) if vel else z3,
+            angular_velocity=_vec(vel.angular) if vel else z3,
+            linear_acceleration=_vec(acc.linear) if acc else z3,
+            angular_acceleration=_vec(acc.angular) if acc else z3)
+        self._store('ref', stamp_to_ns(msg.header.stamp), ref)
+        self._try_answer()
+
+    def _on_zmp(self, msg: PointStamped) -> None:
+        self._store('zmp', stamp_to_ns(msg.header.stamp), np.array([msg.point.x, msg.point.y]))
+        self._try_answer()
+
+    def _on_com(self, msg: PointStamped) -> None:
+        self._store('com', stamp_to_ns(msg.header.stamp),
+                    np.array([msg.point.x, msg.point.y, msg.point.z]))
+        self._try_answer()
+
+    def _parse_state(self, msg: JointState):
+        if self._joint_index is None or len(msg.name) != len(self._joint_index[1]) or \
+                tuple(msg.name) != self._joint_index[1]:
+            try:
+                self._joint_index = ([list(msg.name).index(n) for n in JOINT_NAMES],
+                                     tuple(msg.name))
+            except ValueError:
+                self._stats['dropped_inputs'] += 1
+                self.get_logger().error(
+                    f'/joint_states lacks joints: {set(JOINT_NAMES) - set(msg.name)}',
+                    throttle_duration_sec=1.0)
+                self._joint_index = None
+                return None
+        idx = self._joint_index[0]
+        try:
+            pos = np.asarray(msg.position, float)[idx]
+            vel = np.asarray(msg.velocity, float)[idx]
+            eff = np.asarray(msg.effort, float)[idx] if len(msg.effort) else None
+        except IndexError:
+            self._stats['dropped_inputs'] += 1
+            self.get_logger().error('/joint_states arrays shorter than its names',
+                                    throttle_duration_sec=1.0)
+            return None
+        return pos, vel, eff
+
+    # --- the tick ---------------------------------------------------------------------
+    def _required(self) -> list[str]:
+        kinds = ['state', 'odom']
+        if self.values['use_reference']:
+            kinds.append('ref')
+        if self.values['use_zmp']:
+            kinds += ['zmp', 'com']
+        return kinds
+
+    def _try_answer(self) -> None:
+        if 'state' not in self._latest:
+            return
+        stamp = self._latest['state'][0]
+        if self._answered is not None and self._answered[0] == stamp:
+            self.pub_cmd.publish(self._answered[1])      # a re-published state: same answer
+            return
+        if self.mode == 'lockstep':
+            self._answer_lockstep()
+        else:
+            self._answer_realtime(stamp)
+
+    def _answer_lockstep(self) -> None:
+        # the newest state stamp for which every required input is present
+        state_pending = self._pending['state']
+        for stamp in reversed(state_pending):
+            if all(stamp in self._pending[k] for k in self._required()):
+                inputs = {k: self._pending[k][stamp] for k in self._required()}
+                self._drop_through(stamp)
+                self._tick(stamp, inputs, stale='')
+                return
+
+    def _answer_realtime(self, stamp: int) -> None:
+        limit = int(self.values['watchdog_timeout'] * 1e9)
+        inputs, stale = {}, []
+        for kind in self._required():
+            latest = self._latest.get(kind)
+            if latest is None or stamp - latest[0] > limit:
+                stale.append(kind)
+                inputs[kind] = None
+            else:
+                inputs[kind] = latest[1]
+        self._drop_through(stamp)
+        self._tick(stamp, inputs, stale=','.join(stale))
+
+    def _drop_through(self, stamp: int) -> None:
+        for pending in self._pending.values():
+            while pending and next(iter(pending)) <= stamp:
+                pending.popitem(last=False)
+
+    def _tick(self, stamp: int, inputs: dict, stale: str) -> None:
+        state, odom = inputs['state'], inputs['odom']
+        self._stale = stale
+        if stale:
+            self._stats['stale_inputs'] += 1
+        if state is None or odom is None:
+            return   # nothing to answer with (realtime, before the first odometry)
+        pos, vel, eff = state
+        obs = Observation(t=stamp * 1e-9, arm_position=pos[:7], arm_velocity=vel[:7],
+                          wheel_velocity=vel[7:9], base_pose=odom[0], base_velocity=odom[1],
+                          applied_effort=eff)
+        reference = inputs.get('ref')
+        if self.values['use_reference'] and reference is None:
+            command = self.core.brake(obs, f'stale inputs: {stale}')
+        else:
+            base_command = None
+            if self.values['use_zmp']:
+                if inputs.get('zmp') is None or inputs.get('com') is None:
+                    base_command = BaseCommand()         # stale ZMP: brake the base
+                    reference = None                     # and hold the tool where it is
+                elif self._stability_active() and reference is not None:
+                    base_command = self.stability.command(inputs['zmp'], inputs['com'],
+                                                          reference, float(odom[0][2]))
+            command = self.core.step(obs, reference, base_command, self.dt)
+            if stale and command.mode != 'brake':
+                command.reason = f'stale inputs: {stale}'
+        self._publish(stamp, command)
+
+    def _publish(self, stamp: int, command: Command) -> None:
+        msg = self._cmd_msg
+        msg.header.stamp.sec = stamp // 1_000_000_000
+        msg.header.stamp.nanosec = stamp % 1_000_000_000
+        msg.effort = command.effort.tolist()
+        self.pub_cmd.publish(msg)
+        answered = JointState()
+        answered.header.stamp = msg.header.stamp
+        answered.name = msg.name
+        answered.effort = msg.effort
+        self._answered = (stamp, answered)
+        self._last_command = command
+        self._stats['ticks'] += 1
+        self._stats['saturated'] += int(command.saturated)
+        header_stamp = msg.header.stamp
+        if np.all(np.isfinite(command.ee_position)):
+            pose = PoseStamped()
+            pose.header.stamp = header_stamp
+            pose.header.frame_id = 'odom'
+            (pose.pose.position.x, pose.pose.position.y,
+             pose.pose.position.z) = command.ee_position.tolist()
+            (pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z,
+             pose.pose.orientation.w) = command.ee_quaternion.tolist()
+            self.pub_pose.publish(pose)
+            twist = TwistStamped()
+            twist.header.stamp = header_stamp
+            twist.header.frame_id = 'odom'
+            t = command.ee_twist.tolist()
+            (twist.twist.linear.x, twist.twist.linear.y, twist.twist.linear.z) = t[:3]
+            (twist.twist.angular.x, twist.twist.angular.y, twist.twist.angular.z) = t[3:]
+            self.pub_twist.publish(twist)
+        base = TwistStamped()
+        base.header.stamp = header_stamp
+        base.header.frame_id = 'base_link'
+        base.twist.linear.x = float(command.base_command.v0)
+        base.twist.angular.z = float(command.base_command.psi0_dot)
+        base.twist.linear.y = float(command.base_command.v0_dot)   # v0dot_cmd [m/s^2] (eq. 30)
+        self.pub_base.publish(base)
+        period = int(self.values['status_period'] * 1e9)
+        if self._last_status_ns is None or stamp - self._last_status_ns >= period:
+            self._last_status_ns = stamp
+            self._publish_status(header_stamp, command)
+
+    def _publish_status(self, header_stamp, command: Command) -> None:
+        status = DiagnosticStatus()
+        status.name = 'controller'
+        status.hardware_id = 'zmp_mm_control'
+        status.level = (DiagnosticStatus.ERROR if command.mode == 'brake' else
+                        DiagnosticStatus.WARN if self._stale else DiagnosticStatus.OK)
+        status.message = command.reason or command.mode
+        values = {
+            'mode': command.mode,
+            'reason': command.reason,
+            'step_time_us': f'{command.compute_time * 1e6:.1f}',
+            'saturated': str(command.saturated).lower(),
+            'saturated_ticks': str(self._stats['saturated']),
+            'stale_inputs': self._stale or 'none',
+            'stale_ticks': str(self._stats['stale_inputs']),
+            'dropped_inputs': str(self._stats['dropped_inputs']),
+            'ticks': str(self._stats['ticks']),
+            'stability': 'on' if self._stability_active() else 'off',
+            'manipulability': f'{command.manipulability:.5f}',
+            'base_v0_cmd': f'{command.base_command.v0:.5f}',
+            'base_psi0dot_cmd': f'{command.base_command.psi0_dot:.5f}',
+        }
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = header_stamp
+        arr.status = [status]
+        self.pub_status.publish(arr)
+
+
+def _vec(v) -> np.ndarray:
+    return np.array([v.x, v.y, v.z])
+
+
+def main(args=None) -> int:
+    return run_node(ControllerNode, args=args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
