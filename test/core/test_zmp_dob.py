@@ -1,0 +1,205 @@
+"""The ZMP disturbance observer against PyBullet's centre of pressure, with the true robot's
+default model errors (COM, mass and inertia errors on the arm, a 1.5 kg payload at the tool).
+
+The robot is driven in-process: wheel torques for an accelerate / cruise / brake profile with
+1 m/s^2 (a forward-velocity loop on the nominal total mass) and the arm held in its home pose by
+a joint-space PD through the nominal inertia plus the nominal gravity, Coriolis and base
+coupling terms: everything the controller knows, nothing it does not.
+"""
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from zmp_mm_control.core.model import RobotModel
+from zmp_mm_control.core.zmp import ZmpSums, to_base_frame
+from zmp_mm_control.core.zmp_dob import (ZmpObserver, ZmpObserverParams,
+                                         corrected_zmp)
+from zmp_mm_control.paths import config_path, scenario_path
+from zmp_mm_control.sim.model_errors import ModelErrors, apply_model_errors
+from zmp_mm_control.sim.world import PlantConfig, World
+
+MODEL = RobotModel.from_urdf()
+HOME = np.array(yaml.safe_load(scenario_path('paper').read_text())['plant']
+                ['initial_arm_positions'])
+ROBOT = yaml.safe_load(config_path('robot.yaml').read_text())['robot']
+SETTLE = 300          # [steps] DOB settling before errors are counted (its cut-off is 100 rad/s)
+
+
+def acceleration_profile(t, peak=1.0, start=0.2, accel=0.5, cruise=0.8, ramp=0.05):
+    """[m/s^2]: +peak for `accel` s, 0 for `cruise` s, -peak for `accel` s, 50 ms ramps."""
+    def plateau(t0, t1):
+        return np.clip((t - t0) / ramp, 0, 1) - np.clip((t - t1) / ramp, 0, 1)
+    t1 = start + accel
+    t2 = t1 + cruise
+    return peak * (plateau(start, t1) - plateau(t2, t2 + accel))
+
+
+def drive(errors: ModelErrors, seconds: float, peak: float):
+    """Run the true robot; returns the per-step samples the observer needs plus the CoP."""
+    world = World(apply_model_errors(MODEL.urdf_text, errors), PlantConfig())
+    state = world.reset(HOME)
+    dt = world.config.dt
+    R, W = ROBOT['wheel_radius'], ROBOT['wheel_gauge']
+    m_total, i_yaw = ROBOT['total_mass'], ROBOT['yaw_inertia']
+    v_ref = 0.0
+    samples = []
+    for k in range(int(round(seconds / dt))):
+        a_ref = acceleration_profile(k * dt, peak)
+        q, v = world.model_configuration(state)
+        samples.append((q, v, state.effort[:7].copy(), state.velocity[7:].copy(),
+                        state.cop.copy(), state.tipped))
+        psi = q[2]
+        v_fwd = v[0] * math.cos(psi) + v[1] * math.sin(psi)
+        force = m_total * (a_ref + 20.0 * (v_ref - v_fwd))          # [N] forward
+        torque_z = i_yaw * (-20.0 * v[2] - 50.0 * psi)             # [N m] hold the heading
+        tau_r = force * R / 2 + torque_z * R / W
+        tau_l = force * R / 2 - torque_z * R / W
+        a_des = np.zeros(10)
+        a_des[0], a_des[1] = a_ref * math.cos(psi), a_ref * math.sin(psi)
+        a_des[3:] = 400.0 * (HOME - q[3:]) - 40.0 * v[3:]
+        tau_arm = (MODEL.mass_matrix(q) @ a_des + MODEL.nonlinear_effects(q, v))[3:]
+        state = world.step(np.concatenate([tau_arm, [tau_l, tau_r]]))
+        v_ref += a_ref * dt
+    world.close()
+    return samples
+
+
+def observe(samples, params=ZmpObserverParams()):
+    obs = ZmpObserver(MODEL, params)
+    rows = []
+    for q, v, tau, wheels, cop, _ in samples:
+        est = obs.update(q, v, tau, 1e-3, wheels)
+        rows.append((est, cop))
+    return rows
+
+
+def rms_errors(rows):
+    """RMS of the planar distance to the CoP [m] for classic / paper / exact, after SETTLE."""
+    out = {}
+    for name in ('zmp_classic', 'zmp', 'zmp_exact'):
+        e = np.array([getattr(est, name)[:2] - cop[:2] for est, cop in rows[SETTLE:]])
+        out[name] = float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
+    return out
+
+
+@pytest.fixture(scope='module')
+def moving_run():
+    return drive(ModelErrors.default(), seconds=2.4, peak=1.0)
+
+
+def test_dob_halves_the_zmp_error_along_a_1_m_s2_motion(moving_run):
+    samples = moving_run
+    assert not any(s[5] for s in samples), 'the robot must stay upright'
+    v = np.array([s[1] for s in samples])
+    psi = np.array([s[0][2] for s in samples])
+    v_fwd = v[:, 0] * np.cos(psi) + v[:, 1] * np.sin(psi)
+    a_fwd = np.convolve(np.diff(v_fwd) / 1e-3, np.ones(20) / 20, mode='valid')
+    assert a_fwd.max() > 0.9 and a_fwd.min() < -0.9, 'the motion must reach ~1 m/s^2'
+    params = ZmpObserverParams()
+    rows = observe(samples, params)
+    rms = rms_errors(rows)
+    print(f"\nRMS |ZMP - CoP| under ModelErrors.default(), +-1 m/s^2: classic "
+          f"{rms['zmp_classic'] * 1e3:.2f} mm, DOB paper form {rms['zmp'] * 1e3:.2f} mm, "
+          f"DOB exact form {rms['zmp_exact'] * 1e3:.2f} mm")
+    published = 'zmp_exact' if params.zmp_form == 'exact' else 'zmp'
+    assert rms[published] <= 0.5 * rms['zmp_classic']
+    # the default form is the one closer to the ground truth
+    assert rms[published] <= min(rms['zmp'], rms['zmp_exact'])
+    # the estimate is there all along, not only on average: at the acceleration peaks too
+    err = np.array([np.linalg.norm(est.zmp_selected[:2] - cop[:2]) for est, cop in rows])
+    err_classic = np.array([np.linalg.norm(est.zmp_classic[:2] - cop[:2]) for est, cop in rows])
+    assert np.percentile(err[SETTLE:], 95) < np.percentile(err_classic[SETTLE:], 50)
+
+
+def test_dob_sees_the_payload(moving_run):
+    """The equivalent tool wrench carries (about) the payload's and the link errors' weight,
+    downwards on the robot: the sign eqs. 18-19 need."""
+    rows = observe(moving_run[:SETTLE])
+    est = rows[-1][0]
+    errors = ModelErrors.default()
+    payload_weight = errors.payload_mass * MODEL.gravity
+    assert -1.3 * payload_weight < est.wrench[2] < -0.8 * payload_weight
+    # and the corrected ZMP moves from the classic one towards the payload (ahead, +x base)
+    assert est.zmp_selected_base[0] > est.zmp_classic_base[0] + 5e-3
+    assert est.ground_force[2] == pytest.approx(est.sums.den - est.wrench[2])
+
+
+def test_static_robot_dob_is_closer_to_the_cop_than_classic():
+    samples = drive(ModelErrors.default(), seconds=0.8, peak=0.0)
+    rows = observe(samples)
+    rms = rms_errors(rows)
+    print(f"\nstatic, ModelErrors.default(): RMS |ZMP - CoP| classic {rms['zmp_classic'] * 1e3:.2f}"
+          f" mm, paper {rms['zmp'] * 1e3:.2f} mm, exact {rms['zmp_exact'] * 1e3:.2f} mm")
+    assert rms['zmp_exact'] < rms['zmp_classic']
+    assert rms['zmp'] < rms['zmp_classic']
+    est, cop = rows[-1]
+    assert np.linalg.norm(est.zmp_selected[:2] - cop[:2]) \
+        < np.linalg.norm(est.zmp_classic[:2] - cop[:2])
+
+
+def test_without_model_errors_the_correction_is_small():
+    samples = drive(ModelErrors.none(), seconds=1.6, peak=1.0)
+    rows = observe(samples)
+    forces = np.array([np.linalg.norm(est.wrench[:3]) for est, _ in rows[SETTLE:]])
+    shift = np.array([np.linalg.norm(est.zmp_exact[:2] - est.zmp_classic[:2])
+                      for est, _ in rows[SETTLE:]])
+    print(f'\nno model errors: |f_dis| median {np.median(forces):.2f} N, '
+          f'|exact - classic| max {shift.max() * 1e3:.2f} mm')
+    # vs the 1.5 kg payload's 14.7 N and a ~13 mm shift with the default errors
+    assert np.median(forces) < 1.5
+    assert np.median(shift) < 1e-3
+
+
+def test_exact_form_is_frame_invariant_and_paper_form_is_not():
+    rng = np.random.default_rng(1)
+    sums = ZmpSums(num_x=0.3 * 440.0, num_y=-0.02 * 440.0, den=440.0, com=np.zeros(3),
+                   momentum_rate=np.zeros(6))
+    wrench = np.array([2.0, -1.0, -15.0, 0.3, 0.5, 0.0])
+    tool = np.array([0.9, 0.1, 1.0])
+    _, exact = corrected_zmp(sums, wrench, tool)
+    for _ in range(5):
+        pose = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-math.pi, math.pi)])
+        paper_b, exact_b = corrected_zmp(sums, wrench, tool, pose)
+        np.testing.assert_allclose(exact_b, exact, atol=1e-12)
+        # paper - exact = classic (in the frame of the sums) * (-f_z) / (D - f_z)
+        classic_b = to_base_frame(sums.zmp, pose)
+        expected = classic_b[:2] * (-wrench[2]) / (sums.den - wrench[2])
+        got = to_base_frame(paper_b, pose)[:2] - to_base_frame(exact, pose)[:2]
+        np.testing.assert_allclose(got, expected, atol=1e-12)
+
+
+def test_payload_correction_by_hand():
+    """A point payload m at p, static: the single fraction is the COM of robot + payload."""
+    m_robot, m_p, g = 44.0, 1.5, 9.81
+    com = np.array([0.2, 0.01, 0.6])
+    sums = ZmpSums(num_x=com[0] * m_robot * g, num_y=com[1] * m_robot * g, den=m_robot * g,
+                   com=com, momentum_rate=np.zeros(6))
+    p = np.array([0.7, -0.1, 0.9])
+    _, exact = corrected_zmp(sums, np.array([0, 0, -m_p * g, 0, 0, 0]), p)
+    np.testing.assert_allclose(exact[:2], (m_robot * com[:2] + m_p * p[:2]) / (m_robot + m_p),
+                               atol=1e-12)
+
+
+def test_bad_input_and_parameters_are_refused():
+    with pytest.raises(ValueError, match='dob_cutoff'):
+        ZmpObserver(MODEL, ZmpObserverParams(dob_cutoff=0.0))
+    with pytest.raises(ValueError, match='zmp_form'):
+        ZmpObserverParams(zmp_form='average').validate()
+    with pytest.raises(ValueError, match='coulomb_friction'):
+        ZmpObserverParams(coulomb_friction=float('nan')).validate()
+    obs = ZmpObserver(MODEL)
+    q = MODEL.configuration([0, 0, 0], HOME)
+    first = obs.update(q, np.zeros(10), np.zeros(7), 1e-3)
+    assert not first.dynamic
+    bad = np.zeros(10)
+    bad[4] = np.nan
+    with pytest.raises(ValueError, match='non-finite'):
+        obs.update(q, bad, np.zeros(7), 1e-3)
+    with pytest.raises(ValueError, match='dt'):
+        obs.update(q, np.zeros(10), np.zeros(7), 0.0)
+    # the refused samples changed nothing: the next good one is the second sample
+    second = obs.update(q, np.zeros(10), np.zeros(7), 1e-3)
+    assert second.dynamic
+    np.testing.assert_allclose(second.zmp_classic, first.zmp_classic, atol=1e-12)
