@@ -32,7 +32,7 @@ Items = list[tuple[str, Derived]]
 AXES = 'xyz'
 RUN_COLOURS = ['C0', 'C3', 'C2', 'C4', 'C1', 'C5']
 AXIS_COLOURS = {'x': 'C0', 'y': 'C1', 'z': 'C2'}
-DESIRED = dict(color='k', linestyle='--', linewidth=1.2, gid='desired')
+DESIRED = dict(color='k', linestyle='--', linewidth=1.2, gid='desired', zorder=3)
 PAPER = dict(color='tab:red', linestyle=':', linewidth=1.3, gid='paper')
 SHADE = dict(color='0.85', alpha=0.6, linewidth=0, gid='phase')
 
@@ -202,14 +202,23 @@ def fig9_acceleration(items: Items) -> Figure:
     return fig
 
 
+SOURCE_COLOURS = {'zmp_true': 'C0', 'zmp_dob': 'C1', 'zmp_classic': 'C2'}
+
+
 def _zmp_sources(items: Items, what: str):
+    """(run index, label, Derived, PlanarSeries, name, linestyle, colour) of the ZMPs to draw.
+
+    One run: a colour per source (true, estimate); several: a colour per run, the source by
+    line style.
+    """
     rows = []
     for i, (label, d) in enumerate(items):
         for attr, name, style in (('zmp_true', 'true (CoP)', '-'), ('zmp_dob', 'estimate (DOB)',
                                                                       '--')):
             s = getattr(d, attr)
             if s is not None:
-                rows.append((i, label, d, s, name, style))
+                colour = SOURCE_COLOURS[attr] if len(items) == 1 else _colour(i)
+                rows.append((i, label, d, s, name, style, colour))
     if not rows:
         raise Unavailable(f'{what}: neither the true ZMP (/ground_truth/cop + /odom) nor /zmp '
                           f'is recorded')
@@ -228,13 +237,13 @@ def fig10_zmp_x(items: Items) -> Figure:
     ax_b.axhline(0.0, label='desired (0)', **DESIRED)
     ax_b.axhline(5.0, label='paper: < 5 mm at 1 m/s² peaks', **PAPER)
     ax_b.axhline(-5.0, **PAPER)
-    for i, label, d, s, name, style in rows:
+    for i, label, d, s, name, style, colour in rows:
         t = _t(d, s.t_ns)
         zx = s.position[:, 0] * 1000.0
         des = d.settings.zmp_des[0] * 1000.0
-        ax_a.plot(t, zx, color=_colour(i), linestyle=style, linewidth=1.0,
+        ax_a.plot(t, zx, color=colour, linestyle=style, linewidth=1.0,
                   label=_name(items, i, f'ZMP_x {name}'))
-        ax_b.plot(t, zx - des, color=_colour(i), linestyle=style, linewidth=1.0,
+        ax_b.plot(t, zx - des, color=colour, linestyle=style, linewidth=1.0,
                   label=_name(items, i, f'ZMP_x - ZMP_des,x {name}'))
     ax_a.set_ylabel('ZMP_x [mm]')
     ax_b.set_ylabel('ZMP_x error [mm]')
@@ -255,14 +264,14 @@ def fig11_zmp_angle(items: Items) -> Figure:
     ax_b.axhline(0.0, label='desired (0)', **DESIRED)
     for sign in (1, -1):
         ax_b.axhline(sign * 0.01, label='paper: ~0.01 rad' if sign > 0 else None, **PAPER)
-    for i, label, d, s, name, style in rows:
+    for i, label, d, s, name, style, colour in rows:
         t = _t(d, s.t_ns)
         angle = np.arctan2(s.position[:, 1], s.position[:, 0])
         dd = d.settings.zmp_des
         dev = np.angle(np.exp(1j * (angle - math.atan2(dd[1], dd[0]))))
-        ax_a.plot(t, angle, color=_colour(i), linestyle=style, linewidth=1.0,
+        ax_a.plot(t, angle, color=colour, linestyle=style, linewidth=1.0,
                   label=_name(items, i, f'angle {name}'))
-        ax_b.plot(t, dev, color=_colour(i), linestyle=style, linewidth=1.0,
+        ax_b.plot(t, dev, color=colour, linestyle=style, linewidth=1.0,
                   label=_name(items, i, f'deviation {name}'))
     ax_a.set_ylabel('ZMP angle [rad]')
     ax_b.set_ylabel('deviation [rad]')
@@ -314,19 +323,20 @@ def fig13_zmp_path(items: Items) -> Figure:
                   label='support polygon')
     com_done = False
     spread = []
-    for i, label, d, s, name, style in rows:
+    for i, label, d, s, name, style, colour in rows:
         xy = s.position[:, :2]
         spread.append(np.abs(xy - (zx, zy)).max() if len(xy) else 0.0)
         for ax in (ax_a, ax_b):
-            ax.plot(xy[:, 0], xy[:, 1], color=_colour(i), linestyle=style, linewidth=1.0,
+            ax.plot(xy[:, 0], xy[:, 1], color=colour, linestyle=style, linewidth=1.0,
                     label=_name(items, i, f'ZMP path {name}'))
-            ax.plot(xy[0, 0], xy[0, 1], 'o', color=_colour(i), markersize=6,
+            ax.plot(xy[0, 0], xy[0, 1], 'o', color=colour, markersize=6,
                     markerfacecolor='none', label=_name(items, i, f'start {name}'))
-            ax.plot(xy[-1, 0], xy[-1, 1], 's', color=_colour(i), markersize=5,
+            ax.plot(xy[-1, 0], xy[-1, 1], 's', color=colour, markersize=5,
                     label=_name(items, i, f'end {name}'))
         if d.com is not None and not com_done and i == 0:
-            ax_a.plot(d.com.position[:, 0], d.com.position[:, 1], color='tab:green',
-                      linewidth=0.8, label='COM (ground projection)')
+            ax_a.plot(d.com.position[:, 0], d.com.position[:, 1], color='tab:purple',
+                      linewidth=0.8, marker='x', markevery=[-1], markersize=7,
+                      label='COM (ground projection; x: end)')
             com_done = True
     for ax in (ax_a, ax_b):
         ax.plot([zx], [zy], marker='*', color='k', markersize=13, linestyle='none',
