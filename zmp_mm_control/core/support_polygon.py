@@ -160,33 +160,51 @@ class ForceAngle:
     edge: int              # its edge index
 
 
+def _cross(u, v):
+    return (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+
+
+def _dot(u, v) -> float:
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
 def force_angle(polygon: SupportPolygon, com, net_force, net_moment) -> ForceAngle:
     """Papadopoulos-Rey measure for the COM (3,) [m], the net force [N] on the robot at its COM
-    and the net moment [N m] about it, support reactions excluded, all in base_link."""
-    c = np.asarray(com, float)
-    f_r = np.asarray(net_force, float)
-    n_r = np.asarray(net_moment, float)
-    n = len(polygon.vertices)
+    and the net moment [N m] about it, support reactions excluded, all in base_link.
+
+    Plain-float arithmetic (it runs at 1 kHz in the observer node; numpy's cross on 3-vectors
+    costs more than the whole formula)."""
+    c = tuple(float(x) for x in com)
+    f_r = tuple(float(x) for x in net_force)
+    n_r = tuple(float(x) for x in net_moment)
+    verts = polygon.vertices
+    n = len(verts)
     beta, theta = np.zeros(n), np.zeros(n)
     for i in range(n):
-        p0 = np.array([*polygon.vertices[i], 0.0])
-        p1 = np.array([*polygon.vertices[(i + 1) % n], 0.0])
-        a = (p1 - p0) / np.linalg.norm(p1 - p0)
-        P = np.eye(3) - np.outer(a, a)
-        l_vec = P @ (p1 - c)
-        l_norm = np.linalg.norm(l_vec)
-        l_hat = l_vec / l_norm
-        f_i = P @ f_r
-        n_i = a * (a @ n_r)
-        f_star = f_i + np.cross(l_hat, n_i) / l_norm
-        f_norm = np.linalg.norm(f_star)
+        x0, y0 = float(verts[i][0]), float(verts[i][1])
+        x1, y1 = float(verts[(i + 1) % n][0]), float(verts[(i + 1) % n][1])
+        length = math.hypot(x1 - x0, y1 - y0)
+        a = ((x1 - x0) / length, (y1 - y0) / length, 0.0)
+        r = (x1 - c[0], y1 - c[1], -c[2])
+        ar = _dot(a, r)
+        l_vec = (r[0] - a[0] * ar, r[1] - a[1] * ar, r[2])
+        l_norm = math.sqrt(_dot(l_vec, l_vec))
+        l_hat = (l_vec[0] / l_norm, l_vec[1] / l_norm, l_vec[2] / l_norm)
+        af = _dot(a, f_r)
+        an = _dot(a, n_r)
+        la = _cross(l_hat, a)          # l^ x n_i = (a . n_r) (l^ x a)
+        k = an / l_norm
+        f_star = (f_r[0] - a[0] * af + k * la[0], f_r[1] - a[1] * af + k * la[1],
+                  f_r[2] + k * la[2])
+        f_norm = math.sqrt(_dot(f_star, f_star))
         if f_norm < 1e-12:
             continue
-        f_hat = f_star / f_norm
-        sigma = 1.0 if np.cross(l_hat, f_hat) @ a > 0 else -1.0
-        theta[i] = sigma * math.acos(max(-1.0, min(1.0, float(f_hat @ l_hat))))
-        d = -l_vec + (l_vec @ f_hat) * f_hat
-        beta[i] = theta[i] * np.linalg.norm(d) * f_norm
+        f_hat = (f_star[0] / f_norm, f_star[1] / f_norm, f_star[2] / f_norm)
+        sigma = 1.0 if _dot(_cross(l_hat, f_hat), a) > 0 else -1.0
+        theta[i] = sigma * math.acos(max(-1.0, min(1.0, _dot(f_hat, l_hat))))
+        lf = _dot(l_vec, f_hat)
+        d = (-l_vec[0] + lf * f_hat[0], -l_vec[1] + lf * f_hat[1], -l_vec[2] + lf * f_hat[2])
+        beta[i] = theta[i] * math.sqrt(_dot(d, d)) * f_norm
     k = int(np.argmin(beta))
     return ForceAngle(beta=beta, theta=theta, minimum=float(beta[k]), edge=k)
 
@@ -194,7 +212,9 @@ def force_angle(polygon: SupportPolygon, com, net_force, net_moment) -> ForceAng
 def force_angle_from_zmp(polygon: SupportPolygon, com, zmp, ground_force) -> ForceAngle:
     """The measure from a ZMP estimate: the ground reaction `ground_force` [N] acts at `zmp`;
     COM, ZMP and force in base_link."""
-    c = np.asarray(com, float)
-    F = np.asarray(ground_force, float)
-    z = np.array([zmp[0], zmp[1], 0.0])
-    return force_angle(polygon, c, -F, -np.cross(z - c, F))
+    c = tuple(float(x) for x in com)
+    F = tuple(float(x) for x in ground_force)
+    r = (float(zmp[0]) - c[0], float(zmp[1]) - c[1], -c[2])
+    moment = _cross(r, F)
+    return force_angle(polygon, c, (-F[0], -F[1], -F[2]),
+                       (-moment[0], -moment[1], -moment[2]))

@@ -1,0 +1,401 @@
+"""zmp_observer: /joint_states + /odom (paired by exact stamp) -> the ZMP estimate, per state.
+
+Publishes, stamped with the state's stamp (lockstep: the controller waits for them):
+``/zmp`` (geometry_msgs/PointStamped, base_link: the DOB-corrected ZMP, the form chosen by
+``zmp_form``), ``/zmp/classic`` (eqs. 9-10 only), ``/com`` (base_link, with its height),
+``/stability`` (sensor_msgs/JointState: one named number per entry of ``position``, see
+``STABILITY_FIELDS`` and docs/zmp.md), ``/markers`` (visualization_msgs/MarkerArray, at
+``marker_rate`` of sim time), ``/support_polygon`` (PolygonStamped, base_link, latched) and
+``/zmp_observer/status`` (DiagnosticArray: counts of what came in, what was dropped and why,
+the per-message cost; every second of wall time and at once when something is dropped).
+
+Input that is non-finite, has missing joints, wrong lengths, a non-unit quaternion, a stamp not
+newer than the last processed one, or never finds its partner (a joint state and an odometry
+message with the same stamp) is dropped, counted, and logged (throttled). The math is
+``core.zmp_dob.ZmpObserver``; this node converts messages and publishes.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point32, PointStamped, PolygonStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..core.model import ARM_JOINTS, WHEEL_JOINTS, RobotModel, yaw_from_quaternion
+from ..core.support_polygon import force_angle_from_zmp, support_polygon_from_urdf
+from ..core.zmp_dob import ZMP_FORMS, ZmpObserver, ZmpObserverParams
+from ._common import (LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
+                      non_negative, ns_to_stamp, one_of, positive, run_node, stamp_to_ns)
+
+NODE_NAME = 'zmp_observer'
+BASE_FRAME = 'base_link'
+
+EDGES = 4   # the robot's support polygon: 2 wheels + 2 casters
+STABILITY_FIELDS = (
+    'margin',              # [m] signed distance of /zmp to the support polygon (> 0 inside)
+    'least_stable_edge',   # [-] index of the edge of that distance (docs/zmp.md)
+    'force_angle',         # [rad N m] Papadopoulos-Rey beta, minimum over the edges
+    'force_angle_edge',    # [-] its edge
+    'margin_classic',      # [m] the same distance for /zmp/classic
+    'margin_com',          # [m] for the COM's ground projection
+    'zmp_paper_x', 'zmp_paper_y',       # [m] base_link, eqs. 16-19 as in the paper
+    'zmp_exact_x', 'zmp_exact_y',       # [m] base_link, single fraction
+    'zmp_classic_x', 'zmp_classic_y',   # [m] base_link, eqs. 9-10
+    'f_dis_x', 'f_dis_y', 'f_dis_z',    # [N] estimated wrench on the robot at the tool,
+    'm_dis_x', 'm_dis_y', 'm_dis_z',    # [N m] base_link axes
+    'ground_force_z',      # [N] total vertical ground reaction
+    *(f'edge_margin_{i}' for i in range(EDGES)),   # [m] /zmp to each edge
+    'dynamic',             # [-] 1: accelerations available, 0: first sample after a reset
+)
+
+
+def _bool_check(v):
+    return None if isinstance(v, bool) else 'must be a boolean'
+
+
+def parameter_specs() -> list[ParameterSpec]:
+    return [
+        ParameterSpec('dob_cutoff', 100.0, 'joint disturbance observer cut-off [rad/s]',
+                      positive),
+        ParameterSpec('friction.coulomb', 0.3,
+                      'identified Coulomb friction of the arm joints when moving [N m]',
+                      non_negative),
+        ParameterSpec('friction.velocity_threshold', 1e-3,
+                      'below this joint speed the static friction is unknown and taken as 0 '
+                      '[rad/s]', positive),
+        ParameterSpec('acceleration_cutoff', 0.0,
+                      'low-pass on the differenced velocities; 0 = none [rad/s]', non_negative),
+        ParameterSpec('wrench_damping', 1e-3,
+                      'damping of the pseudo-inverse of J^T (eq. 15); 0 = exact [-]',
+                      non_negative),
+        ParameterSpec('wheel_spin', True, "add the wheels' spin momentum rate [-]", _bool_check),
+        ParameterSpec('zmp_form', 'exact',
+                      "which DOB form /zmp publishes: 'exact' (single fraction) or 'paper' "
+                      '(eqs. 16-19 additive) [-]', one_of(*ZMP_FORMS)),
+        ParameterSpec('marker_rate', 20.0, '/markers per second of sim time; 0 = off [Hz]',
+                      non_negative),
+        ParameterSpec('max_dt', 0.1, 'a longer gap between states restarts the observer [s]',
+                      positive),
+        ParameterSpec('pairing_window', 200,
+                      'unpaired messages kept per topic while waiting for a partner [-]',
+                      lambda v: None if isinstance(v, int) and not isinstance(v, bool)
+                      and 1 <= v <= 100000 else 'must be an integer in [1, 100000]'),
+    ]
+
+
+def observer_params(p: dict) -> ZmpObserverParams:
+    return ZmpObserverParams(
+        dob_cutoff=float(p['dob_cutoff']), coulomb_friction=float(p['friction.coulomb']),
+        friction_velocity_threshold=float(p['friction.velocity_threshold']),
+        acceleration_cutoff=float(p['acceleration_cutoff']),
+        wrench_damping=float(p['wrench_damping']), wheel_spin=bool(p['wheel_spin']),
+        zmp_form=str(p['zmp_form']), max_dt=float(p['max_dt']))
+
+
+class BadInput(ValueError):
+    """A message that is dropped; `kind` is the counter it goes to."""
+
+    def __init__(self, kind: str, reason: str):
+        super().__init__(reason)
+        self.kind = kind
+
+
+DROP_KINDS = ('non_finite', 'inconsistent', 'unpaired', 'out_of_order')
+
+
+class ZmpObserverNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self.model = RobotModel.from_urdf()
+        self.polygon = support_polygon_from_urdf(self.model.urdf_text)
+        if len(self.polygon.vertices) != EDGES:
+            raise RuntimeError(f'expected a {EDGES}-sided support polygon')
+        self._params = declare_parameters(self, parameter_specs(), self._on_params)
+        try:
+            self.observer = ZmpObserver(self.model, observer_params(self._params))
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
+        self._marker_period_ns = self._marker_period(self._params['marker_rate'])
+        self._window = int(self._params['pairing_window'])
+
+        self._joints: dict[int, JointState] = {}
+        self._odoms: dict[int, Odometry] = {}
+        self._last_ns: int | None = None
+        self._last_marker_ns: int | None = None
+        self._index_cache: tuple | None = None
+        self.counts = {'joint_states': 0, 'odom': 0, 'processed': 0,
+                       **{k: 0 for k in DROP_KINDS}}
+        self.last_drop_reason = ''
+        self._cost_us = deque(maxlen=2000)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._last_status_wall = 0.0
+
+        self.pub_zmp = self.create_publisher(PointStamped, 'zmp', STATE_QOS)
+        self.pub_classic = self.create_publisher(PointStamped, 'zmp/classic', STATE_QOS)
+        self.pub_com = self.create_publisher(PointStamped, 'com', STATE_QOS)
+        self.pub_stability = self.create_publisher(JointState, 'stability', STATE_QOS)
+        self.pub_markers = self.create_publisher(MarkerArray, 'markers', STATE_QOS)
+        self.pub_polygon = self.create_publisher(PolygonStamped, 'support_polygon', LATCHED_QOS)
+        self.pub_status = self.create_publisher(DiagnosticArray, '~/status', STATE_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
+        self.create_subscription(Odometry, 'odom', self._on_odom, STATE_QOS)
+        self.create_timer(1.0, self.publish_status, clock=self._steady)
+        self._publish_polygon()
+        self.get_logger().info(
+            f'ready: /zmp is the {self.observer.params.zmp_form} form, DOB cut-off '
+            f'{self.observer.params.dob_cutoff} rad/s, support polygon '
+            f'{[tuple(np.round(v, 3)) for v in self.polygon.vertices]} m')
+
+    # -- parameters -----------------------------------------------------------------------
+    @staticmethod
+    def _marker_period(rate: float) -> int | None:
+        return None if rate <= 0 else int(round(1e9 / rate))
+
+    def _on_params(self, changed: dict) -> None:
+        merged = dict(self._params)
+        merged.update(changed)
+        try:
+            params = observer_params(merged)
+            params.validate()
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
+        self.observer.set_params(params)
+        self._params = merged
+        self._marker_period_ns = self._marker_period(merged['marker_rate'])
+        self._window = int(merged['pairing_window'])
+
+    # -- input ----------------------------------------------------------------------------
+    def _on_joint_states(self, msg: JointState) -> None:
+        self.counts['joint_states'] += 1
+        self._arrived(stamp_to_ns(msg.header.stamp), msg, self._joints, self._odoms, 'joint')
+
+    def _on_odom(self, msg: Odometry) -> None:
+        self.counts['odom'] += 1
+        self._arrived(stamp_to_ns(msg.header.stamp), msg, self._odoms, self._joints, 'odom')
+
+    def _arrived(self, t_ns: int, msg, mine: dict, other: dict, what: str) -> None:
+        if self._last_ns is not None and t_ns <= self._last_ns:
+            self._drop('out_of_order', f'{what} stamped {t_ns} ns is not newer than the last '
+                       f'processed state ({self._last_ns} ns)')
+            return
+        partner = other.pop(t_ns, None)
+        if partner is None:
+            if t_ns in mine:
+                self._drop('inconsistent', f'two {what} messages stamped {t_ns} ns')
+            mine[t_ns] = msg
+            while len(mine) > self._window:
+                oldest = min(mine)
+                del mine[oldest]
+                self._drop('unpaired', f'{what} stamped {oldest} ns found no partner within '
+                           f'{self._window} messages')
+            return
+        joints, odom = (msg, partner) if what == 'joint' else (partner, msg)
+        self._purge_older_than(t_ns)
+        start = time.perf_counter()
+        try:
+            self.process(t_ns, joints, odom)
+        except BadInput as exc:
+            self._drop(exc.kind, str(exc))
+            return
+        self._cost_us.append((time.perf_counter() - start) * 1e6)
+
+    def _purge_older_than(self, t_ns: int) -> None:
+        for table, what in ((self._joints, 'joint_states'), (self._odoms, 'odom')):
+            for stale in [s for s in table if s < t_ns]:
+                del table[stale]
+                self._drop('unpaired', f'{what} stamped {stale} ns never found its partner')
+
+    def _drop(self, kind: str, reason: str) -> None:
+        self.counts[kind] += 1
+        self.last_drop_reason = f'{kind}: {reason}'
+        self.get_logger().warning(
+            f'dropped input ({kind}): {reason} [totals: '
+            + ', '.join(f'{k} {self.counts[k]}' for k in DROP_KINDS) + ']',
+            throttle_duration_sec=2.0)
+        now = time.monotonic()
+        if now - self._last_status_wall > 0.1:
+            self.publish_status()
+
+    def state_from_messages(self, joints: JointState, odom: Odometry):
+        """(q, v, tau_arm, wheel_rates) of the core model; raises BadInput."""
+        names = tuple(joints.name)
+        if self._index_cache is None or self._index_cache[0] != names:
+            index = {n: i for i, n in enumerate(names)}
+            missing = [n for n in ARM_JOINTS if n not in index]
+            if missing or len(index) != len(names):
+                raise BadInput('inconsistent', f'joint_states lacks {missing} or repeats '
+                               f'names: {list(names)}')
+            arm = [index[n] for n in ARM_JOINTS]
+            wheels = [index[n] for n in WHEEL_JOINTS] if all(
+                n in index for n in WHEEL_JOINTS) else None
+            self._index_cache = (names, arm, wheels)
+        _, arm, wheels = self._index_cache
+        n = len(names)
+        if len(joints.position) != n or len(joints.velocity) != n or len(joints.effort) != n:
+            raise BadInput('inconsistent', f'joint_states has {n} names but '
+                           f'{len(joints.position)} positions, {len(joints.velocity)} '
+                           f'velocities, {len(joints.effort)} efforts')
+        pos = np.asarray(joints.position, float)
+        vel = np.asarray(joints.velocity, float)
+        eff = np.asarray(joints.effort, float)
+        p, o = odom.pose.pose.position, odom.pose.pose.orientation
+        tw = odom.twist.twist
+        base = np.array([p.x, p.y, o.x, o.y, o.z, o.w, tw.linear.x, tw.linear.y, tw.angular.z])
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))
+                and np.all(np.isfinite(eff)) and np.all(np.isfinite(base))):
+            raise BadInput('non_finite', 'non-finite value in joint_states or odom')
+        if abs(math.sqrt(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w) - 1.0) > 1e-3:
+            raise BadInput('inconsistent', 'odom orientation is not a unit quaternion')
+        psi = yaw_from_quaternion(o.x, o.y, o.z, o.w)
+        c, s = math.cos(psi), math.sin(psi)
+        q = np.empty(10)
+        v = np.empty(10)
+        q[0], q[1], q[2] = p.x, p.y, psi
+        q[3:] = pos[arm]
+        # twist in base_link (REP 105) -> odom axes
+        v[0] = c * tw.linear.x - s * tw.linear.y
+        v[1] = s * tw.linear.x + c * tw.linear.y
+        v[2] = tw.angular.z
+        v[3:] = vel[arm]
+        return q, v, eff[arm], (None if wheels is None else vel[wheels])
+
+    # -- output ---------------------------------------------------------------------------
+    def process(self, t_ns: int, joints: JointState, odom: Odometry):
+        q, v, tau, wheel_rates = self.state_from_messages(joints, odom)
+        dt = 0.0 if self._last_ns is None else (t_ns - self._last_ns) * 1e-9
+        try:
+            est = self.observer.update(q, v, tau, dt, wheel_rates)
+        except ValueError as exc:
+            raise BadInput('inconsistent', str(exc)) from exc
+        self._last_ns = t_ns
+        self.counts['processed'] += 1
+        stamp = ns_to_stamp(t_ns)
+        zmp_b = est.zmp_selected_base
+        self.pub_zmp.publish(self._point(stamp, zmp_b))
+        self.pub_classic.publish(self._point(stamp, est.zmp_classic_base))
+        self.pub_com.publish(self._point(stamp, est.com_base))
+        self.pub_stability.publish(self.stability_msg(stamp, est))
+        if self._marker_period_ns is not None and (
+                self._last_marker_ns is None
+                or t_ns - self._last_marker_ns >= self._marker_period_ns):
+            self._last_marker_ns = t_ns
+            self.pub_markers.publish(self.markers_msg(stamp, est))
+        return est
+
+    @staticmethod
+    def _point(stamp, p) -> PointStamped:
+        msg = PointStamped()
+        msg.header.stamp = stamp
+        msg.header.frame_id = BASE_FRAME
+        msg.point.x, msg.point.y, msg.point.z = float(p[0]), float(p[1]), float(p[2])
+        return msg
+
+    def stability_values(self, est) -> list[float]:
+        poly = self.polygon
+        zmp_b = est.zmp_selected_base
+        edges = poly.edge_distances(zmp_b)
+        k = int(np.argmin(edges))
+        ground_b = est.ground_force_base
+        fa = force_angle_from_zmp(poly, est.com_base, zmp_b, ground_b)
+        psi = est.base_pose[2]
+        c, s = math.cos(psi), math.sin(psi)
+        w = est.wrench
+        f_b = (c * w[0] + s * w[1], -s * w[0] + c * w[1], w[2])
+        m_b = (c * w[3] + s * w[4], -s * w[3] + c * w[4], w[5])
+        return [float(edges[k]), float(k), fa.minimum, float(fa.edge),
+                poly.margin(est.zmp_classic_base)[0], poly.margin(est.com_base)[0],
+                est.zmp_base[0], est.zmp_base[1], est.zmp_exact_base[0], est.zmp_exact_base[1],
+                est.zmp_classic_base[0], est.zmp_classic_base[1], *f_b, *m_b,
+                float(ground_b[2]), *(float(e) for e in edges), 1.0 if est.dynamic else 0.0]
+
+    def stability_msg(self, stamp, est) -> JointState:
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.header.frame_id = BASE_FRAME
+        msg.name = list(STABILITY_FIELDS)
+        msg.position = [float(x) for x in self.stability_values(est)]
+        return msg
+
+    def markers_msg(self, stamp, est) -> MarkerArray:
+        def marker(mid, kind, rgba, scale):
+            m = Marker()
+            m.header.stamp = stamp
+            m.header.frame_id = BASE_FRAME
+            m.ns = 'zmp_observer'
+            m.id = mid
+            m.type = kind
+            m.action = Marker.ADD
+            m.pose.orientation.w = 1.0
+            m.scale.x = m.scale.y = m.scale.z = scale
+            m.color.r, m.color.g, m.color.b, m.color.a = rgba
+            return m
+        out = MarkerArray()
+        for mid, p, rgba in ((0, est.zmp_selected_base, (1.0, 0.1, 0.1, 1.0)),
+                             (1, est.zmp_classic_base, (0.6, 0.6, 0.6, 0.8)),
+                             (2, est.com_base, (0.1, 0.3, 1.0, 1.0))):
+            m = marker(mid, Marker.SPHERE, rgba, 0.03)
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(c) for c in p)
+            out.markers.append(m)
+        poly = marker(3, Marker.LINE_STRIP, (0.1, 0.8, 0.2, 1.0), 0.01)
+        for x, y in list(self.polygon.vertices) + [self.polygon.vertices[0]]:
+            pt = PointStamped().point
+            pt.x, pt.y = float(x), float(y)
+            poly.points.append(pt)
+        out.markers.append(poly)
+        drop = marker(4, Marker.LINE_LIST, (0.1, 0.3, 1.0, 0.6), 0.005)
+        top, bottom = PointStamped().point, PointStamped().point
+        top.x, top.y, top.z = (float(c) for c in est.com_base)
+        bottom.x, bottom.y = float(est.com_base[0]), float(est.com_base[1])
+        drop.points = [top, bottom]
+        out.markers.append(drop)
+        return out
+
+    def _publish_polygon(self) -> None:
+        msg = PolygonStamped()
+        msg.header.frame_id = BASE_FRAME
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0)
+                              for x, y in self.polygon.vertices]
+        self.pub_polygon.publish(msg)
+
+    def cost_stats(self) -> tuple[float, float]:
+        if not self._cost_us:
+            return math.nan, math.nan
+        arr = np.fromiter(self._cost_us, float)
+        return float(np.median(arr)), float(np.percentile(arr, 99))
+
+    def publish_status(self) -> None:
+        self._last_status_wall = time.monotonic()
+        dropped = sum(self.counts[k] for k in DROP_KINDS)
+        median, p99 = self.cost_stats()
+        st = DiagnosticStatus()
+        st.name = f'{self.get_name()}: input'
+        st.hardware_id = 'zmp_observer'
+        st.level = DiagnosticStatus.WARN if dropped else DiagnosticStatus.OK
+        st.message = (f'{dropped} messages dropped' if dropped else 'ok')
+        values = {**{k: str(v) for k, v in self.counts.items()},
+                  'dropped': str(dropped), 'last_drop_reason': self.last_drop_reason,
+                  'zmp_form': self.observer.params.zmp_form,
+                  'step_time_us_median': f'{median:.1f}', 'step_time_us_p99': f'{p99:.1f}',
+                  'edges': '; '.join(f'{i}: {n}' for i, n in enumerate(self.polygon.edge_names))}
+        st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [st]
+        self.pub_status.publish(msg)
+
+
+def main(args=None) -> None:
+    raise SystemExit(run_node(ZmpObserverNode, args=args))
+
+
+if __name__ == '__main__':
+    main()
