@@ -135,7 +135,7 @@ def write_run(path: Path, injected: Injected = Injected(), duration: float = 4.0
                                            s * zmp[:, 0] + c * zmp[:, 1], zmp[:, 2]])
     v_cmd = v_ref[:, 0]
     v_res = v_cmd + np.where(accelerating, inj.base_v_error_accel, 0.0)
-    margin = inj.margin_max - inj.margin_drop * acc_norm / acc_norm.max()
+    margin = inj.margin_max - inj.margin_drop * acc_norm / max(acc_norm.max(), 1e-12)
     q_base = _yaw_quat(yaw)
     wanted = set(TYPES) if topics is None else set(topics)
     qos = [default_qos_dict()]
@@ -222,3 +222,23 @@ def _polygon_msg() -> PolygonStamped:
     msg = PolygonStamped(header=_header(0, 'base_link'))
     msg.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in POLYGON]
     return msg
+
+
+_CACHE: dict[str, tuple[Path, Truth]] = {}
+
+
+def cached_run(tmp_path_factory, key: str, **kwargs) -> tuple[Path, Truth]:
+    """``write_run(**kwargs)`` once per test session and key (the bags are read-only after)."""
+    if key not in _CACHE:
+        path = tmp_path_factory.mktemp('analysis_bags') / key
+        _CACHE[key] = (path, write_run(path, **kwargs))
+    return _CACHE[key]
+
+
+def truncated_copy(src: Path, dst: Path, fraction: float = 0.5) -> Path:
+    """A bag folder holding the first ``fraction`` of ``src``'s .mcap bytes, no metadata.yaml
+    (what a killed recorder leaves)."""
+    dst.mkdir()
+    data = (src / f'{src.name}_0.mcap').read_bytes()
+    (dst / f'{dst.name}_0.mcap').write_bytes(data[:int(len(data) * fraction)])
+    return dst

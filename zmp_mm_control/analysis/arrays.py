@@ -316,7 +316,7 @@ def load_run(bag_path: str | Path, topics: Iterable[str] | None = None,
     for topic, log_ns, msg in reader.messages(read):
         collectors[topic].add(log_ns, msg)
         count += 1
-    series = {t: c.series(warnings) for t, c in collectors.items()}
+    series = {t: c.series(warnings) for t, c in collectors.items() if c.stamps}
     for t, s in series.items():
         if s.duplicates:
             warnings.append(f"topic '{t}': {s.duplicates} message(s) repeated an earlier stamp "

@@ -242,12 +242,13 @@ def phases_of(reference: Series, settings: Settings) -> Phases:
     acc = np.linalg.norm(reference.acceleration, axis=1)
     acc = np.where(np.isfinite(acc), acc, 0.0)
     accelerating = acc > settings.accel_threshold
-    t = reference.t
+    t = reference.t_ns
+    settle = int(round(settings.settle_time * 1e9))        # [ns], exact integer comparisons
+    big = np.iinfo(np.int64).max // 4
     # constant velocity: at least settle_time away from every accelerating sample, both sides
-    last = np.maximum.accumulate(np.where(accelerating, t, -np.inf)) if t.size else t
-    next_ = np.minimum.accumulate(np.where(accelerating, t, np.inf)[::-1])[::-1] if t.size else t
-    constant = (~accelerating & ((t - last) >= settings.settle_time)
-                & ((next_ - t) >= settings.settle_time))
+    last = np.maximum.accumulate(np.where(accelerating, t, -big)) if t.size else t
+    next_ = np.minimum.accumulate(np.where(accelerating, t, big)[::-1])[::-1] if t.size else t
+    constant = ~accelerating & ((t - last) >= settle) & ((next_ - t) >= settle)
     amax = float(acc.max()) if acc.size else 0.0
     peak = accelerating & (acc >= settings.peak_fraction * amax) if amax > 0 else \
         np.zeros_like(accelerating)
