@@ -22,7 +22,11 @@ Sign conventions (gains >= 0):
   damping term on the fast ZMP motion, the COM being slow. With a base that follows v0_cmd the
   ZMP error obeys about ``(K_ps - K_ds) k xdd + xd + K_ps mu x = 0`` (k = (h/g)(1 - mu) [s^2],
   mu the share of the mass that the task holds in place): K_ds must stay below K_ps or that is
-  unstable, so it is refused.
+  unstable, so it is refused. In discrete time the ZMP fed back is one sample old (it is
+  measured from the last interval's acceleration): with a base velocity loop of time constant
+  tau_v the delayed acceleration feedback has the gain ``(K_ps - K_ds) k / tau_v``, which must
+  stay below 1 or the base chatters (the defaults with k = 0.045 s^2 need tau_v > 0.11 s, or
+  the ZMP low-passed before eq. 28).
 
 atan2 of eq. 31 made robust: the base origin is on the rear edge of the support polygon (the
 wheel axle), so the ZMP can come near it or behind it, where ``atan2`` turns by up to pi for a
