@@ -5,7 +5,8 @@
     paths, skipped = save_figures(items, 'out/')        # PNGs; skipped: name -> reason
 
 Each function takes ``items``, a list of ``(label, Derived)`` (one run, or several overlaid in
-compare mode: one colour per run) and returns a matplotlib ``Figure`` (Agg, never shown). Time is
+compare mode: one colour per run) and returns a matplotlib ``Figure`` made without pyplot (no
+GUI backend, no global figure registry: it is freed with its last reference). Time is
 ``t - t0`` of each run [s]. Conventions every figure keeps: axis labels carry their unit in
 brackets; every axes has a legend; the figure title names the paper figure; the desired value
 (command, ZMP_des, zero error) is a line with ``gid='desired'``; the paper's bounds are dotted
@@ -19,14 +20,10 @@ import math
 from pathlib import Path
 from typing import Callable
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from .metrics import Derived  # noqa: E402
+from .metrics import Derived
 
 Items = list[tuple[str, Derived]]
 AXES = 'xyz'
@@ -56,7 +53,7 @@ def _name(items: Items, i: int, what: str) -> str:
 
 
 def _figure(rows: int, title: str, height: float | None = None) -> tuple[Figure, list]:
-    fig = plt.figure(figsize=(10.5, height or (2.3 + 2.0 * rows)), layout='constrained')
+    fig = Figure(figsize=(10.5, height or (2.3 + 2.0 * rows)), layout='constrained')
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0].tolist()
     fig.suptitle(title, fontsize=12)
     return fig, axes
@@ -101,18 +98,17 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 def _commands(ax, items, have, get_t, get_v, what='command'):
-    """Each run's command (dashed); a later run's only if it differs from the first one's."""
-    first = None
-    for n, (i, label, d) in enumerate(have):
-        t, v = get_t(d), get_v(d)
-        if first is not None and _same(first[0], t) and _same(first[1], v):
-            continue
+    """The runs' command (dashed): drawn once if every run had the same, else one per run."""
+    data = [(i, get_t(d), get_v(d)) for i, _label, d in have]
+    t0, v0 = data[0][1], data[0][2]
+    if all(_same(t, t0) and _same(v, v0) for _i, t, v in data[1:]):
+        ax.plot(t0, v0, label=what, **DESIRED)
+        return
+    for n, (i, t, v) in enumerate(data):
         style = dict(DESIRED)
         if n > 0:
             style.update(color=_colour(i), alpha=0.7)
-        ax.plot(t, v, label=_name(items, i, what) if n > 0 or len(have) > 1 else what, **style)
-        if first is None:
-            first = (t, v)
+        ax.plot(t, v, label=_name(items, i, what), **style)
 
 
 # -- the paper's figures -------------------------------------------------------------------
@@ -310,7 +306,7 @@ def fig12_base_velocity(items: Items) -> Figure:
 def fig13_zmp_path(items: Items) -> Figure:
     """Fig. 13: the ZMP path seen from above on the support polygon (base_link), and a zoom."""
     rows = _zmp_sources(items, 'fig. 13')
-    fig = plt.figure(figsize=(12.0, 5.6), layout='constrained')
+    fig = Figure(figsize=(12.0, 5.6), layout='constrained')
     ax_a, ax_b = fig.subplots(1, 2)
     fig.suptitle('Fig. 13 — ZMP projection in the base support plane (base_link, seen from '
                  'above): (a) on the support polygon, (b) zoom on ZMP_des', fontsize=12)
@@ -465,6 +461,5 @@ def save_figures(items: Items, directory: str | Path, dpi: int = 110
     for name, fig in figures.items():
         path = directory / f'{name}.png'
         fig.savefig(path, dpi=dpi)
-        plt.close(fig)
         paths[name] = path
     return paths, skipped

@@ -105,8 +105,13 @@ def main(argv: list[str] | None = None) -> int:
         if not any(len(s) for s in run.series.values()):
             wanted = set(TOPICS.values())
             found = sorted(run.topics)
-            why = ('no message of the analysis topics is readable' if wanted & set(found)
-                   else f'it holds none of the analysis topics (found: {found or "none"})')
+            if run.truncated:
+                why = ('nothing is readable: the file is cut short before any complete message '
+                       'of the analysis topics')
+            elif wanted & set(found):
+                why = 'no message of the analysis topics is readable'
+            else:
+                why = f'it holds none of the analysis topics (found: {found or "none"})'
             print(f'scripts/analyse: error: cannot analyse bag {str(path)!r}: {why}',
                   file=sys.stderr)
             for w in run.warnings:
