@@ -64,6 +64,12 @@ TOPICS = {
     'joint_states': '/joint_states',
 }
 
+# What the metrics and figures read (the CLI loads only these: /joint_states, the controller's
+# belief and status are not used, and reading them costs time on long runs).
+ANALYSIS_TOPICS = tuple(TOPICS[k] for k in (
+    'ee_ground_truth', 'reference', 'cop', 'zmp', 'zmp_classic', 'com', 'support_polygon',
+    'stability', 'odom', 'base_command', 'plant_status'))
+
 
 @dataclass
 class Series:

@@ -364,24 +364,27 @@ def fig_zmp_estimate(items: Items) -> Figure:
     fig, axes = _figure(3, 'ZMP estimate vs ground truth (not in the paper): DOB (eqs. 16-19) '
                         'and classic (eqs. 9-10) vs the centre of pressure', height=8.0)
     styles = {'zmp_dob': ('DOB', '--'), 'zmp_classic': ('classic', ':')}
+    single = len(items) == 1
     for i, label, d in have:
         true = d.zmp_true
         for k, ax in enumerate(axes[:2]):
-            ax.plot(_t(d, true.t_ns), true.position[:, k] * 1000.0, color=_colour(i),
+            ax.plot(_t(d, true.t_ns), true.position[:, k] * 1000.0,
+                    color=SOURCE_COLOURS['zmp_true'] if single else _colour(i),
                     linewidth=1.4, label=_name(items, i, f'true ZMP_{AXES[k]} (CoP)'),
                     gid='desired')
         for attr, (name, style) in styles.items():
             s = getattr(d, attr)
             if s is None:
                 continue
+            colour = SOURCE_COLOURS[attr] if single else _colour(i)
             for k, ax in enumerate(axes[:2]):
-                ax.plot(_t(d, s.t_ns), s.position[:, k] * 1000.0, color=_colour(i),
+                ax.plot(_t(d, s.t_ns), s.position[:, k] * 1000.0, color=colour,
                         linestyle=style, linewidth=1.0,
                         label=_name(items, i, f'{name} ZMP_{AXES[k]}'))
             _, ie, it = np.intersect1d(s.t_ns, true.t_ns, assume_unique=True,
                                        return_indices=True)
             err = np.linalg.norm(s.position[ie, :2] - true.position[it, :2], axis=1) * 1000.0
-            axes[2].plot(_t(d, s.t_ns[ie]), err, color=_colour(i), linestyle=style,
+            axes[2].plot(_t(d, s.t_ns[ie]), err, color=colour, linestyle=style,
                          linewidth=1.0, label=_name(items, i, f'|{name} - true|'))
     axes[2].axhline(0.0, label='desired (0)', **DESIRED)
     axes[0].set_ylabel('ZMP_x [mm]')

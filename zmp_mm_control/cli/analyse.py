@@ -92,18 +92,18 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
 
-    from zmp_mm_control.analysis.arrays import TOPICS, load_run
+    from zmp_mm_control.analysis.arrays import ANALYSIS_TOPICS, load_run
     from zmp_mm_control.bag.reader import NotMcapError
     runs = []
     for path, label in zip(paths, labels):
         try:
-            run = load_run(path, name=label)
+            run = load_run(path, topics=ANALYSIS_TOPICS, name=label)
         except (FileNotFoundError, NotMcapError, OSError) as exc:
             print(f'scripts/analyse: error: cannot read bag {str(path)!r}: {exc}',
                   file=sys.stderr)
             return EXIT_UNREADABLE
         if not any(len(s) for s in run.series.values()):
-            wanted = set(TOPICS.values())
+            wanted = set(ANALYSIS_TOPICS)
             found = sorted(run.topics)
             if run.truncated:
                 why = ('nothing is readable: the file is cut short before any complete message '
