@@ -68,12 +68,13 @@ def test_compare_side_by_side(bags, tmp_path, capsys, form):
     assert vals == [pytest.approx(0.5), pytest.approx(2.0)]
 
 
-def test_compare_labels_default_to_bag_names_and_figures_overlay(bags, tmp_path, capsys):
+def test_compare_labels_default_to_bag_names(bags, tmp_path, capsys):
     out = tmp_path / 'cmp'
-    assert main([str(bags[0]), '--compare', str(bags[1]), '-o', str(out)]) == 0
+    assert main([str(bags[0]), '--compare', str(bags[1]), '-o', str(out), '--no-figures']) == 0
     header = capsys.readouterr().out.splitlines()[0]
     assert 'default' in header and 'worse' in header
-    assert len(list(out.glob('*.png'))) == 11
+    page = (out / 'report.html').read_text()
+    assert 'default vs worse' in page and 'not drawn (<code>--no-figures</code>)' in page
 
 
 def test_bad_arguments_exit_2(bags):

@@ -126,12 +126,12 @@ def test_figures_are_written_as_png_and_missing_data_is_skipped_with_a_reason(tm
     write_run(tmp_path / 'part', duration=1.0,
               topics={'/reference', '/ground_truth/ee_pose', '/zmp', '/odom'})
     items = [('part', derive(load_run(tmp_path / 'part')))]
-    paths, skipped = save_figures(items, tmp_path / 'out')
+    paths, skipped = save_figures(items, tmp_path / 'out', dpi=50)
     assert set(skipped) == {'fig12_base_velocity', 'zmp_estimate', 'stability_margin'}
     assert '/controller/base_command' in skipped['fig12_base_velocity']
     assert {'fig05_position', 'fig10_zmp_x', 'fig13_zmp_path'} <= set(paths)
     for path in paths.values():
         data = path.read_bytes()
-        assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10_000
+        assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 5_000
     assert sorted(p.name for p in (tmp_path / 'out').iterdir()) == sorted(
         f'{n}.png' for n in paths)

@@ -1,4 +1,5 @@
-"""Each metric recovers the error injected into a synthetic run; missing data is n/a, not a crash."""
+"""Each metric recovers the error injected into a synthetic run; missing data is n/a, not a
+crash."""
 from __future__ import annotations
 
 import json
@@ -9,8 +10,8 @@ import pytest
 
 from synthetic_run import Injected, cached_run, write_run
 from zmp_mm_control.analysis.arrays import load_run
-from zmp_mm_control.analysis.metrics import (PAPER, Settings, compute_metrics, derive,
-                                             format_table, phases_of)
+from zmp_mm_control.analysis.metrics import (PAPER, Settings, compute_metrics, format_table,
+                                             phases_of)
 
 DT = 0.002          # [s] the synthetic runs' tick
 N_ACCEL = 4 * 50    # accelerating samples: four 0.1 s segments at 2 ms
@@ -79,10 +80,11 @@ def test_zmp_x_error_against_zmp_des_true_and_estimate(default):
 
 def test_zmp_des_is_a_parameter(tmp_path_factory):
     path, _ = cached_run(tmp_path_factory, 'default')
-    m = compute_metrics(load_run(path), Settings(zmp_des=(0.21, 0.0)))
+    run = load_run(path)
+    m = compute_metrics(run, Settings(zmp_des=(0.21, 0.0)))
     assert m['zmp_x_error_const_max'].value == pytest.approx(10.0, abs=1e-6)
     assert m['zmp_x_error_peak_max'].value == pytest.approx(7.0, abs=1e-6)
-    m = compute_metrics(load_run(path), Settings(zmp_des=(0.2, 0.002)))
+    m = compute_metrics(run, Settings(zmp_des=(0.2, 0.002)))
     assert m['zmp_angle_deviation_max'].value == pytest.approx(
         math.atan2(0.002, 0.2) - math.atan2(0.002, 0.203), abs=1e-9)
     with pytest.raises(ValueError, match='zmp_des'):

@@ -186,7 +186,7 @@ def fig9_acceleration(items: Items) -> Figure:
     for k, ax in enumerate(axes):
         _shade(ax, items)
         ax.axhline(thr, color='0.4', linestyle='-.', linewidth=0.9, gid='threshold',
-                   label=f'phase threshold ±{thr:g} m/s²')
+                   label=f'phase threshold on |a_ref|: {thr:g} m/s²')
         ax.axhline(-thr, color='0.4', linestyle='-.', linewidth=0.9, gid='threshold')
         for i, label, d in have:
             ref = d.run.reference

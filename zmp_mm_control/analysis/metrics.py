@@ -422,7 +422,8 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
 
     # base velocity
     for key, label, unit, kind, which in (
-            ('base_velocity_error_max', 'Base velocity error |v0 - v0_cmd|, max', 'm/s', 'max', 'v'),
+            ('base_velocity_error_max', 'Base velocity error |v0 - v0_cmd|, max', 'm/s', 'max',
+             'v'),
             ('base_velocity_error_rms', 'Base velocity error, RMS', 'm/s', 'rms', 'v'),
             ('base_yaw_rate_error_max', 'Base yaw-rate error |psi0dot - cmd|, max', 'rad/s',
              'max', 'w')):
