@@ -459,7 +459,7 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
     # stability
     st = run.stability
     margin = st.value('margin') if st is not None else None
-    label = 'Stability margin, min'
+    label = 'Stability margin (/stability, of /zmp), min'
     if margin is None or not np.isfinite(margin).any():
         add(_unavailable('stability_margin_min', label, 'mm',
                          _missing(run, 'stability') or "/stability carries no 'margin'"))
@@ -474,10 +474,10 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
         add(m)
     fa = st.value('force_angle') if st is not None else None
     if fa is None or not np.isfinite(fa).any():
-        add(_unavailable('force_angle_min', 'Force-angle measure, min', '(as published)',
+        add(_unavailable('force_angle_min', 'Force-angle measure, min', 'rad N m',
                          _missing(run, 'stability') or "/stability carries no 'force_angle'"))
     else:
-        add(_stat('force_angle_min', 'Force-angle measure, min', '(as published)', fa, None,
+        add(_stat('force_angle_min', 'Force-angle measure, min', 'rad N m', fa, None,
                   'min'))
 
     ps = run.plant_status
