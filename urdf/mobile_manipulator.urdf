@@ -219,7 +219,7 @@
     <child link="arm_link_4"/>
     <origin xyz="0 0 0.2" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2" upper="2" velocity="2" effort="100"/>
+    <limit lower="-2.6" upper="2.6" velocity="2" effort="100"/>
   </joint>
   <link name="arm_link_5">
     <inertial>
@@ -265,7 +265,7 @@
     <child link="arm_link_6"/>
     <origin xyz="0 0 0.2" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2" upper="2" velocity="2.5" effort="30"/>
+    <limit lower="-2.6" upper="2.6" velocity="2.5" effort="30"/>
   </joint>
   <link name="arm_link_7">
     <inertial>

@@ -121,3 +121,15 @@ def test_model_errors_change_the_true_robot(model):
     assert m_true - m_nominal > 1.0    # the payload and mass errors
     with pytest.raises(ValueError, match='no_such_link'):
         apply_model_errors(model.urdf_text, ModelErrors(com_offsets={'no_such_link': (0, 0, 0)}))
+
+
+def test_support_load_is_shared_symmetrically(model):
+    """A symmetric robot at rest loads its left and right supports alike (compliant contacts
+    make the four-point support determinate), so no wheel slips for want of load."""
+    world = World(model.urdf_text, PlantConfig())
+    state = world.reset(ARM_HOME)
+    world.close()
+    f = state.normal_forces
+    assert f['left_wheel_link'] == pytest.approx(f['right_wheel_link'], rel=0.02)
+    assert f['caster_1_link'] == pytest.approx(f['caster_2_link'], rel=0.02)
+    assert sum(f.values()) == pytest.approx(model.total_mass * 9.81, rel=0.01)

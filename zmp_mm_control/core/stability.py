@@ -56,10 +56,12 @@ class StabilityGains:
     zmp_des: tuple = (0.2, 0.0)       # [m] desired ZMP in base_link (the paper: 0.2 m on x)
     zmp_des_margin: float = 0.05      # [m] ZMP_des must be this far inside the polygon
     heading_min_distance: float = 0.05   # [m] forward floor of the atan2 of eq. 31
+    damping_washout: float = 1.0      # [s] high-pass time constant on the damping terms
+                                      # (COM - ZMP) and (psi_z - psi_c); 0: the paper's form
 
     def validate(self, polygon: SupportPolygon | None = None) -> None:
         for name in ('k_ps', 'k_ds', 'k_ppsi', 'k_dpsi', 'zmp_des_margin',
-                     'heading_min_distance'):
+                     'heading_min_distance', 'damping_washout'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value) or value < 0:
@@ -110,6 +112,26 @@ class StabilityController:
         des = np.asarray(gains.zmp_des, float)
         self._des = des
         self._psi_des = math.atan2(des[1], des[0])
+        self._damping_dc = None    # low-passed (COM_x - ZMP_x, psi_z - psi_c): the washout
+
+    def reset(self) -> None:
+        self._damping_dc = None
+
+    def _washout(self, damping: np.ndarray, dt: float) -> np.ndarray:
+        """The damping terms less their slow part.
+
+        (COM - ZMP) is the ZMP's dynamic shift only for a perfect model: a payload or COM error
+        the DOB sees moves the ZMP but not the nominal COM, and that constant offset would hold
+        the ZMP off ZMP_des by k_ds / k_ps of it at constant velocity. The damping is meant for
+        fast ZMP motion, so its slow part (first-order low-pass, time constant
+        ``damping_washout``) is removed; 0 keeps the paper's form."""
+        tau = self.gains.damping_washout
+        if tau <= 0 or dt is None:
+            return damping
+        if self._damping_dc is None:
+            self._damping_dc = damping.copy()
+        self._damping_dc += (damping - self._damping_dc) * min(1.0, dt / tau)
+        return damping - self._damping_dc
 
     def angle(self, point_base) -> float:
         """Eq. 31's atan2 of a base_link point, robust near and behind the base origin [rad]."""
@@ -118,18 +140,20 @@ class StabilityController:
         y = -s * point_base[0] + c * point_base[1]
         return math.atan2(y, max(x, self.gains.heading_min_distance))
 
-    def step(self, zmp_base, com_base, ref_velocity, ref_acceleration, psi0: float
-             ) -> BaseCommand:
+    def step(self, zmp_base, com_base, ref_velocity, ref_acceleration, psi0: float,
+             dt: float | None = None) -> BaseCommand:
         """zmp_base, com_base: (x, y[, z]) [m] in base_link; ref_velocity [m/s],
-        ref_acceleration [m/s^2]: the reference's linear (x, y[, z]) in odom; psi0 [rad]."""
+        ref_acceleration [m/s^2]: the reference's linear (x, y[, z]) in odom; psi0 [rad];
+        dt [s] since the last step (None: no washout of the damping terms)."""
         g = self.gains
         c, s = math.cos(psi0), math.sin(psi0)
         error = float(zmp_base[0] - self._des[0])
-        v0 = (g.k_ps * error + g.k_ds * float(com_base[0] - zmp_base[0])
-              + ref_velocity[0] * c + ref_velocity[1] * s)
         psi_z = self.angle(zmp_base)
         psi_c = self.angle(com_base)
-        psidot = g.k_ppsi * psi_z + g.k_dpsi * (psi_z - psi_c)
+        damping = self._washout(np.array([float(com_base[0] - zmp_base[0]), psi_z - psi_c]), dt)
+        v0 = (g.k_ps * error + g.k_ds * damping[0]
+              + ref_velocity[0] * c + ref_velocity[1] * s)
+        psidot = g.k_ppsi * psi_z + g.k_dpsi * damping[1]
         v0dot = ref_acceleration[0] * c + ref_acceleration[1] * s
         return BaseCommand(v0_cmd=float(v0), psi0dot_cmd=float(psidot), v0dot_cmd=float(v0dot),
                            zmp_error=error, psi_z=psi_z, psi_c=psi_c)

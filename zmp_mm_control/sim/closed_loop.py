@@ -15,6 +15,11 @@ from ..core.controller import (BaseCommand, ControllerConfig, Observation, Refer
                                WholeBodyController)
 from ..core.model import RobotModel
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, Waypoint, plan
+from ..core.base_stabilizer import stabilizing_base_command
+from ..core.stability import StabilityController, StabilityGains
+from ..core.support_polygon import support_polygon_from_urdf
+from ..core.zmp import to_base_frame
+from ..core.zmp_dob import ZmpObserver, ZmpObserverParams
 from .model_errors import ModelErrors, apply_model_errors
 from .world import PlantConfig, PlantState, World
 
@@ -28,6 +33,11 @@ class LoopLog:
     ref_acceleration: list = field(default_factory=list)
     ee_position: list = field(default_factory=list)       # ground truth
     cop: list = field(default_factory=list)               # ground truth, odom
+    cop_base: list = field(default_factory=list)          # ground truth, base_link
+    zmp_base: list = field(default_factory=list)          # observer (selected form), base_link
+    zmp_classic_base: list = field(default_factory=list)  # observer eqs. 9-10, base_link
+    com_base: list = field(default_factory=list)          # observer, base_link
+    margin: list = field(default_factory=list)            # [m] true CoP to the polygon's edges
     base_pose: list = field(default_factory=list)         # x, y, yaw (ground truth)
     base_velocity: list = field(default_factory=list)     # v0, psi0_dot (ground truth)
     base_command: list = field(default_factory=list)      # v0_cmd, psi0dot_cmd
@@ -52,6 +62,13 @@ def observation_from_state(state: PlantState, previous_effort: np.ndarray | None
         applied_effort=previous_effort)
 
 
+def state_cop_base(state: PlantState, q: np.ndarray) -> np.ndarray:
+    """The ground-truth CoP in base_link (the base's own origin when there is no contact)."""
+    if not np.all(np.isfinite(state.cop)):
+        return np.zeros(3)
+    return to_base_frame(state.cop, q)
+
+
 def reference_from_sample(s: ReferenceSample) -> Reference:
     return Reference(position=s.position, quaternion=s.quaternion,
                      linear_velocity=s.linear_velocity, angular_velocity=s.angular_velocity,
@@ -66,19 +83,31 @@ def straight_line(start: ReferenceSample, offset, limits: Limits) -> Trajectory:
 
 
 class ClosedLoop:
-    """World + controller; ``run(trajectory, seconds)`` logs every tick."""
+    """World + controller (+ ZMP observer and stability controller when `stability` is
+    given); ``run(trajectory, seconds)`` logs every tick.
+
+    The ZMP observer runs every tick (it is the estimate the paper's figures show); the base is
+    steered by eqs. 28-31 from it when `stability` is given and `stability_enabled`, else by the
+    reference's feed-forward.
+    """
 
     def __init__(self, arm_positions, model_errors: ModelErrors | None = None,
                  plant: PlantConfig = PlantConfig(),
-                 controller: ControllerConfig = ControllerConfig(), base_command_fn=None):
+                 controller: ControllerConfig = ControllerConfig(),
+                 stability: StabilityGains | None = None, stability_enabled: bool = True,
+                 observer: ZmpObserverParams = ZmpObserverParams(), base_xy_yaw=(0.0, 0.0, 0.0)):
         self.model = RobotModel.from_urdf()
         errors = ModelErrors.default() if model_errors is None else model_errors
         self.world = World(apply_model_errors(self.model.urdf_text, errors), plant)
-        self.state = self.world.reset(arm_positions)
+        self.state = self.world.reset(arm_positions, base_xy_yaw)
         self.controller = WholeBodyController(self.model, controller)
-        self.base_command_fn = base_command_fn   # (state, reference) -> BaseCommand | None
+        self.observer = ZmpObserver(self.model, observer)
+        self.polygon = support_polygon_from_urdf(self.model.urdf_text)
+        self.stability = (StabilityController(stability, self.polygon)
+                          if stability is not None and stability_enabled else None)
         self.dt = plant.dt
         self._applied = None
+        self.estimate = None
 
     def start_sample(self) -> ReferenceSample:
         q, _ = self.world.model_configuration(self.state)
@@ -98,9 +127,15 @@ class ClosedLoop:
                 sample = trajectory.sample(state.t - start_time)
             reference = reference_from_sample(sample) if sample is not None else None
             obs = observation_from_state(state, self._applied)
+            q, v = self.world.model_configuration(state)
+            tau_arm = self._applied[:7] if self._applied is not None else np.zeros(7)
+            est = self.estimate = self.observer.update(q, v, tau_arm, self.dt,
+                                                       state.velocity[7:9])
             base_cmd: BaseCommand | None = None
-            if self.base_command_fn is not None and reference is not None:
-                base_cmd = self.base_command_fn(state, reference)
+            if self.stability is not None and reference is not None:
+                base_cmd = stabilizing_base_command(self.stability, est.zmp_selected_base,
+                                                    est.com_base, reference, obs.base_pose[2],
+                                                    self.dt)
             cmd = self.controller.step(obs, reference, base_cmd, self.dt)
             if sample is not None:
                 log.t.append(state.t)
@@ -109,6 +144,12 @@ class ClosedLoop:
                 log.ref_acceleration.append(sample.linear_acceleration)
                 log.ee_position.append(state.ee_position)
                 log.cop.append(state.cop)
+                log.zmp_base.append(est.zmp_selected_base)
+                log.zmp_classic_base.append(est.zmp_classic_base)
+                log.com_base.append(est.com_base)
+                log.cop_base.append(to_base_frame(state.cop, q) if np.all(np.isfinite(state.cop))
+                                    else np.full(3, np.nan))
+                log.margin.append(self.polygon.margin(state_cop_base(state, q))[0])
                 log.base_pose.append(obs.base_pose)
                 log.base_velocity.append(obs.base_velocity)
                 log.base_command.append([cmd.base_command.v0, cmd.base_command.psi0_dot])

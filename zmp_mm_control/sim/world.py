@@ -34,6 +34,8 @@ class PlantConfig:
     stiction_velocity: float = 1e-3        # [rad/s]
     rolling_resistance: float = 0.01       # [-] wheel rolling resistance coefficient
     wheel_friction: float = 1.0            # [-] wheel-ground Coulomb coefficient
+    contact_stiffness: float = 1e7         # [N/m] wheel and caster contacts (tyre compliance)
+    contact_damping: float = 2e4           # [N s/m] (about critical for the robot's mass)
     tilt_limit: float = 0.1                # [rad] base tilt reported as tipped
     lift_time: float = 0.02                # [s] a wheel off the ground this long is tipped
     settle_time: float = 0.3               # [s] braked settling on the ground at reset
@@ -41,7 +43,8 @@ class PlantConfig:
     gui: bool = False
 
     def validate(self) -> None:
-        positive = ('dt', 'gravity', 'stiction_velocity', 'tilt_limit', 'lift_time')
+        positive = ('dt', 'gravity', 'stiction_velocity', 'tilt_limit', 'lift_time',
+                    'contact_stiffness', 'contact_damping')
         non_negative = ('static_friction', 'dynamic_friction', 'rolling_resistance',
                         'wheel_friction', 'settle_time')
         for f in fields(self):
@@ -127,13 +130,19 @@ class World:
         for link in [-1] + list(range(p.getNumJoints(self.robot, physicsClientId=c))):
             p.changeDynamics(self.robot, link, linearDamping=0.0, angularDamping=0.0,
                              jointDamping=0.0, physicsClientId=c)
+        # Four support points on a rigid body are statically indeterminate: with rigid contacts
+        # the solver shares the load arbitrarily (one wheel got a third of the other's, and
+        # slipped). Compliant contacts, like tyres, make the share the physical one.
+        compliance = dict(contactStiffness=config.contact_stiffness,
+                          contactDamping=config.contact_damping)
         for name in WHEEL_LINKS:
             p.changeDynamics(self.robot, self.link_index[name],
                              lateralFriction=config.wheel_friction, rollingFriction=0.0,
-                             spinningFriction=0.0, physicsClientId=c)
+                             spinningFriction=0.0, physicsClientId=c, **compliance)
         for name in CASTER_LINKS:   # passive casters: free to roll any way
             p.changeDynamics(self.robot, self.link_index[name], lateralFriction=0.0,
-                             rollingFriction=0.0, spinningFriction=0.0, physicsClientId=c)
+                             rollingFriction=0.0, spinningFriction=0.0, physicsClientId=c,
+                             **compliance)
         # Wheel radius [m] = height of the wheel axle above the ground in the URDF.
         self.wheel_radius = _wheel_axle_height(urdf_text)
         dyn = p.getDynamicsInfo(self.robot, -1, physicsClientId=c)
