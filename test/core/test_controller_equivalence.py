@@ -200,7 +200,9 @@ class _ReferenceController:
             saturated = saturated or bool(np.any(limited != clipped))
             clipped = limited
         self.last_effort = clipped.copy()
-        return dict(effort=clipped, raw_effort=raw_effort, saturated=saturated,
+        J_arm = self.model.ee_jacobian(q)[:3, ARM]     # ManipulabilityObserver.manipulability
+        manipulability = float(np.sqrt(max(np.linalg.det(J_arm @ J_arm.T), 0.0)))
+        return dict(manipulability=manipulability, effort=clipped, raw_effort=raw_effort, saturated=saturated,
                     ee_position=oMe.translation.copy(),
                     ee_quaternion=pin.Quaternion(oMe.rotation).coeffs().copy(),
                     ee_twist=ee_twist, disturbance=dhat.copy())
@@ -236,6 +238,7 @@ def _fix_q_star(ctrl: WholeBodyController, q_star, q_star_velocity):
     obs = ctrl.manipulability
     obs.q_star = q_star.copy()
     obs.update = lambda q, target: obs.q_star
+    obs.iterate = lambda q, target, arm=None: obs.q_star.copy()   # the spread-out update
     ctrl._q_star_prev = None              # the velocity is the one given, not a difference
     ctrl._q_star_velocity = q_star_velocity.copy()
 
@@ -282,7 +285,8 @@ def test_step_matches_the_original_algorithm(model, config):
         assert cmd.mode == 'tracking', cmd.reason
         _close(cmd.effort, expected['effort'], f'tick {k} effort')
         assert cmd.saturated == expected['saturated'], k
-        for name in ('ee_position', 'ee_quaternion', 'ee_twist', 'disturbance'):
+        for name in ('ee_position', 'ee_quaternion', 'ee_twist', 'disturbance',
+                     'manipulability'):
             _close(getattr(cmd, name), expected[name], f'tick {k} {name}')
         unsaturated += not expected['saturated']
         previous = expected['effort'] + rng.normal(scale=0.5, size=9)   # what the plant applied

@@ -38,7 +38,7 @@ from . import diffdrive as dd
 from .dob import JointDisturbanceObserver
 from .manipulability import ManipulabilityConfig, ManipulabilityObserver
 from .model import ARM, NQ, RobotModel
-from .opspace import SingularTaskError, task_bias_force, task_dynamics
+from .opspace import SingularTaskError, TaskDynamics, task_bias_force, task_dynamics
 from .robot_parameters import RobotParameters
 
 NU = 9   # reduced coordinates [v0, psi0_dot, q1..q7]
@@ -53,7 +53,7 @@ class ControllerConfig:
     kp_orientation: float = 400.0      # [1/s^2]
     kd_orientation: float = 40.0       # [1/s]
     base_share: str = 'consistent'     # 'consistent' or 'paper' (B_n, eq. 26)
-    wheel_velocity_gain: float = 20.0  # [1/s] K_v of eq. 27
+    wheel_velocity_gain: float = 5.0   # [1/s] K_v of eq. 27 (ZMP loop: K_v k (k_ps - k_ds) < 1)
     manipulability_p: float = 25.0     # [1/s^2] P of eq. 40 (acceleration level)
     manipulability_d: float = 10.0     # [1/s] D of eq. 40
     manipulability_period: int = 10    # [ticks] between manipulability observer updates
@@ -177,11 +177,23 @@ class WholeBodyController:
         Jkinv = dd.J_k_inverse(self.base)
         # Wheels' spin kinetic energy 1/2 I_W |thetad|^2 with thetad = J_k^-1 nu_b.
         self._wheel_spin_inertia = self.base.wheel_inertia * Jkinv.T @ Jkinv
+        # Constant per-tick matrices, built once. Wheel vectors at the boundary are in joint
+        # order [left, right]; the paper's are [right, left]: the reversal is folded in.
+        self._J_k = dd.J_k(self.base)
+        self._wheel_to_reduced = Jkinv.T[:, ::-1].copy()      # [tau_l, tau_r] -> [f, tau_z]
+        self._reduced_to_wheel = dd.J_k(self.base).T[::-1].copy()   # [f, tau_z] -> [l, r]
+        self._S_arm = np.zeros((NQ, NU))                      # S with the base block zero
+        self._S_arm[3:, 2:] = np.eye(7)
+        self._S_arm[2, 1] = 1.0
+        self._lower = np.tril_indices(NQ, -1)
+        self._kp = np.array([config.kp_position] * 3 + [config.kp_orientation] * 3)[:self.n_task]
+        self._kd = np.array([config.kd_position] * 3 + [config.kd_orientation] * 3)[:self.n_task]
         self._hold: Reference | None = None
         self._last_effort: np.ndarray | None = None
         self._ticks = 0
         self._q_star_velocity = np.zeros(7)
         self._q_star_prev: np.ndarray | None = None
+        self._q_star_work: np.ndarray | None = None   # q* update in progress (see _observe)
 
     # --- public ---------------------------------------------------------------------
     def reset(self) -> None:
@@ -192,6 +204,7 @@ class WholeBodyController:
         self._ticks = 0
         self._q_star_prev = None
         self._q_star_velocity[:] = 0.0
+        self._q_star_work = None
 
     def step(self, obs: Observation, reference: Reference | None,
              base_command: BaseCommand | None, dt: float) -> Command:
@@ -244,29 +257,30 @@ class WholeBodyController:
         ``M nud + h = tau_r`` with ``qdot = S nu``, ``qdd = S nud + Sdot nu``; J, drift: the
         tool Jacobian on nu and ``J nud + drift`` its (classical) acceleration.
         """
-        model, data = self.model.model, self.model.data
+        model, data, frame = self.model.model, self.model.data, self.model.ee_frame_id
         yaw = float(q[2])
-        v0, w0 = float(nu[0]), float(nu[1])
-        S = np.zeros((NQ, NU))
-        S[:3, :2] = dd.S_b(yaw)
-        S[3:, 2:] = np.eye(7)
+        c, s = math.cos(yaw), math.sin(yaw)
+        S = self._S_arm.copy()
+        S[0, 0], S[1, 0] = c, s                    # the base block S_b(yaw)
         qdot = S @ nu
+        v0w0 = float(nu[0]) * float(nu[1])
         Sdot_nu = np.zeros(NQ)
-        Sdot_nu[0] = -math.sin(yaw) * w0 * v0
-        Sdot_nu[1] = math.cos(yaw) * w0 * v0
-        pin.computeAllTerms(model, data, q, qdot)
-        A = np.triu(data.M) + np.triu(data.M, 1).T
-        h = data.nle.copy()
-        J_full = pin.getFrameJacobian(model, data, self.model.ee_frame_id,
-                                      pin.LOCAL_WORLD_ALIGNED).copy()
-        oMe = pin.SE3(data.oMf[self.model.ee_frame_id])
-        pin.forwardKinematics(model, data, q, qdot, Sdot_nu)
-        acc = pin.getFrameClassicalAcceleration(model, data, self.model.ee_frame_id,
-                                                pin.LOCAL_WORLD_ALIGNED)
-        drift = np.concatenate([acc.linear, acc.angular])[:self.n_task]  # Jdot qdot + J Sdot nu
+        Sdot_nu[0], Sdot_nu[1] = -s * v0w0, c * v0w0
+        # One RNEA pass at (q, qdot, Sdot nu) gives h + A Sdot nu directly and leaves the joint
+        # velocities and accelerations of (qdot, Sdot nu) in data, which is what the drift
+        # needs; CRBA in world convention also fills the joint Jacobians. (The first version
+        # ran computeAllTerms and then forwardKinematics again for the drift.)
+        h_plus = pin.rnea(model, data, q, qdot, Sdot_nu)          # h + A Sdot nu
+        pin.updateFramePlacement(model, data, frame)
+        acc = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+        drift = np.array(acc.vector[:self.n_task])                # Jdot qdot + J Sdot nu
+        A = pin.crba(model, data, q, pin.Convention.WORLD)
+        A[self._lower] = A.T[self._lower]        # symmetric whether or not crba fills below
+        J_full = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+        oMe = pin.SE3(data.oMf[frame])
         M = S.T @ A @ S
         M[:2, :2] += self._wheel_spin_inertia
-        return ReducedDynamics(M=M, h=S.T @ (h + A @ Sdot_nu), J=(J_full @ S)[:self.n_task],
+        return ReducedDynamics(M=M, h=S.T @ h_plus, J=(J_full @ S)[:self.n_task],
                                drift=drift, S=S, Sdot_nu=Sdot_nu, qdot=qdot, J_full=J_full,
                                oMe=oMe)
 
@@ -284,64 +298,26 @@ class WholeBodyController:
                  mode: str) -> Command:
         cfg = self.config
         q = self._q(obs)
-        yaw = float(obs.base_pose[2])
         nu = np.concatenate([obs.base_velocity, obs.arm_velocity])
         rd = self.reduced_dynamics(q, nu)
-        M, hr, J, drift, J_full, qdot, oMe = rd.M, rd.h, rd.J, rd.drift, rd.J_full, rd.qdot, rd.oMe
+        M, hr, J, drift, J_full, oMe = rd.M, rd.h, rd.J, rd.drift, rd.J_full, rd.oMe
         M_inv = np.linalg.inv(M)
 
         # 2. priority 1: the end-effector, eq. 20 and eqs. 1-4
-        ee_twist = J_full @ qdot
-        e_pos = ref.position - oMe.translation
-        alpha = (ref.linear_acceleration + cfg.kd_position * (ref.linear_velocity - ee_twist[:3])
-                 + cfg.kp_position * e_pos)
-        if self.n_task == 6:
-            R_ref = pin.Quaternion(np.asarray(ref.quaternion, float)).normalized()
-            e_rot = pin.log3(R_ref.toRotationMatrix() @ oMe.rotation.T)
-            alpha_rot = (ref.angular_acceleration
-                         + cfg.kd_orientation * (ref.angular_velocity - ee_twist[3:])
-                         + cfg.kp_orientation * e_rot)
-            alpha = np.concatenate([alpha, alpha_rot])
+        R_ref = _rotation(ref.quaternion)
+        ee_twist = J_full @ rd.qdot
+        alpha = self._task_acceleration(ref, R_ref, oMe, ee_twist)
         task = task_dynamics(J, M_inv, cfg.max_condition)
         mu = task_bias_force(task, M_inv, hr, drift)
         h_c = task.Lambda @ alpha + mu                                  # eq. 1
         nud_task = task.Jtilde @ (alpha - drift)                        # what h_c accelerates
 
         # 3. priority 2: the base, in the null space of the task
-        wheel_v_rl = np.asarray(obs.wheel_velocity, float)[::-1]        # [right, left]
-        thetadd_ref = self.wheel_controller.reference_acceleration(
-            np.array([base_cmd.v0, base_cmd.psi0_dot]),
-            np.array([base_cmd.v0_dot, base_cmd.psi0_ddot]), wheel_v_rl)   # eq. 27
-        Jb = np.zeros((2, NU))
-        Jb[:, :2] = np.eye(2)
-        if cfg.base_share == 'paper':
-            tau_w = dd.B_n(self.base) @ thetadd_ref                     # eqs. 25-27
-            tau_b = dd.J_d(self.base, yaw) @ tau_w                      # eq. 33
-            tau_null_base = np.zeros(NU)
-            tau_null_base[:2] = dd.S_b(yaw).T @ tau_b
-            nud_base = nud_task + M_inv @ task.NT @ tau_null_base
-            N2 = task.N
-        else:
-            alpha_base = dd.J_k(self.base) @ thetadd_ref                # [v0dot, psi0ddot] ref
-            Jb_1 = Jb @ task.N
-            base_task = task_dynamics(Jb_1, M_inv, cfg.max_condition)
-            nud_base = nud_task + base_task.Jtilde @ (alpha_base - Jb @ nud_task)
-            N2 = task.N @ base_task.N
+        nud_base, N2 = self._base_acceleration(obs, base_cmd, task, M_inv, nud_task)
 
         # 4. priority 3: the arm toward greatest manipulability, eq. 40
-        if self._ticks % int(cfg.manipulability_period) == 0 or self.manipulability.q_star is None:
-            target = pin.SE3(pin.Quaternion(np.asarray(ref.quaternion, float)).normalized()
-                             .toRotationMatrix(), np.asarray(ref.position, float))
-            q_star = self.manipulability.update(q, target)
-            if self._q_star_prev is not None:
-                self._q_star_velocity = (q_star - self._q_star_prev) / (
-                    dt * int(cfg.manipulability_period))
-            self._q_star_prev = q_star.copy()
-        q_star = self.manipulability.q_star
-        a_posture = np.zeros(NU)
-        a_posture[2:] = (cfg.manipulability_p * (q_star - obs.arm_position)
-                         + cfg.manipulability_d * (self._q_star_velocity - obs.arm_velocity)
-                         - cfg.joint_damping * obs.arm_velocity)
+        self._observe_manipulability(q, ref, R_ref, dt)
+        a_posture = self._posture_acceleration(obs)
         nud = nud_base + N2 @ (a_posture - nud_base)
         tau_null = hr + M @ (nud - nud_task)          # lies in range(N^T): M N = N^T M
         tau = J.T @ h_c + task.NT @ tau_null          # eq. 3
@@ -349,37 +325,127 @@ class WholeBodyController:
         # 5. disturbance observer on every coordinate
         if cfg.dob_enabled and obs.applied_effort is not None:
             applied = np.asarray(obs.applied_effort, float)
-            tau_applied = np.concatenate([
-                dd.wheel_torques_to_reduced_force(self.base, applied[7:][::-1]), applied[:7]])
+            tau_applied = np.concatenate([self._wheel_to_reduced @ applied[7:], applied[:7]])
             dhat = self.dob.update(M, hr, tau_applied, nu, dt)
             tau = tau + dhat
         else:
             dhat = np.zeros(NU)
 
         # reduced forces -> actuator torques (joint order: arm, left, right)
-        tau_w_rl = dd.reduced_force_to_wheel_torques(self.base, tau[:2])
-        effort = np.concatenate([tau[2:], tau_w_rl[::-1]])
-        if not np.all(np.isfinite(effort)):
+        effort = np.empty(9)
+        effort[:7] = tau[2:]
+        effort[7:] = self._reduced_to_wheel @ tau[:2]
+        if not np.isfinite(effort).all():
             raise FloatingPointError('computed torque is not finite')
         effort, saturated = self._limit(effort, dt)
         self._ticks += 1
         return Command(effort=effort, mode=mode, saturated=saturated, base_command=base_cmd,
                        ee_position=oMe.translation.copy(),
                        ee_quaternion=pin.Quaternion(oMe.rotation).coeffs().copy(),
-                       ee_twist=ee_twist, manipulability=self.manipulability.manipulability(q),
+                       ee_twist=ee_twist, manipulability=self.manipulability.measure(J_full[:, ARM]),
                        disturbance=dhat.copy())
+
+    def _task_acceleration(self, ref: Reference, R_ref: np.ndarray, oMe: pin.SE3,
+                           ee_twist: np.ndarray) -> np.ndarray:
+        """alpha_c of eq. 20: feed-forward + PD on the pose error (orientation as log3), with
+        the position and orientation gains side by side in one vector each."""
+        e_pos = ref.position - oMe.translation
+        if self.n_task == 3:
+            return (ref.linear_acceleration + self._kd * (ref.linear_velocity - ee_twist[:3])
+                    + self._kp * e_pos)
+        error = np.concatenate([e_pos, pin.log3(R_ref @ oMe.rotation.T)])
+        velocity = np.concatenate([ref.linear_velocity, ref.angular_velocity])
+        acceleration = np.concatenate([ref.linear_acceleration, ref.angular_acceleration])
+        return acceleration + self._kd * (velocity - ee_twist) + self._kp * error
+
+    def _base_acceleration(self, obs: Observation, base_cmd: BaseCommand, task: TaskDynamics,
+                           M_inv: np.ndarray, nud_task: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray]:
+        """Priority 2 (eqs. 21-27, 33): (nud with the base's share, the null space left)."""
+        cfg = self.config
+        wheel_v = obs.wheel_velocity
+        thetadd_ref = self.wheel_controller.reference_acceleration(   # eq. 27, [right, left]
+            (base_cmd.v0, base_cmd.psi0_dot), (base_cmd.v0_dot, base_cmd.psi0_ddot),
+            (float(wheel_v[1]), float(wheel_v[0])))
+        if cfg.base_share == 'paper':
+            yaw = float(obs.base_pose[2])
+            tau_w = dd.B_n(self.base) @ thetadd_ref                     # eqs. 25-27
+            tau_b = dd.J_d(self.base, yaw) @ tau_w                      # eq. 33
+            tau_null_base = np.zeros(NU)
+            tau_null_base[:2] = dd.S_b(yaw).T @ tau_b
+            return nud_task + M_inv @ task.NT @ tau_null_base, task.N
+        alpha_base = self._J_k @ thetadd_ref                    # [v0dot, psi0ddot] ref
+        # The base task's Jacobian is [I_2 0]: seen through the task's null space it is the
+        # first two rows of N, and its velocity the first two entries.
+        base_task = task_dynamics(task.N[:2], M_inv, cfg.max_condition)
+        nud_base = nud_task + base_task.Jtilde @ (alpha_base - nud_task[:2])
+        return nud_base, task.N @ base_task.N
+
+    def _observe_manipulability(self, q: np.ndarray, ref: Reference, R_ref: np.ndarray,
+                                dt: float) -> None:
+        """Advance the manipulability observer's q* (and its rate) toward the reference pose.
+
+        Every `manipulability_period` ticks q* gets `iterations` observer steps, as one update
+        did; they run one a tick over the first ticks of the period (several a tick only if
+        the period is shorter than the iterations), so no tick carries the whole update.
+        The first tick (no q* yet) runs a whole update: q* is needed at once.
+        """
+        observer, period = self.manipulability, int(self.config.manipulability_period)
+        target = None
+        if observer.q_star is None:
+            target = pin.SE3(R_ref, np.asarray(ref.position, float))
+            self._publish_q_star(observer.update(q, target), dt * period)
+            self._q_star_work = None
+            return
+        iterations = observer.config.iterations
+        per_tick = -(-iterations // period)                  # ceil
+        phase = self._ticks % period
+        done = phase * per_tick
+        if done >= iterations or (phase > 0 and self._q_star_work is None):
+            return                                           # nothing (left) this period
+        target = pin.SE3(R_ref, np.asarray(ref.position, float))
+        work = None if phase == 0 else self._q_star_work     # phase 0 starts from q*
+        for _ in range(min(per_tick, iterations - done)):
+            work = observer.iterate(q, target, work)
+        if done + per_tick >= iterations:
+            observer.q_star = work
+            self._publish_q_star(work, dt * period)
+            self._q_star_work = None
+        else:
+            self._q_star_work = work
+
+    def _publish_q_star(self, q_star: np.ndarray, interval: float) -> None:
+        if self._q_star_prev is not None:
+            self._q_star_velocity = (q_star - self._q_star_prev) / interval
+        self._q_star_prev = q_star.copy()
+
+    def _posture_acceleration(self, obs: Observation) -> np.ndarray:
+        """Eq. 40 on the arm coordinates, plus damping of the last null space."""
+        cfg = self.config
+        a_posture = np.zeros(NU)
+        a_posture[2:] = (cfg.manipulability_p * (self.manipulability.q_star - obs.arm_position)
+                         + cfg.manipulability_d * (self._q_star_velocity - obs.arm_velocity)
+                         - cfg.joint_damping * obs.arm_velocity)
+        return a_posture
 
     def _limit(self, effort: np.ndarray, dt: float) -> tuple[np.ndarray, bool]:
         """Saturate at the URDF limits, then limit the change since the last command."""
-        clipped = np.clip(effort, -self.effort_limit, self.effort_limit)
-        saturated = bool(np.any(clipped != effort))
+        limit = self.effort_limit
+        clipped = np.minimum(np.maximum(effort, -limit), limit)   # np.clip, without overhead
+        saturated = bool((clipped != effort).any())
         if self._last_effort is not None:
             step = self.config.torque_rate_limit * dt
-            limited = np.clip(clipped, self._last_effort - step, self._last_effort + step)
-            saturated = saturated or bool(np.any(limited != clipped))
+            last = self._last_effort
+            limited = np.minimum(np.maximum(clipped, last - step), last + step)
+            saturated = saturated or bool((limited != clipped).any())
             clipped = limited
         self._last_effort = clipped.copy()
         return clipped, saturated
+
+
+def _rotation(quaternion) -> np.ndarray:
+    """The rotation matrix of a (possibly unnormalised) quaternion x y z w."""
+    return pin.Quaternion(np.asarray(quaternion, float)).normalized().toRotationMatrix()
 
 
 def _wheel_effort_limit(model: RobotModel) -> float:
@@ -391,8 +457,28 @@ def _wheel_effort_limit(model: RobotModel) -> float:
     raise ValueError('URDF lacks left_wheel_joint')
 
 
+_OBSERVATION_FIELDS = ('arm_position', 'arm_velocity', 'wheel_velocity', 'base_pose',
+                       'base_velocity')
+_REFERENCE_FIELDS = ('position', 'quaternion', 'linear_velocity', 'angular_velocity',
+                     'linear_acceleration', 'angular_acceleration')
+
+
+def _all_finite(values) -> bool:
+    """One isfinite over all the arrays (the common case); False if they cannot be joined,
+    so that the caller's per-field check names the culprit (or raises as it always did)."""
+    try:
+        return bool(np.isfinite(np.concatenate(values, dtype=float)).all())
+    except (TypeError, ValueError):
+        return False
+
+
 def _check_finite(obs: Observation) -> None:
-    for name in ('arm_position', 'arm_velocity', 'wheel_velocity', 'base_pose', 'base_velocity'):
+    values = [getattr(obs, name) for name in _OBSERVATION_FIELDS]
+    if obs.applied_effort is not None:
+        values.append(obs.applied_effort)
+    if _all_finite(values):
+        return
+    for name in _OBSERVATION_FIELDS:
         value = np.asarray(getattr(obs, name), float)
         if not np.all(np.isfinite(value)):
             raise ValueError(f'observation {name} is not finite: {value}')
@@ -401,10 +487,10 @@ def _check_finite(obs: Observation) -> None:
 
 
 def _check_finite_reference(ref: Reference) -> None:
-    for name in ('position', 'quaternion', 'linear_velocity', 'angular_velocity',
-                 'linear_acceleration', 'angular_acceleration'):
-        value = np.asarray(getattr(ref, name), float)
-        if not np.all(np.isfinite(value)):
-            raise ValueError(f'reference {name} is not finite: {value}')
-    if np.linalg.norm(ref.quaternion) < 1e-6:
+    if not _all_finite([getattr(ref, name) for name in _REFERENCE_FIELDS]):
+        for name in _REFERENCE_FIELDS:
+            value = np.asarray(getattr(ref, name), float)
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f'reference {name} is not finite: {value}')
+    if math.hypot(*(float(c) for c in ref.quaternion)) < 1e-6:
         raise ValueError('reference quaternion is zero')

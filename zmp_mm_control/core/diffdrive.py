@@ -103,11 +103,20 @@ class WheelVelocityController:
     def reference_acceleration(self, base_velocity_cmd: np.ndarray,
                                base_acceleration_cmd: np.ndarray,
                                wheel_velocity: np.ndarray) -> np.ndarray:
-        """Commands on [v0, psi0_dot] and their rates; wheel_velocity [thetad_r, thetad_l]."""
-        Jinv = J_k_inverse(self.params)
-        thetad_cmd = Jinv @ base_velocity_cmd           # eq. 23
-        thetadd_cmd = Jinv @ base_acceleration_cmd      # eq. 24
-        return self.K_v * (thetad_cmd - wheel_velocity) + thetadd_cmd
+        """Commands on [v0, psi0_dot] and their rates; wheel_velocity [thetad_r, thetad_l].
+
+        Two-element arithmetic in plain floats (numpy's per-call overhead would be most of the
+        cost at this size); the same products and sums as the matrix form of eqs. 23-24.
+        """
+        R, W = self.params.wheel_radius, self.params.wheel_gauge
+        a, b = 1 / R, W / (2 * R)                    # J_k^-1 = [[a, b], [a, -b]]
+        v, w = float(base_velocity_cmd[0]), float(base_velocity_cmd[1])
+        vd, wd = float(base_acceleration_cmd[0]), float(base_acceleration_cmd[1])
+        thetad_r, thetad_l = a * v + b * w, a * v + -b * w             # eq. 23
+        thetadd_r, thetadd_l = a * vd + b * wd, a * vd + -b * wd       # eq. 24
+        K = self.K_v
+        return np.array([K * (thetad_r - float(wheel_velocity[0])) + thetadd_r,
+                         K * (thetad_l - float(wheel_velocity[1])) + thetadd_l])
 
     def torques(self, base_velocity_cmd: np.ndarray, base_acceleration_cmd: np.ndarray,
                 wheel_velocity: np.ndarray) -> np.ndarray:

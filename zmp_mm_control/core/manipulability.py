@@ -8,6 +8,11 @@ runs a few Gauss-Newton steps that keep the tool on its target pose while a grad
 the arm's Jacobian. Warm started from the previous solution, so a few iterations a tick track a
 moving target. The base pose is taken as given: the observer answers "with the base where it
 is, which arm configuration is best?", and eq. 40 pulls the arm toward it in the null space.
+
+Speed: ``iterate`` is one such step on its own, so a controller can spread an update over
+several ticks. The gradient of ``log w`` is analytic (the closed-form derivative of the tool
+Jacobian of a revolute chain, from the Jacobian itself: no extra kinematics passes); only the
+separable joint-limit barrier keeps its finite difference, evaluated for all joints at once.
 """
 from __future__ import annotations
 
@@ -41,6 +46,21 @@ class ManipulabilityConfig:
             raise ValueError('manipulability measure_rows must be 3 or 6')
 
 
+def _skew_map() -> np.ndarray:
+    """E (3 x 9): ``(z @ E).reshape(3, 3)`` is the cross-product matrix [z]x of z (3,)."""
+    E = np.zeros((3, 9))
+    E[2, 1], E[1, 2] = -1.0, 1.0
+    E[2, 3], E[0, 5] = 1.0, -1.0
+    E[1, 6], E[0, 7] = -1.0, 1.0
+    return E
+
+
+_SKEW = _skew_map()
+_N_ARM = ARM.stop - ARM.start
+_UPPER = np.triu(np.ones((_N_ARM, _N_ARM)))             # i <= j
+_STRICT_UPPER = np.triu(np.ones((_N_ARM, _N_ARM)), 1)   # i < j
+
+
 class ManipulabilityObserver:
     def __init__(self, model: RobotModel, config: ManipulabilityConfig = ManipulabilityConfig()):
         config.validate()
@@ -50,6 +70,8 @@ class ManipulabilityObserver:
         lo, hi = model.limits.lower, model.limits.upper
         self._lo = lo + config.limit_margin
         self._hi = hi - config.limit_margin
+        self._span = (self._hi - self._lo) ** 2 / 4
+        self._at_and_ahead = np.array([[0.0], [config.finite_difference]])   # (2, 1)
 
     def reset(self) -> None:
         self.q_star = None
@@ -60,48 +82,73 @@ class ManipulabilityObserver:
 
     def manipulability(self, q: np.ndarray) -> float:
         """sqrt(det(J J^T)) of the arm's tool Jacobian (measure_rows rows) at q (10)."""
-        J = self.arm_jacobian(q, self.config.measure_rows)
+        return self.measure(self.arm_jacobian(q, 6))
+
+    def measure(self, J_arm: np.ndarray) -> float:
+        """sqrt(det(J J^T)) of the measure_rows first rows of an arm tool Jacobian (6 x 7)."""
+        J = J_arm[:self.config.measure_rows]
         return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
 
     def objective(self, q: np.ndarray) -> float:
         """log w plus the joint-limit barrier: what the ascent maximises."""
         w = self.manipulability(q)
-        qa = q[ARM]
-        span = (self._hi - self._lo) ** 2 / 4
-        inside = np.clip((qa - self._lo) * (self._hi - qa) / span, 1e-12, None)
-        return float(np.log(max(w, 1e-12)) + self.config.limit_barrier * np.sum(np.log(inside)))
+        return float(np.log(max(w, 1e-12))
+                     + self.config.limit_barrier * np.sum(self._log_inside(q[ARM])))
 
-    def _gradient(self, q: np.ndarray) -> np.ndarray:
+    def _log_inside(self, qa: np.ndarray) -> np.ndarray:
+        """Per joint, log of its normalised distance to both limits (the barrier's terms);
+        qa (..., 7)."""
+        inside = (qa - self._lo) * (self._hi - qa) / self._span
+        return np.log(np.maximum(inside, 1e-12))       # np.clip(inside, 1e-12, None)
+
+    def _gradient(self, qa: np.ndarray, J_arm: np.ndarray) -> np.ndarray:
+        """Gradient of the objective on the arm joints at qa, J_arm its tool Jacobian (6 x 7)."""
         eps = self.config.finite_difference
-        f0 = self.objective(q)
-        grad = np.zeros(7)
-        for i in range(7):
-            dq = q.copy()
-            dq[3 + i] += eps
-            grad[i] = (self.objective(dq) - f0) / eps
-        return grad
+        # The barrier is a sum of one-joint terms: its forward difference along each joint is
+        # the difference of that joint's term, all seven at once (as the per-joint loop did).
+        at, ahead = self._log_inside(qa + self._at_and_ahead)
+        return (_log_manipulability_gradient(J_arm, self.config.measure_rows)
+                + self.config.limit_barrier * ((ahead - at) / eps))
 
     def _task_error(self, q: np.ndarray, target: pin.SE3) -> np.ndarray:
-        current = self.model.ee_placement(q)
+        return self._error(self.model.ee_placement(q), target)
+
+    def _error(self, current: pin.SE3, target: pin.SE3) -> np.ndarray:
         e_pos = target.translation - current.translation
         if self.config.task_dims == 3:
             return e_pos
         e_rot = pin.log3(target.rotation @ current.rotation.T)   # odom axes
         return np.concatenate([e_pos, e_rot])
 
+    def iterate(self, q: np.ndarray, target: pin.SE3, arm: np.ndarray | None = None
+                ) -> np.ndarray:
+        """One Gauss-Newton + ascent step from the arm configuration `arm` (default: q*, else
+        q's) with the base at q[:3]; returns the improved arm configuration (7). q* unchanged."""
+        qs = q.copy()
+        if arm is not None:
+            qs[ARM] = arm
+        elif self.q_star is not None:
+            qs[ARM] = self.q_star
+        model, data, frame = self.model.model, self.model.data, self.model.ee_frame_id
+        J_arm = pin.computeFrameJacobian(model, data, qs, frame, pin.LOCAL_WORLD_ALIGNED)[:, ARM]
+        pin.updateFramePlacement(model, data, frame)   # the tool pose from the same pass
+        # Gauss-Newton on the task error plus the ascent in the null space of J, both from
+        # J's SVD: J^+ e = V S^-1 U^T e and (I - J^+ J) g = g - V_r V_r^T g (V_r: the right
+        # singular vectors pinv keeps, s > 1e-6 s_max).
+        u, s, vt = np.linalg.svd(J_arm[:self.config.task_dims], full_matrices=False)
+        kept = s > 1e-6 * s[0]
+        s_inv = np.divide(1.0, s, where=kept, out=np.zeros_like(s))
+        step = vt.T @ (s_inv * (u.T @ self._error(data.oMf[frame], target)))
+        gradient = self._gradient(qs[ARM], J_arm)
+        step += self.config.ascent_step * (gradient - vt.T @ (kept * (vt @ gradient)))
+        return np.clip(qs[ARM] + step, self._lo, self._hi)
+
     def update(self, q: np.ndarray, target: pin.SE3) -> np.ndarray:
         """Improve q* for the end-effector target (odom) with the base at q[:3]; returns q* (7)."""
-        qs = q.copy()
-        if self.q_star is not None:
-            qs[ARM] = self.q_star
+        arm = None
         for _ in range(self.config.iterations):
-            J = self.arm_jacobian(qs)
-            J_pinv = np.linalg.pinv(J, rcond=1e-6)
-            step = J_pinv @ self._task_error(qs, target)
-            null = np.eye(7) - J_pinv @ J
-            step += self.config.ascent_step * null @ self._gradient(qs)
-            qs[ARM] = np.clip(qs[ARM] + step, self._lo, self._hi)
-        self.q_star = qs[ARM].copy()
+            arm = self.iterate(q, target, arm)
+        self.q_star = arm.copy()
         return self.q_star
 
     def solve(self, q: np.ndarray, target: pin.SE3, iterations: int = 300,
@@ -130,3 +177,32 @@ class ManipulabilityObserver:
                 best, best_value = self.q_star.copy(), value
         self.q_star = best if best is not None else self.q_star
         return self.q_star
+
+
+def _log_manipulability_gradient(J_arm: np.ndarray, rows: int) -> np.ndarray:
+    """d log w / dq (7) for w = sqrt(det(J J^T)) of the first `rows` rows of J_arm (6 x 7), the
+    tool Jacobian [linear; angular] of a revolute chain in world axes at the tool point.
+
+    d log w / dq_i = tr(G^-1 J dJ_i^T) = sum(P * dJ_i), G = J J^T, P = G^-1 J, and the columns
+    of dJ_i = dJ/dq_i follow from J alone (z_k the joint axes, v_k = z_k x (p - o_k)):
+      linear  dv_j/dq_i = z_i x v_j (i <= j),  z_j x v_i (i > j)
+      angular dz_j/dq_i = z_i x z_j (i < j),   0 (i >= j)
+    w below 1e-12 (a singular arm): the objective is clipped flat there, gradient zero.
+    """
+    J = J_arm[:rows]
+    G = J @ J.T
+    if not np.linalg.det(G) > 1e-24:
+        return np.zeros(J_arm.shape[1])
+    P = np.linalg.solve(G, J)
+    V, Z = J_arm[:3], J_arm[3:]
+    n = J_arm.shape[1]
+    skew = (Z.T @ _SKEW).reshape(3 * n, 3)        # stacked [z_i]x
+    Zx_V = (skew @ V).reshape(n, 3, n)            # [i, :, j] = z_i x v_j
+    # grad_i = sum over j, r of mask_ij (z_i x v_j)_r P_rj and (z_j x v_i)_r P_rj, ...
+    Pv = P[:3]
+    grad = np.einsum('irj,rj,ij->i', Zx_V, Pv, _UPPER)                # i <= j
+    grad += np.einsum('jri,rj,ji->i', Zx_V, Pv, _STRICT_UPPER)        # i > j
+    if rows == 6:
+        Zx_Z = (skew @ Z).reshape(n, 3, n)        # [i, :, j] = z_i x z_j
+        grad += np.einsum('irj,rj,ij->i', Zx_Z, P[3:], _STRICT_UPPER)  # i < j
+    return grad

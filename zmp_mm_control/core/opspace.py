@@ -9,6 +9,7 @@ A torque through ``N^T = I - J^T Jtilde^T`` causes no task acceleration.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,19 +43,55 @@ def task_dynamics(J: np.ndarray, M_inv: np.ndarray, max_condition: float = 1e8) 
 
     Raises SingularTaskError when J M^-1 J^T is worse conditioned than `max_condition`.
     """
-    Lambda_inv = J @ M_inv @ J.T
-    if not np.all(np.isfinite(Lambda_inv)):
+    M_inv_JT = M_inv @ J.T
+    Lambda_inv = J @ M_inv_JT
+    if not np.isfinite(Lambda_inv).all():
         raise SingularTaskError('task inertia is not finite', float('inf'))
-    eig = np.linalg.eigvalsh(0.5 * (Lambda_inv + Lambda_inv.T))
-    condition = float(eig[-1] / eig[0]) if eig[0] > 0 else float('inf')
+    Lambda, condition = _inverse_if_well_conditioned(Lambda_inv, max_condition)
+    Jtilde = M_inv_JT @ Lambda
+    N = Jtilde @ J
+    N *= -1.0
+    N.flat[::N.shape[0] + 1] += 1.0       # I - Jtilde J without building I
+    return TaskDynamics(J=J, Lambda=Lambda, Jtilde=Jtilde, N=N, condition=condition)
+
+
+def _inverse_if_well_conditioned(A: np.ndarray, max_condition: float
+                                 ) -> tuple[np.ndarray, float]:
+    """(the symmetrised A^-1, cond(A)) of a nearly symmetric A (J M^-1 J^T up to rounding).
+
+    SingularTaskError unless 0 < cond < max_condition, the exact condition number from the
+    eigenvalues of A's symmetric part as before (the brake decision must not move). 2 x 2 (the
+    base task) in closed form: numpy's per-call overhead would be most of its cost. (An
+    eigendecomposition giving the inverse too was tried: no faster at 6 x 6, J Jtilde = I less
+    exact.)
+    """
+    if A.shape[0] == 2:
+        inverse, condition = _inverse_2x2(A)
+        _check_condition(condition, max_condition)
+    else:
+        eig = np.linalg.eigvalsh(0.5 * (A + A.T))
+        condition = float(eig[-1] / eig[0]) if eig[0] > 0 else float('inf')
+        _check_condition(condition, max_condition)
+        inverse = np.linalg.inv(A)
+    return 0.5 * (inverse + inverse.T), condition
+
+
+def _inverse_2x2(A: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """(A^-1, condition of A's symmetric part) by hand; (None, inf) if that is not positive."""
+    a, b, c, d = float(A[0, 0]), float(A[0, 1]), float(A[1, 0]), float(A[1, 1])
+    s = 0.5 * (b + c)
+    largest = 0.5 * (a + d) + math.hypot(0.5 * (a - d), s)
+    smallest = (a * d - s * s) / largest if largest > 0 else 0.0   # det / largest: no
+    if not smallest > 0:                                           # cancellation
+        return None, float('inf')
+    det = a * d - b * c
+    return np.array([[d / det, -b / det], [-c / det, a / det]]), largest / smallest
+
+
+def _check_condition(condition: float, max_condition: float) -> None:
     if not condition < max_condition:
         raise SingularTaskError(f'task is singular: cond(J M^-1 J^T) = {condition:.3g}',
                                 condition)
-    Lambda = np.linalg.inv(Lambda_inv)
-    Lambda = 0.5 * (Lambda + Lambda.T)
-    Jtilde = M_inv @ J.T @ Lambda
-    N = np.eye(J.shape[1]) - Jtilde @ J
-    return TaskDynamics(J=J, Lambda=Lambda, Jtilde=Jtilde, N=N, condition=condition)
 
 
 def task_bias_force(task: TaskDynamics, M_inv: np.ndarray, h: np.ndarray,
