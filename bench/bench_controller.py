@@ -12,6 +12,8 @@ same states.
 Rows (one run; these machines are shared and noisy: read medians and ratios, not the tail of a
 single run as a property of the code):
 - ``step``: the whole controller step (perf_counter around ``step``), median / p90 / p99 / max.
+- ``step, per-tick min of N``: each tick's fastest of the N replays (same states, same work):
+  what is left when another process's preemption of one replay is filtered out.
 - ``step, manipulability ticks`` / ``other ticks``: the same split by whether the observer ran.
 - ``manipulability observer``: its work alone, on the ticks it runs.
 - ``pinocchio share``: a second replay with every pinocchio call timed separately (a thin timing
@@ -34,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # run from a chec
 
 ARM_HOME = [0.0, 0.032, 0.0, 1.286, 0.0, 1.824, 0.0]   # as test_controller_closed_loop.py
 DT = 1e-3
-OBSERVER_METHODS = ('update', 'iterate')   # what the controller calls on its observer
+OBSERVER_METHODS = ('update', 'advance')   # what the controller calls on its observer
 
 
 def record_line_run() -> tuple[list, float]:
@@ -193,7 +195,9 @@ def main(argv=None) -> int:
     run = min(runs, key=lambda r: float(np.median(r['step'])))
     share = replay_pinocchio_share(ticks)
 
+    floor = np.min([r['step'] for r in runs], axis=0)   # per tick, over the replays
     rows = [('step (all ticks)', _percentiles(run['step'])),
+            (f'step, per-tick min of {len(runs)}', _percentiles(floor)),
             ('step, manipulability ticks', _percentiles(run['step_observer'])),
             ('step, other ticks', _percentiles(run['step_other'])),
             ('manipulability observer alone', _percentiles(run['observer']))]

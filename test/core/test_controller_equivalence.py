@@ -238,7 +238,7 @@ def _fix_q_star(ctrl: WholeBodyController, q_star, q_star_velocity):
     obs = ctrl.manipulability
     obs.q_star = q_star.copy()
     obs.update = lambda q, target: obs.q_star
-    obs.iterate = lambda q, target, arm=None: obs.q_star.copy()   # the spread-out update
+    obs.advance = lambda q, target: False          # the update spread over ticks: never ends
     ctrl._q_star_prev = None              # the velocity is the one given, not a difference
     ctrl._q_star_velocity = q_star_velocity.copy()
 
@@ -344,3 +344,43 @@ def test_singular_threshold_is_the_original_one():
         except SingularTaskError:
             got = False
         assert got == expected, c
+
+
+# --- the manipulability observer: its own schedule, the same arithmetic ---------------------
+def _observer_case(model, dims):
+    from zmp_mm_control.core.manipulability import ManipulabilityConfig, ManipulabilityObserver
+    observer = ManipulabilityObserver(model, ManipulabilityConfig(task_dims=dims))
+    q = np.concatenate([[0.3, -0.2, 0.4], ARM_HOME])
+    oMe = model.ee_placement(q)
+    target = pin.SE3(oMe.rotation, oMe.translation + np.array([0.05, 0.02, -0.03]))
+    return observer, q, target
+
+
+@pytest.mark.parametrize('dims', [6, 3])
+def test_spread_update_equals_one_update(model, dims):
+    """begin_update + advance (one half-iteration a tick) ends at update()'s q*."""
+    a, q, target = _observer_case(model, dims)
+    b, _, _ = _observer_case(model, dims)
+    for _ in range(3):
+        expected = a.update(q, target)
+        b.begin_update()
+        done = [b.advance(q, target) for _ in range(2 * b.config.iterations)]
+        assert done[-1] and not any(done[:-1]) and not b.updating
+        np.testing.assert_array_equal(b.q_star, expected)
+
+
+@pytest.mark.parametrize('measure_rows', [3, 6])
+def test_analytic_gradient_matches_finite_differences(model, measure_rows):
+    """The analytic gradient of the objective against central differences of objective()."""
+    from zmp_mm_control.core.manipulability import ManipulabilityConfig, ManipulabilityObserver
+    observer = ManipulabilityObserver(model, ManipulabilityConfig(measure_rows=measure_rows))
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q = np.concatenate([[0.0, 0.0, 0.3], np.clip(
+            ARM_HOME + rng.normal(scale=0.5, size=7), observer._lo + 0.1, observer._hi - 0.1)])
+        grad = observer._gradient(q[ARM], model.ee_jacobian(q)[:, ARM])
+        h = 1e-6
+        fd = np.array([(observer.objective(q + h * e) - observer.objective(q - h * e)) / (2 * h)
+                       for e in np.eye(NQ)[ARM]])
+        # the barrier keeps its forward difference (eps 1e-5): O(eps) apart from central
+        np.testing.assert_allclose(grad, fd, atol=1e-3 * max(1.0, np.abs(fd).max()))

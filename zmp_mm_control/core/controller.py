@@ -193,7 +193,6 @@ class WholeBodyController:
         self._ticks = 0
         self._q_star_velocity = np.zeros(7)
         self._q_star_prev: np.ndarray | None = None
-        self._q_star_work: np.ndarray | None = None   # q* update in progress (see _observe)
 
     # --- public ---------------------------------------------------------------------
     def reset(self) -> None:
@@ -204,7 +203,6 @@ class WholeBodyController:
         self._ticks = 0
         self._q_star_prev = None
         self._q_star_velocity[:] = 0.0
-        self._q_star_work = None
 
     def step(self, obs: Observation, reference: Reference | None,
              base_command: BaseCommand | None, dt: float) -> Command:
@@ -385,34 +383,26 @@ class WholeBodyController:
                                 dt: float) -> None:
         """Advance the manipulability observer's q* (and its rate) toward the reference pose.
 
-        Every `manipulability_period` ticks q* gets `iterations` observer steps, as one update
-        did; they run one a tick over the first ticks of the period (several a tick only if
-        the period is shorter than the iterations), so no tick carries the whole update.
-        The first tick (no q* yet) runs a whole update: q* is needed at once.
+        Every `manipulability_period` ticks q* gets one observer update (`iterations` steps);
+        its half-steps run one a tick from the start of the period (more only if the period
+        is too short for them), so no tick carries a whole update. The first tick (no q* yet)
+        runs a whole update: q* is needed at once.
         """
         observer, period = self.manipulability, int(self.config.manipulability_period)
-        target = None
         if observer.q_star is None:
             target = pin.SE3(R_ref, np.asarray(ref.position, float))
             self._publish_q_star(observer.update(q, target), dt * period)
-            self._q_star_work = None
             return
-        iterations = observer.config.iterations
-        per_tick = -(-iterations // period)                  # ceil
-        phase = self._ticks % period
-        done = phase * per_tick
-        if done >= iterations or (phase > 0 and self._q_star_work is None):
-            return                                           # nothing (left) this period
+        if self._ticks % period == 0:
+            observer.begin_update()
+        if not observer.updating:
+            return
         target = pin.SE3(R_ref, np.asarray(ref.position, float))
-        work = None if phase == 0 else self._q_star_work     # phase 0 starts from q*
-        for _ in range(min(per_tick, iterations - done)):
-            work = observer.iterate(q, target, work)
-        if done + per_tick >= iterations:
-            observer.q_star = work
-            self._publish_q_star(work, dt * period)
-            self._q_star_work = None
-        else:
-            self._q_star_work = work
+        stages_per_tick = -(-2 * observer.config.iterations // period)     # ceil
+        for _ in range(stages_per_tick):
+            if observer.advance(q, target):
+                self._publish_q_star(observer.q_star, dt * period)
+                return
 
     def _publish_q_star(self, q_star: np.ndarray, interval: float) -> None:
         if self._q_star_prev is not None:

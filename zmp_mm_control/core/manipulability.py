@@ -9,8 +9,9 @@ the arm's Jacobian. Warm started from the previous solution, so a few iterations
 moving target. The base pose is taken as given: the observer answers "with the base where it
 is, which arm configuration is best?", and eq. 40 pulls the arm toward it in the null space.
 
-Speed: ``iterate`` is one such step on its own, so a controller can spread an update over
-several ticks. The gradient of ``log w`` is analytic (the closed-form derivative of the tool
+Speed: an update can be spread over a controller's ticks (``begin_update`` then one
+``advance`` a tick, each half an iteration: the linearisation, then the ascent; the result is
+``update()``'s). The gradient of ``log w`` is analytic (the closed-form derivative of the tool
 Jacobian of a revolute chain, from the Jacobian itself: no extra kinematics passes); only the
 separable joint-limit barrier keeps its finite difference, evaluated for all joints at once.
 """
@@ -46,6 +47,17 @@ class ManipulabilityConfig:
             raise ValueError('manipulability measure_rows must be 3 or 6')
 
 
+@dataclass
+class _Linearisation:
+    """The first half of an iteration: what the second (the ascent) needs."""
+    arm: np.ndarray       # (7,) the iterate
+    J_arm: np.ndarray     # (6, 7) its tool Jacobian
+    vt: np.ndarray        # right singular vectors of the task rows
+    kept: np.ndarray      # which singular values the pseudo-inverse keeps
+    step: np.ndarray      # (7,) the Gauss-Newton step on the task error
+    barrier_gradient: np.ndarray   # (7,) the joint-limit barrier's part of the gradient
+
+
 def _skew_map() -> np.ndarray:
     """E (3 x 9): ``(z @ E).reshape(3, 3)`` is the cross-product matrix [z]x of z (3,)."""
     E = np.zeros((3, 9))
@@ -72,9 +84,13 @@ class ManipulabilityObserver:
         self._hi = hi - config.limit_margin
         self._span = (self._hi - self._lo) ** 2 / 4
         self._at_and_ahead = np.array([[0.0], [config.finite_difference]])   # (2, 1)
+        self._stages_left = 0            # of the update begun by begin_update()
+        self._arm: np.ndarray | None = None
+        self._linearisation: _Linearisation | None = None
 
     def reset(self) -> None:
         self.q_star = None
+        self._stages_left = 0
 
     def arm_jacobian(self, q: np.ndarray, rows: int | None = None) -> np.ndarray:
         """The arm's columns of the tool Jacobian (odom axes), task rows by default."""
@@ -103,12 +119,15 @@ class ManipulabilityObserver:
 
     def _gradient(self, qa: np.ndarray, J_arm: np.ndarray) -> np.ndarray:
         """Gradient of the objective on the arm joints at qa, J_arm its tool Jacobian (6 x 7)."""
-        eps = self.config.finite_difference
-        # The barrier is a sum of one-joint terms: its forward difference along each joint is
-        # the difference of that joint's term, all seven at once (as the per-joint loop did).
-        at, ahead = self._log_inside(qa + self._at_and_ahead)
         return (_log_manipulability_gradient(J_arm, self.config.measure_rows)
-                + self.config.limit_barrier * ((ahead - at) / eps))
+                + self._barrier_gradient(qa))
+
+    def _barrier_gradient(self, qa: np.ndarray) -> np.ndarray:
+        """The barrier is a sum of one-joint terms: its forward difference along each joint
+        is the difference of that joint's term, all seven at once (as the per-joint loop of
+        finite differences of the objective did)."""
+        at, ahead = self._log_inside(qa + self._at_and_ahead)
+        return self.config.limit_barrier * ((ahead - at) / self.config.finite_difference)
 
     def _task_error(self, q: np.ndarray, target: pin.SE3) -> np.ndarray:
         return self._error(self.model.ee_placement(q), target)
@@ -124,6 +143,47 @@ class ManipulabilityObserver:
                 ) -> np.ndarray:
         """One Gauss-Newton + ascent step from the arm configuration `arm` (default: q*, else
         q's) with the base at q[:3]; returns the improved arm configuration (7). q* unchanged."""
+        return self._ascend(self._linearise(q, target, arm))
+
+    def update(self, q: np.ndarray, target: pin.SE3) -> np.ndarray:
+        """Improve q* for the end-effector target (odom) with the base at q[:3]; returns q* (7)."""
+        arm = None
+        for _ in range(self.config.iterations):
+            arm = self.iterate(q, target, arm)
+        self.q_star = arm.copy()
+        self._stages_left = 0
+        return self.q_star
+
+    # --- the same update spread over several calls (a controller's ticks) -----------------
+    def begin_update(self) -> None:
+        """Start an update that advance() carries out in 2 x iterations calls."""
+        self._stages_left = 2 * self.config.iterations
+        self._arm = None if self.q_star is None else self.q_star.copy()
+        self._linearisation = None
+
+    @property
+    def updating(self) -> bool:
+        return self._stages_left > 0
+
+    def advance(self, q: np.ndarray, target: pin.SE3) -> bool:
+        """One half of an iteration of the update begun by begin_update (its linearisation,
+        or its ascent); True when that was the last one and q* has been replaced. The ascent
+        uses the linearisation's configuration: the result is the one of update()."""
+        if self._linearisation is None:
+            self._linearisation = self._linearise(q, target, self._arm)
+        else:
+            self._arm = self._ascend(self._linearisation)
+            self._linearisation = None
+        self._stages_left -= 1
+        if self._stages_left > 0:
+            return False
+        self.q_star = self._arm.copy()
+        return True
+
+    # --- one iteration in two halves -----------------------------------------------------
+    def _linearise(self, q: np.ndarray, target: pin.SE3, arm: np.ndarray | None
+                   ) -> '_Linearisation':
+        """The tool Jacobian at the iterate, its SVD and the Gauss-Newton step on the task."""
         qs = q.copy()
         if arm is not None:
             qs[ARM] = arm
@@ -132,24 +192,24 @@ class ManipulabilityObserver:
         model, data, frame = self.model.model, self.model.data, self.model.ee_frame_id
         J_arm = pin.computeFrameJacobian(model, data, qs, frame, pin.LOCAL_WORLD_ALIGNED)[:, ARM]
         pin.updateFramePlacement(model, data, frame)   # the tool pose from the same pass
-        # Gauss-Newton on the task error plus the ascent in the null space of J, both from
-        # J's SVD: J^+ e = V S^-1 U^T e and (I - J^+ J) g = g - V_r V_r^T g (V_r: the right
-        # singular vectors pinv keeps, s > 1e-6 s_max).
+        # Gauss-Newton on the task error and (in _ascend) the ascent in the null space of J,
+        # both from J's SVD: J^+ e = V S^-1 U^T e and (I - J^+ J) g = g - V_r V_r^T g (V_r:
+        # the right singular vectors np.linalg.pinv keeps, s > 1e-6 s_max).
         u, s, vt = np.linalg.svd(J_arm[:self.config.task_dims], full_matrices=False)
         kept = s > 1e-6 * s[0]
         s_inv = np.divide(1.0, s, where=kept, out=np.zeros_like(s))
         step = vt.T @ (s_inv * (u.T @ self._error(data.oMf[frame], target)))
-        gradient = self._gradient(qs[ARM], J_arm)
-        step += self.config.ascent_step * (gradient - vt.T @ (kept * (vt @ gradient)))
-        return np.clip(qs[ARM] + step, self._lo, self._hi)
+        return _Linearisation(arm=qs[ARM], J_arm=J_arm, vt=vt, kept=kept, step=step,
+                              barrier_gradient=self._barrier_gradient(qs[ARM]))
 
-    def update(self, q: np.ndarray, target: pin.SE3) -> np.ndarray:
-        """Improve q* for the end-effector target (odom) with the base at q[:3]; returns q* (7)."""
-        arm = None
-        for _ in range(self.config.iterations):
-            arm = self.iterate(q, target, arm)
-        self.q_star = arm.copy()
-        return self.q_star
+    def _ascend(self, lin: '_Linearisation') -> np.ndarray:
+        """The linearisation's Gauss-Newton step plus the null-space ascent, within limits."""
+        # (the barrier's part was computed with the linearisation: it balances the halves)
+        gradient = (_log_manipulability_gradient(lin.J_arm, self.config.measure_rows)
+                    + lin.barrier_gradient)
+        null_gradient = gradient - lin.vt.T @ (lin.kept * (lin.vt @ gradient))
+        step = lin.step + self.config.ascent_step * null_gradient
+        return np.clip(lin.arm + step, self._lo, self._hi)
 
     def solve(self, q: np.ndarray, target: pin.SE3, iterations: int = 300,
               starts: int = 8, spread: float = 0.6, seed: int = 0) -> np.ndarray:
