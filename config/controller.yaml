@@ -15,7 +15,7 @@ controller:
     kp_orientation: 400.0        # [1/s^2]
     kd_orientation: 40.0         # [1/s]
     base_share: consistent       # consistent (null-space inertia) | paper (B_n, eq. 26)
-    wheel_velocity_gain: 20.0    # [1/s] K_v, eq. 27
+    wheel_velocity_gain: 5.0     # [1/s] K_v, eq. 27 (ZMP loop stability: K_v k (k_ps - k_ds) < 1, k ~ 0.045 s^2)
     manipulability_p: 25.0       # [1/s^2] P, eq. 40 (acceleration level)
     manipulability_d: 10.0       # [1/s] D, eq. 40
     manipulability_period: 10    # [ticks] between manipulability observer updates
@@ -26,3 +26,10 @@ controller:
     max_condition: 100000000.0   # [-] cond(J M^-1 J^T) beyond which the task is singular
     brake_arm_damping: 20.0      # [N m s/rad] safe brake: arm damping
     brake_wheel_damping: 20.0    # [N m s/rad] safe brake: wheel damping
+    # Stability controller, eqs. 28-31 (used when use_zmp is true; core/stability.py)
+    k_ps: 3.0                    # [1/s] ZMP error -> forward velocity
+    k_ds: 2.5                    # [1/s] (COM - ZMP) damping, < k_ps
+    k_ppsi: 1.0                  # [1/s] ZMP angle -> heading rate
+    k_dpsi: 0.0                  # [1/s] (psi_z - psi_c) damping
+    damping_washout: 1.0         # [s] high-pass of the damping terms; 0 = the paper's form
+    zmp_des: [0.2, 0.0]          # [m] desired ZMP in base_link (the paper: 0.2 m on x)

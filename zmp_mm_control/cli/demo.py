@@ -1,31 +1,40 @@
-"""demo: the paper's run end to end. For now: the plant in realtime mode holding the robot
-still (braked, no controller yet) for a few seconds of sim time, with progress and a clean stop.
+"""demo: the paper's run end to end, through the real node graph, recorded and analysed.
 
-    scripts/demo                  # 5 s of sim time
-    scripts/demo --duration 2 --scenario none
+    scripts/demo                          # the paper's 30 s run (lockstep), bag + report
+    scripts/demo --no-stability           # the paper's ablation: base follows the feed-forward
+    scripts/demo --scenario tipover --no-stability
+    scripts/demo --duration 5 --output /tmp/run1
 
-Runs on a ROS domain of its own (leased, printed), localhost discovery; the node logs go to
-``--log-dir`` (default: a new temp directory). Progress (sim time of the total, real-time
-factor) comes from ``/clock`` and ``/plant/status`` read by a probe node in this process.
-Exit status: 0 when the run completed and the robot stood; 1 if it tipped or a node failed;
-2 on bad options; 130 when interrupted (Ctrl-C), after stopping every process.
+Starts plant, ZMP observer, trajectory generator, controller and recorder as separate
+processes on a ROS domain of its own (leased, printed; localhost discovery), sends the
+scenario's goal (as scripts/send_goal does), shows progress (sim time of the total, real-time
+factor), stops every process cleanly once the goal has ended (plus one second) or
+``--duration`` of sim time has passed, then analyses the bag (scripts/analyse): the metric table
+beside the paper's numbers, the figures, an HTML report. It prints where they are.
+Exit status: 0 when the run completed and the robot stood; 1 if it tipped, the goal was not
+accepted or a node failed; 2 on bad options; 130 when interrupted (Ctrl-C), after stopping
+every process.
 """
 from __future__ import annotations
 
 import argparse
 import math
 import signal
+import subprocess
 import sys
-import tempfile
 import time
+from datetime import datetime
 from pathlib import Path
 
-from zmp_mm_control.launch import DomainLease, ProcessGraph
+from zmp_mm_control.graph import GraphOptions, start_graph
+from zmp_mm_control.launch import DomainLease, ProcessGraph, ros_environment
+
+TAIL = 1.0    # [s sim time] recorded after the goal ends
 
 
 class _Watcher:
-    """A probe node in this process: newest /clock, newest /plant/status, first and newest
-    /ground_truth/ee_pose (how still the robot was held)."""
+    """A probe node in this process: newest /clock, /plant/status, /trajectory_status, first
+    and newest /ground_truth/ee_pose, how many /reference."""
 
     def __init__(self, domain_id: int):
         import rclpy
@@ -49,6 +58,14 @@ class _Watcher:
         self.node.create_subscription(DiagnosticArray, 'plant/status', self._on_status, 10)
         self.node.create_subscription(PoseStamped, 'ground_truth/ee_pose', self._on_ee,
                                       STATE_QOS)
+        from zmp_mm_control.nodes._common import LATCHED_QOS
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+        self.trajectory: dict | None = None
+        self.references = 0
+        self.node.create_subscription(DiagnosticArray, 'trajectory_status',
+                                      self._on_trajectory, LATCHED_QOS)
+        self.node.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
+                                      STATE_QOS)
 
     def _on_clock(self, msg) -> None:
         ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
@@ -68,6 +85,13 @@ class _Watcher:
     def _on_status(self, msg) -> None:
         if msg.status:
             self.status = {kv.key: kv.value for kv in msg.status[0].values}
+
+    def _on_trajectory(self, msg) -> None:
+        if msg.status:
+            self.trajectory = {kv.key: kv.value for kv in msg.status[0].values}
+
+    def _on_reference(self, _msg) -> None:
+        self.references += 1
 
     def _on_ee(self, msg) -> None:
         p = msg.pose.position
@@ -91,108 +115,140 @@ def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='scripts/demo', description=__doc__.split('\n\n')[0],
                                  epilog=__doc__.split('\n\n', 2)[2],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--duration', type=float, default=5.0, metavar='S',
-                    help='sim time to run [s] (default 5)')
     ap.add_argument('--scenario', default='paper',
-                    help="scenario for the plant conditions (name or path; 'none'); "
-                         'default: paper')
-    ap.add_argument('--log-dir', default=None, metavar='DIR',
-                    help='where node logs go (default: a new temp directory)')
+                    help='scenario: a name under config/scenarios/ or a path (default: paper)')
+    ap.add_argument('--output', default=None, metavar='DIR',
+                    help='where the bag, logs, figures and report go (default: '
+                         'output/<date>_<scenario>)')
+    ap.add_argument('--duration', type=float, default=None, metavar='S',
+                    help='stop after this much sim time [s] (default: the goal plus 1 s)')
+    ap.add_argument('--no-stability', action='store_true',
+                    help="stability controller off: the base follows the reference's "
+                         'feed-forward only (eqs. 28-30 without the ZMP terms)')
+    ap.add_argument('--no-dob', action='store_true',
+                    help='the stability controller is fed the classic ZMP (eqs. 9-10) instead '
+                         'of the DOB-corrected one')
+    ap.add_argument('--realtime', action='store_true',
+                    help='the plant steps on the wall clock (default: lockstep, deterministic)')
     ap.add_argument('--gui', action='store_true', help='PyBullet GUI (needs a display)')
+    ap.add_argument('--no-analysis', action='store_true', help='record only')
     return ap
 
 
-def _progress(sim_s: float, total: float, rtf: str, tty: bool) -> None:
-    line = f'  sim time {sim_s:6.2f} / {total:.2f} s   real-time factor {rtf}'
-    if tty:
-        print('\r' + line, end='', flush=True)
-    else:
-        print(line, flush=True)
+def _progress(sim_s: float, total: float | None, rtf: float, tty: bool) -> None:
+    of = f' / {total:.1f}' if total else ''
+    line = f'  sim time {sim_s:6.2f}{of} s   real-time factor {rtf:.2f}'
+    print(('\r' + line) if tty else line, end='' if tty else '\n', flush=True)
 
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
-    if not (math.isfinite(args.duration) and args.duration > 0):
+    from zmp_mm_control.paths import scenario_path
+    try:
+        scenario = scenario_path(args.scenario)
+    except FileNotFoundError as exc:
+        print(f'scripts/demo: {exc}', file=sys.stderr)
+        return 2
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         print('scripts/demo: --duration must be > 0 [s]', file=sys.stderr)
         return 2
-    scenario = ''
-    if args.scenario.lower() not in ('none', ''):
-        from zmp_mm_control.paths import scenario_path
-        try:
-            scenario = str(scenario_path(args.scenario))
-        except FileNotFoundError as exc:
-            print(f'scripts/demo: {exc}', file=sys.stderr)
-            return 2
-    log_dir = Path(args.log_dir) if args.log_dir else Path(tempfile.mkdtemp(prefix='zmp_demo_'))
+    stamp = datetime.now().strftime('%Y-%m-%d_%H-%M-%S')
+    tags = ''.join(t for t, on in (('_nostab', args.no_stability), ('_nodob', args.no_dob)) if on)
+    out = Path(args.output) if args.output else Path('output') / f'{stamp}_{scenario.stem}{tags}'
+    bag = out / 'bag'
+    if bag.exists():
+        print(f'scripts/demo: {bag} exists; choose another --output', file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
     interrupted = {'sig': None}
 
     def on_signal(signum, _frame):
         interrupted['sig'] = signum
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-
     tty = sys.stdout.isatty()
-    wall_limit = 60.0 + 10.0 * args.duration     # [s] never hang, even on a loaded machine
+    options = GraphOptions(scenario=str(scenario), realtime=args.realtime, gui=args.gui,
+                           stability=not args.no_stability, dob=not args.no_dob,
+                           record=str(bag))
+    failure, total, goal_end = None, args.duration, None
     with DomainLease() as lease:
-        print(f'demo: plant in realtime mode holding the robot still (braked) for '
-              f'{args.duration:g} s of sim time; scenario {args.scenario}; '
-              f'ROS_DOMAIN_ID={lease.domain_id}; logs in {log_dir}', flush=True)
-        graph = ProcessGraph(lease.domain_id, log_dir)
+        print(f'demo: scenario {scenario.stem}, stability {"off" if args.no_stability else "on"}'
+              f', ZMP {"classic" if args.no_dob else "DOB-corrected"}, '
+              f'{"realtime" if args.realtime else "lockstep"}; ROS_DOMAIN_ID={lease.domain_id}; '
+              f'output {out}', flush=True)
+        graph = ProcessGraph(lease.domain_id, out / 'logs')
         watcher = _Watcher(lease.domain_id)
-        failure = None
-        t_start = time.monotonic()
+        sender = None
+        wall_start = time.monotonic()
         last_print = 0.0
         try:
-            graph.start('plant', params={'mode': 'realtime', 'duration': args.duration,
-                                         'scenario': scenario, 'gui': args.gui})
-            while True:
+            start_graph(graph, options)
+            while failure is None:
                 watcher.spin(0.1)
-                st = watcher.status
+                now = time.monotonic()
                 if interrupted['sig'] is not None:
                     failure = 'interrupted'
-                    break
-                if graph.dead():
+                elif graph.dead():
                     node = graph.dead()[0]
                     failure = (f'{node.name} exited with status {node.popen.returncode}; its '
                                f'log:\n{node.log_text()[-2000:]}')
+                elif sender is None and watcher.references > 200:
+                    sender = subprocess.Popen(
+                        [sys.executable, '-m', 'zmp_mm_control.cli.send_goal', str(scenario)],
+                        env=ros_environment(lease.domain_id), stdout=subprocess.PIPE,
+                        stderr=subprocess.STDOUT, text=True)
+                elif sender is None and now - wall_start > 120:
+                    failure = 'the trajectory generator published no reference in 120 s'
+                if sender is not None and sender.poll() is not None and total is None:
+                    text = sender.stdout.read()
+                    print('  ' + text.strip().replace('\n', '\n  '), flush=True)
+                    if sender.returncode != 0:
+                        failure = f'the goal was not accepted (send_goal exit {sender.returncode})'
+                    total = -1.0      # known once the status says when it ends
+                traj = watcher.trajectory or {}
+                if goal_end is None and traj.get('state') in ('succeeded', 'aborted'):
+                    goal_end = watcher.sim_ns * 1e-9
+                sim = watcher.sim_ns * 1e-9 if watcher.sim_ns is not None else 0.0
+                limit = args.duration if args.duration else (
+                    goal_end + TAIL if goal_end is not None else None)
+                if limit is not None and sim >= limit:
                     break
-                if time.monotonic() - t_start > wall_limit:
-                    failure = f'no end after {wall_limit:.0f} s of wall time'
-                    break
-                now = time.monotonic()
-                if watcher.sim_ns is not None and (now - last_print >= (0.2 if tty else 1.0)):
-                    _progress(watcher.sim_ns * 1e-9, args.duration,
-                              st['real_time_factor'] if st else '-', tty)
+                if (watcher.status or {}).get('tipped') == 'true' and goal_end is None:
+                    goal_end = sim          # record a moment of the fall, then stop
+                if watcher.sim_ns is not None and now - last_print >= (0.2 if tty else 2.0):
+                    _progress(sim, args.duration, watcher.real_time_factor(), tty)
                     last_print = now
-                if st and st.get('finished') == 'true':
-                    break
-            if failure is None:
-                watcher.spin(0.3)        # the final status and pose
+            watcher.spin(0.3)
         finally:
-            codes = graph.stop(timeout=5.0)
+            if sender is not None and sender.poll() is None:
+                sender.kill()
+            codes = graph.stop(timeout=10.0)
             watcher.close()
         if tty:
             print()
     st = watcher.status or {}
     bad_exit = {n: c for n, c in codes.items() if c not in (0, None)}
-    if failure is None and bad_exit:
-        failure = f'unclean stop: {bad_exit}'
     if failure == 'interrupted':
-        sim = watcher.sim_ns * 1e-9 if watcher.sim_ns is not None else 0.0
-        print(f'demo: interrupted at {sim:.2f} s of sim time; every process stopped '
-              f'({", ".join(f"{n} exit {c}" for n, c in codes.items())})', file=sys.stderr)
+        print(f'demo: interrupted; every process stopped ({bad_exit or "clean"}); partial bag '
+              f'in {bag}', file=sys.stderr)
         return 130
     if failure is not None:
         print(f'demo: FAILED: {failure}', file=sys.stderr)
         return 1
-    drift = (math.dist(watcher.ee_first, watcher.ee_last) * 1e3
-             if watcher.ee_first and watcher.ee_last else float('nan'))
     tipped = st.get('tipped') == 'true'
-    print(f"demo: {'TIPPED' if tipped else 'not tipped'}; {st.get('steps', '?')} steps, "
-          f"{float(st.get('sim_time', 'nan')):.3f} s of sim time; real-time factor "
-          f"{watcher.real_time_factor():.2f}; end-effector moved "
-          f"{drift:.2f} mm; tilt {float(st.get('tilt', 'nan')):.4f} rad; commands "
-          f"{st.get('commands_accepted', '?')} (robot braked); stopped cleanly", flush=True)
+    traj = watcher.trajectory or {}
+    print(f"demo: goal {traj.get('state', '?')}; robot {'TIPPED' if tipped else 'upright'}; "
+          f"{float(st.get('sim_time', 'nan')):.2f} s of sim time at real-time factor "
+          f"{watcher.real_time_factor():.2f}; processes stopped "
+          f"{'cleanly' if not bad_exit else bad_exit}", flush=True)
+    if not args.no_analysis:
+        from zmp_mm_control.cli import analyse
+        code = analyse.main([str(bag), '--output', str(out / 'analysis')])
+        if code != 0:
+            print(f'demo: analysis failed (exit {code})', file=sys.stderr)
+            return 1
+    print(f'demo: bag {bag} (opens in Foxglove); logs {out / "logs"}; analysis '
+          f'{out / "analysis"}', flush=True)
     return 1 if tipped else 0
 
 

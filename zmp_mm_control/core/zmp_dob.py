@@ -50,7 +50,7 @@ from .model import ARM, NQ, RobotModel
 from .zmp import (AccelerationEstimator, ZmpCalculator, ZmpSums, to_base_frame, to_odom_frame,
                   vector_to_base_frame, wheel_momentum_rate)
 
-ZMP_FORMS = ('paper', 'exact')
+ZMP_FORMS = ('paper', 'exact', 'classic')   # classic: no DOB correction (ablation)
 
 
 @dataclass(frozen=True)
@@ -117,11 +117,13 @@ class ZmpEstimate:
 
     @property
     def zmp_selected(self) -> np.ndarray:
-        return self.zmp_exact if self.form == 'exact' else self.zmp
+        return {'exact': self.zmp_exact, 'paper': self.zmp, 'classic': self.zmp_classic}[
+            self.form]
 
     @property
     def zmp_selected_base(self) -> np.ndarray:
-        return self.zmp_exact_base if self.form == 'exact' else self.zmp_base
+        return {'exact': self.zmp_exact_base, 'paper': self.zmp_base,
+                'classic': self.zmp_classic_base}[self.form]
 
     @property
     def ground_force_base(self) -> np.ndarray:

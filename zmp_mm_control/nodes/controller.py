@@ -306,7 +306,7 @@ class ControllerNode(Node):
                     reference = None                     # and hold the tool where it is
                 elif self._stability_active() and reference is not None:
                     base_command = self.stability.command(inputs['zmp'], inputs['com'],
-                                                          reference, float(odom[0][2]))
+                                                          reference, float(odom[0][2]), stamp)
             command = self.core.step(obs, reference, base_command, self.dt)
             if stale and command.mode != 'brake':
                 command.reason = f'stale inputs: {stale}'

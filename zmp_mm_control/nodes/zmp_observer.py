@@ -129,6 +129,7 @@ class ZmpObserverNode(Node):
         self._joints: dict[int, JointState] = {}
         self._odoms: dict[int, Odometry] = {}
         self._last_ns: int | None = None
+        self._last_outputs = None   # the answer to the last state, re-sent if it repeats
         self._last_marker_ns: int | None = None
         self._index_cache: tuple | None = None
         self.counts = {'joint_states': 0, 'odom': 0, 'processed': 0,
@@ -182,6 +183,15 @@ class ZmpObserverNode(Node):
         self._arrived(stamp_to_ns(msg.header.stamp), msg, self._odoms, self._joints, 'odom')
 
     def _arrived(self, t_ns: int, msg, mine: dict, other: dict, what: str) -> None:
+        if t_ns == self._last_ns and what == 'joint' and self._last_outputs is not None:
+            # The lockstep plant re-publishes a state it is still waiting on (a late joiner
+            # may have missed our answer): answer again, the same, without a second update.
+            for pub, out in zip((self.pub_zmp, self.pub_classic, self.pub_com,
+                                 self.pub_stability), self._last_outputs):
+                pub.publish(out)
+            return
+        if t_ns == self._last_ns:
+            return
         if self._last_ns is not None and t_ns <= self._last_ns:
             self._drop('out_of_order', f'{what} stamped {t_ns} ns is not newer than the last '
                        f'processed state ({self._last_ns} ns)')
@@ -279,10 +289,12 @@ class ZmpObserverNode(Node):
         self.counts['processed'] += 1
         stamp = ns_to_stamp(t_ns)
         zmp_b = est.zmp_selected_base
-        self.pub_zmp.publish(self._point(stamp, zmp_b))
-        self.pub_classic.publish(self._point(stamp, est.zmp_classic_base))
-        self.pub_com.publish(self._point(stamp, est.com_base))
-        self.pub_stability.publish(self.stability_msg(stamp, est))
+        outputs = (self._point(stamp, zmp_b), self._point(stamp, est.zmp_classic_base),
+                   self._point(stamp, est.com_base), self.stability_msg(stamp, est))
+        for pub, out in zip((self.pub_zmp, self.pub_classic, self.pub_com, self.pub_stability),
+                            outputs):
+            pub.publish(out)
+        self._last_outputs = outputs
         if self._marker_period_ns is not None and (
                 self._last_marker_ns is None
                 or t_ns - self._last_marker_ns >= self._marker_period_ns):

@@ -1,0 +1,74 @@
+"""The node graph of one run: which nodes, with which parameters, for a set of options.
+
+One definition shared by ``scripts/start``, ``scripts/demo`` and the whole-system tests, so
+that they all run the same system. Each node gets its ``config/<node>.yaml`` and, on top, the
+overrides the options imply.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .launch import ProcessGraph
+from .paths import config_path
+
+# Topics the recorder leaves out by default: high-rate and only of use to Foxglove users, who
+# can add them back with --record-all.
+RECORD_EXCLUDE = r'^/(markers|parameter_events|rosout)$'
+
+
+@dataclass
+class GraphOptions:
+    """What a run is: the scenario's plant conditions and the paper's ablations."""
+    scenario: str = 'paper'            # name under config/scenarios or a path; '' = none
+    realtime: bool = False             # plant on the wall clock (default: lockstep)
+    gui: bool = False
+    stability: bool = True             # False: --no-stability (base = feed-forward only)
+    dob: bool = True                   # False: --no-dob (/zmp is the classic ZMP, eqs. 9-10)
+    duration: float | None = None      # [s sim time] the plant stops (brakes) after it
+    record: str | None = None          # bag folder to record to; None: no recorder
+    record_all: bool = False
+    extra: dict = field(default_factory=dict)   # node -> parameter overrides (tests, tuning)
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    executable: str
+    params: dict
+    params_files: tuple
+
+
+def node_specs(options: GraphOptions) -> list[NodeSpec]:
+    """The graph in start order (stopped in reverse)."""
+    mode = 'realtime' if options.realtime else 'lockstep'
+    plant = {'mode': mode, 'scenario': options.scenario, 'gui': options.gui}
+    if options.duration is not None:
+        plant['duration'] = float(options.duration)
+    table = [
+        ('plant', plant),
+        ('zmp_observer', {'use_sim_time': True,
+                          **({} if options.dob else {'zmp_form': 'classic'})}),
+        ('trajectory_generator', {'use_sim_time': True}),
+        ('controller', {'use_sim_time': True, 'mode': mode, 'use_reference': True,
+                        'use_zmp': True, 'stability_enabled': options.stability}),
+    ]
+    if options.record:
+        recorder = {'use_sim_time': True, 'output': str(options.record),
+                    'scenario': Path(options.scenario).stem if options.scenario else 'none'}
+        if not options.record_all:
+            recorder['exclude_regex'] = RECORD_EXCLUDE
+        table.insert(0, ('recorder', recorder))
+    specs = []
+    for name, params in table:
+        params = {**params, **options.extra.get(name, {})}
+        path = config_path(f'{name}.yaml')
+        specs.append(NodeSpec(name, params, (path,) if path.exists() else ()))
+    return specs
+
+
+def start_graph(graph: ProcessGraph, options: GraphOptions) -> list[NodeSpec]:
+    """Start every node of `options` in `graph` (separate processes)."""
+    specs = node_specs(options)
+    for spec in specs:
+        graph.start(spec.executable, params=spec.params, params_files=spec.params_files)
+    return specs
