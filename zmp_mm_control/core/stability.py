@@ -49,10 +49,11 @@ from .support_polygon import SupportPolygon
 @dataclass(frozen=True)
 class StabilityGains:
     """Gains and set point of eqs. 28-31; units in brackets."""
-    k_ps: float = 5.0                 # [1/s] ZMP error -> forward velocity
+    k_ps: float = 3.0                 # [1/s] ZMP error -> forward velocity
     k_ds: float = 2.5                 # [1/s] COM - ZMP damping, < k_ps
-    k_ppsi: float = 2.0               # [1/s] ZMP angle -> heading rate
-    k_dpsi: float = 1.0               # [1/s] ZMP - COM angle damping
+    k_ppsi: float = 1.0               # [1/s] ZMP angle -> heading rate
+    k_dpsi: float = 0.0               # [1/s] ZMP - COM angle damping (it adds to the ZMP
+                                      # angle's direct feedthrough of the yaw acceleration)
     zmp_des: tuple = (0.2, 0.0)       # [m] desired ZMP in base_link (the paper: 0.2 m on x)
     zmp_des_margin: float = 0.05      # [m] ZMP_des must be this far inside the polygon
     heading_min_distance: float = 0.05   # [m] forward floor of the atan2 of eq. 31
