@@ -1,12 +1,15 @@
 """start: the node graph in the foreground, one process per node, until SIGINT (or SIGTERM).
 
     scripts/start                          # lockstep, the paper scenario's plant conditions
+    scripts/send_goal paper                # (in another shell, same ROS_DOMAIN_ID)
+    scripts/start --record bags/run1 --no-stability
     scripts/start --realtime --duration 10
     ROS_DOMAIN_ID=7 scripts/start --scenario tipover --log-dir /tmp/run1
     scripts/start --lease-domain           # a ROS domain no other graph on this machine holds
 
-Every node gets its ``config/<node>.yaml`` (when there is one) and the options below as
-parameter overrides. The domain is ``ROS_DOMAIN_ID`` (0 when unset, like ROS itself) unless
+Plant, ZMP observer, trajectory generator and controller (and the recorder with --record), as
+``zmp_mm_control/graph.py`` defines them: every node gets its ``config/<node>.yaml`` and the
+options below as parameter overrides. The domain is ``ROS_DOMAIN_ID`` (0 when unset, like ROS itself) unless
 ``--lease-domain``; discovery is localhost-only unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says
 otherwise. Node output goes to ``LOG_DIR/<node>.log`` and is echoed here with the node's name.
 If a node exits on its own, everything is stopped and the exit status is non-zero.
@@ -19,48 +22,10 @@ import signal
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
+from zmp_mm_control.graph import GraphOptions, node_specs
 from zmp_mm_control.launch import DomainLease, ProcessGraph
-
-
-@dataclass(frozen=True)
-class NodeEntry:
-    """One node of the graph: executable, its parameter overrides from the options, whether
-    it runs with these options."""
-    executable: str
-    params: Callable[[argparse.Namespace], dict] = lambda a: {}
-    enabled: Callable[[argparse.Namespace], bool] = lambda a: True
-    config: str | None = None          # config/<name>.yaml; None: config/<executable>.yaml
-    extra: dict = field(default_factory=dict)
-
-
-def _plant_params(a: argparse.Namespace) -> dict:
-    p = {'mode': 'realtime' if a.realtime else 'lockstep', 'scenario': a.scenario,
-         'gui': a.gui}
-    if a.duration is not None:
-        p['duration'] = float(a.duration)
-    return p
-
-
-# The graph, in start order (stopped in reverse). One line per node.
-NODES: list[NodeEntry] = [
-    NodeEntry('plant', _plant_params),
-    # NodeEntry('zmp_observer', lambda a: {'use_sim_time': True}),
-    # NodeEntry('trajectory_generator', lambda a: {'use_sim_time': True}),
-    # NodeEntry('controller', lambda a: {'use_sim_time': True}),
-]
-
-
-def config_file(entry: NodeEntry) -> list[Path]:
-    from zmp_mm_control.paths import config_path
-    try:
-        path = config_path(f'{entry.config or entry.executable}.yaml')
-    except FileNotFoundError:
-        return []
-    return [path] if path.exists() else []
 
 
 def parser() -> argparse.ArgumentParser:
@@ -70,6 +35,13 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument('--scenario', default='paper',
                     help="scenario for the plant conditions: a name under config/scenarios/ or "
                          "a path; 'none' for none (default: paper)")
+    ap.add_argument('--no-stability', action='store_true',
+                    help="stability controller off: the base follows the reference's "
+                         'feed-forward only')
+    ap.add_argument('--no-dob', action='store_true',
+                    help='the stability controller is fed the classic ZMP (eqs. 9-10)')
+    ap.add_argument('--record', default=None, metavar='DIR',
+                    help='record every topic to a rosbag2 MCAP bag in DIR (must not exist)')
     ap.add_argument('--realtime', action='store_true',
                     help='the plant steps on the wall clock (default: lockstep)')
     ap.add_argument('--gui', action='store_true', help='PyBullet GUI (needs a display)')
@@ -147,14 +119,14 @@ def main(argv=None) -> int:
     follower = None if args.quiet else _LogFollower(graph)
     code = 0
     try:
-        for entry in NODES:
-            if not entry.enabled(args):
-                continue
-            params = entry.params(args)
-            node = graph.start(entry.executable, params=params, params_files=config_file(entry),
-                               **entry.extra)
-            shown = ' '.join(f'{k}:={v}' for k, v in params.items())
-            print(f'started {entry.executable} (pid {node.pid}) {shown}', flush=True)
+        options = GraphOptions(scenario=args.scenario, realtime=args.realtime, gui=args.gui,
+                               stability=not args.no_stability, dob=not args.no_dob,
+                               duration=args.duration, record=args.record)
+        for spec in node_specs(options):
+            node = graph.start(spec.executable, params=spec.params,
+                               params_files=spec.params_files)
+            shown = ' '.join(f'{k}:={v}' for k, v in spec.params.items())
+            print(f'started {spec.executable} (pid {node.pid}) {shown}', flush=True)
         print(f'ROS_DOMAIN_ID={domain_id} (discovery {discovery}); logs in {log_dir}; '
               'Ctrl-C stops everything', flush=True)
         while stop['signal'] is None:
