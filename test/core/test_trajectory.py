@@ -168,6 +168,12 @@ def test_timed_plans_are_honoured_or_refused(lim, wps):
 @given(lim=limits(), first=waypoint_sets(), second=waypoint_sets(),
        frac=st.floats(0.02, 0.98))
 def test_preemption_is_continuous_and_keeps_limits(lim, first, second, frac):
+    check_preemption(lim, first, second, frac)
+
+
+def check_preemption(lim, first, second, frac):
+    """Plan `first`, preempt it at `frac` of its duration by `second`: continuous at the
+    switch, within the limits, the new plan's waypoints exact."""
     a = plan(START, first, lim)
     t_switch = a.duration * frac
     state = a.sample(t_switch)
@@ -191,6 +197,79 @@ def test_preemption_is_continuous_and_keeps_limits(lim, first, second, frac):
     check_limits(joined, lim_v)
     check_integrals(ts_b, sb, lim, len(b.breakpoints()))
     check_waypoints(b, second, lim)
+    return b
+
+
+# hypothesis' falsifying example: the first plan only rotates; preempted while rotating (at
+# 0.5: cruising, |w| = 0.68 rad/s, no acceleration), the braking takes 1.47 s while the new
+# segment (0.25 m, a little rotation) took 1.22 s and was started at once, so it "arrived"
+# while the braking was still rotating the end-effector (1.2e-5 off in |q . q_wp|)
+ROT_LIM = Limits(linear_velocity=0.5, linear_acceleration=1.0, linear_jerk=5.0,
+                 angular_velocity=1.0, angular_acceleration=0.5, angular_jerk=5.0)
+ROT_Q = np.array([0.0, 0.87758256, 0.47942554, 0.0])
+
+
+@pytest.mark.parametrize('frac', [0.5, 0.54, 0.58, 0.3])
+def test_preemption_while_rotating_ends_on_the_waypoint(frac):
+    first = [Waypoint(np.array([0.0, 0.0, 0.0]), ROT_Q, True)]
+    second = [Waypoint(np.array([0.0, 0.0, 0.25]), ROT_Q, True)]
+    b = check_preemption(ROT_LIM, first, second, frac)
+    # the waypoint is reached once the braking has ended too, and the plan ends there
+    assert b.waypoint_times[0] >= max(c.end for c in b.components)
+    assert b.waypoint_times[0] == b.duration
+
+
+def test_preemption_while_moving_ends_on_a_rotation_only_waypoint():
+    # the linear counterpart: braking 0.5 m/s takes 0.7 s, a small pure rotation 0.23 s; the
+    # segment started at once reported arriving 7 cm short and still moving at 0.37 m/s
+    lim = Limits(0.5, 1.0, 5.0, 1.5, 5.0, 200.0)
+    a = plan(START, [Waypoint(np.array([2.0, 0.0, 0.0]), DOWN)], lim)
+    state = a.sample(a.duration / 2)
+    assert np.allclose(state.position, [1.0, 0.0, 0.0]) and state.is_at_rest(0.5 + 1e-9)
+    stop_at = np.array([1.175, 0.0, 0.0])   # braked symmetrically: 0.5 m/s * 0.7 s / 2 ahead
+    q = quat_multiply(quat_from_rotvec([0.05, 0.0, 0.0]), DOWN)
+    b = check_preemption(lim, [Waypoint(np.array([2.0, 0.0, 0.0]), DOWN)],
+                         [Waypoint(stop_at, q)], 0.5)
+    assert b.waypoint_times[0] == pytest.approx(0.7, abs=1e-12)
+
+
+@SETTINGS
+@given(lim=limits(), first=waypoint_sets(), second=waypoint_sets(),
+       frac=st.floats(0.02, 0.98), lower=st.floats(0.2, 1.0))
+def test_preemption_with_lowered_limits_ramps_down_then_keeps_them(lim, first, second, frac,
+                                                                    lower):
+    """Limits lowered below the preempted motion: the braking first ramps the acceleration
+    down at the new jerk limit (|a| may exceed the new a_max only then, shrinking at j_max),
+    then everything keeps the new limits; the new plan is still exact at its waypoints."""
+    a = plan(START, first, lim)
+    state = a.sample(a.duration * frac)
+    low = Limits(*(lower * getattr(lim, f) for f in (
+        'linear_velocity', 'linear_acceleration', 'linear_jerk', 'angular_velocity',
+        'angular_acceleration', 'angular_jerk')))
+    b = plan(state, second, low)
+    s0 = b.sample(0.0)
+    for name in ('position', 'linear_velocity', 'linear_acceleration', 'angular_velocity',
+                 'angular_acceleration'):
+        assert np.allclose(getattr(s0, name), getattr(state, name), atol=1e-12), name
+    ts, s = dense(b)
+    k = 1 + SLACK
+    for kind, amax, jmax in (('linear', low.linear_acceleration, low.linear_jerk),
+                             ('angular', low.angular_acceleration, low.angular_jerk)):
+        a0 = np.linalg.norm(getattr(state, kind + '_acceleration'))
+        an = np.linalg.norm(s[kind + '_acceleration'], axis=1)
+        # above the new limit only while ramping down from |a0| at the jerk limit
+        assert np.all(an <= np.maximum(amax, a0 - jmax * ts) * k), kind
+        # the velocity: what the old limits allowed plus the overshoot of braking |a0|
+        v0 = np.linalg.norm(getattr(state, kind + '_velocity'))
+        vmax = getattr(low, kind + '_velocity')
+        vn = np.linalg.norm(s[kind + '_velocity'], axis=1)
+        assert np.all(vn <= max(vmax + amax**2 / jmax, v0 + a0**2 / jmax) * k), kind
+    jl = np.linalg.norm(np.diff(s['linear_acceleration'], axis=0), axis=1).max(initial=0) / DT
+    ja = np.linalg.norm(np.diff(s['angular_acceleration'], axis=0), axis=1).max(initial=0) / DT
+    assert jl <= low.linear_jerk * k, jl
+    assert ja <= low.angular_jerk * (1 + 1e-3), ja
+    check_integrals(ts, s, low, len(b.breakpoints()))
+    check_waypoints(b, second, low)
 
 
 def test_paper_like_segment_reaches_the_limits_exactly():

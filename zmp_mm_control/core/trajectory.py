@@ -29,8 +29,17 @@ How a plan is built (see docs/trajectory.md for the user's view):
   acceleration, linear and angular). That motion is brought to rest by jerk-limited stopping
   profiles, one along the velocity and one along the orthogonal part of the acceleration (their
   acceleration and jerk limits split so that the norms stay within the limits), and the first
-  segment starts as early as the limits allow while the braking finishes. The reference is
-  therefore continuous in position, velocity and acceleration across a preemption.
+  segment starts as early as the limits allow while the braking finishes, but never ends before
+  it (the segment is planned from the pose at rest after braking, so its waypoint is reached,
+  exactly and at rest, only once the braking has ended too). The reference is therefore
+  continuous in position, velocity and acceleration across a preemption.
+  If the limits are lower than the preempted motion's acceleration (|a0| > a_max), no profile
+  can keep them from the first instant without a jump in acceleration: the braking first ramps
+  the acceleration down at the jerk limit (|a| shrinks along a0's direction at j_max and is back
+  within a_max after (|a0| - a_max) / j_max: the only time it exceeds a_max) and then stops
+  exactly at rest within the new limits. The first segment never overlaps that ramp (the limit
+  check of its overlap refuses it). Rejecting such a preemption instead would leave the old,
+  faster motion running, which is worse than braking it.
 
 Everything is plain numpy; times are float seconds from the plan's start.
 """
@@ -510,15 +519,22 @@ def _braking(start: ReferenceSample, limits: Limits) -> list:
         a_perp = a0 - a1 * e1
         a2n = float(np.linalg.norm(a_perp))
         # split the acceleration / jerk budgets between the two orthogonal axes so that
-        # c^2 + s^2 = 1: each axis gets what its initial acceleration needs plus half the slack
-        need_c = min(abs(a1) / amax, 1.0)
-        need_s = min(a2n / amax, 1.0) if a2n > 1e-12 else 0.0
-        slack = max(1.0 - need_c**2 - need_s**2, 0.0)
-        if a2n > 1e-12:
+        # c^2 + s^2 = 1: each axis gets what its initial acceleration needs plus half the slack.
+        # An initial |a0| above amax (the limits were lowered below the preempted motion's
+        # acceleration) is split in the ratio of a0's components: both axes then ramp their
+        # acceleration down at their jerk shares simultaneously, so a(t) shrinks along a0's
+        # direction at exactly jmax and is back within amax after (|a0| - amax) / jmax
+        need_c = abs(a1) / amax
+        need_s = a2n / amax if a2n > 1e-12 else 0.0
+        need = math.hypot(need_c, need_s)
+        if a2n <= 1e-12:
+            c, s = 1.0, 0.0
+        elif need >= 1.0:
+            c, s = need_c / need, need_s / need
+        else:
+            slack = 1.0 - need**2
             c = math.sqrt(need_c**2 + slack / 2)
             s = math.sqrt(need_s**2 + slack / 2)
-        else:
-            c, s = 1.0, 0.0
         c = max(c, 1e-3)          # guards a division only (an all-perpendicular peak state)
         axes = [(e1, speed, a1, c)]
         if a2n > 1e-12:
@@ -602,7 +618,10 @@ def plan(start: ReferenceSample, waypoints: list[Waypoint], limits: Limits,
             overlap_max = 0.0
             if blend and moves:
                 if prev_seg is None and brake_end > 0:
-                    overlap_max = brake_end          # start while the braking finishes
+                    # start while the braking finishes, but never end before it: the segment
+                    # is planned from the pose at rest after braking, so the waypoint is only
+                    # reached (and at rest) once every braking component has ended
+                    overlap_max = min(brake_end, prof.duration)
                 elif prev_seg is not None and not prev_stop:
                     acc = _accel_time(*_peak_and_limits(prof))
                     dec = _accel_time(*_peak_and_limits(prev_seg.profile))
@@ -631,7 +650,9 @@ def plan(start: ReferenceSample, waypoints: list[Waypoint], limits: Limits,
                 deviations[-1] = float(dist[i_min])
                 times[-1] = float(window[i_min])
             prev_end = seg.end
-            times.append(float(seg.end))
+            # a stop waypoint is reached when every motion so far has ended (the segment's end
+            # also rounds to the braking's end when it was started as early as allowed)
+            times.append(float(max(c.end for c in comps)))
             deviations.append(0.0)
         prev_seg = seg
         prev_stop = wp.stop or timed
