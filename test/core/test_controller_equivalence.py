@@ -202,7 +202,8 @@ class _ReferenceController:
         self.last_effort = clipped.copy()
         J_arm = self.model.ee_jacobian(q)[:3, ARM]     # ManipulabilityObserver.manipulability
         manipulability = float(np.sqrt(max(np.linalg.det(J_arm @ J_arm.T), 0.0)))
-        return dict(manipulability=manipulability, effort=clipped, raw_effort=raw_effort, saturated=saturated,
+        return dict(manipulability=manipulability, effort=clipped, raw_effort=raw_effort,
+                    saturated=saturated,
                     ee_position=oMe.translation.copy(),
                     ee_quaternion=pin.Quaternion(oMe.rotation).coeffs().copy(),
                     ee_twist=ee_twist, disturbance=dhat.copy())
@@ -276,20 +277,31 @@ def test_step_matches_the_original_algorithm(model, config):
     previous = None
     unsaturated = 0
     n = 60
+    hold = None
     for k in range(n):
         obs, ref, base_cmd, q_star, q_star_velocity = _random_tick(model, rng, previous)
         reference.q_star, reference.q_star_velocity = q_star, q_star_velocity
         _fix_q_star(ctrl, q_star, q_star_velocity)
-        expected = reference.step(obs, ref, base_cmd, 1e-3)
-        cmd = ctrl.step(obs, ref, base_cmd, 1e-3)
-        assert cmd.mode == 'tracking', cmd.reason
+        if rng.uniform() < 0.2:        # no reference: hold the pose where the hold began
+            if hold is None:
+                oMe = model.ee_placement(np.concatenate([obs.base_pose, obs.arm_position]))
+                hold = Reference(position=oMe.translation.copy(),
+                                 quaternion=pin.Quaternion(oMe.rotation).coeffs().copy())
+            expected = reference.step(obs, hold, BaseCommand(), 1e-3)
+            cmd = ctrl.step(obs, None, base_cmd, 1e-3)
+            assert cmd.mode == 'hold', cmd.reason
+        else:
+            hold = None
+            expected = reference.step(obs, ref, base_cmd, 1e-3)
+            cmd = ctrl.step(obs, ref, base_cmd, 1e-3)
+            assert cmd.mode == 'tracking', cmd.reason
         _close(cmd.effort, expected['effort'], f'tick {k} effort')
         assert cmd.saturated == expected['saturated'], k
         for name in ('ee_position', 'ee_quaternion', 'ee_twist', 'disturbance',
                      'manipulability'):
             _close(getattr(cmd, name), expected[name], f'tick {k} {name}')
         unsaturated += not expected['saturated']
-        previous = expected['effort'] + rng.normal(scale=0.5, size=9)   # what the plant applied
+        previous = expected['effort'] + rng.normal(scale=0.5, size=9)   # what was applied
     if config.torque_rate_limit > 1e6:
         assert unsaturated == n          # the comparison is not hidden behind saturation
 

@@ -17,9 +17,17 @@ only along its heading, see ``diffdrive.py``) with ``qdot = S nu``:
    it into a force with the base's inertia seen from the task's null space (so the base gets
    the acceleration it asks for); ``base_share='paper'`` uses ``B_n`` of eq. 26 and
    ``tau_b = J_d tau_w`` of eq. 33 as the paper does.
-4. Priority 3, the arm's manipulability (eq. 40), in the null space of both.
+4. Priority 3, the arm's manipulability (eq. 40), in the null space of both. The observer's
+   q* is refreshed once every ``manipulability_period`` ticks, its work spread over the first
+   ticks of the period (see ``_observe_manipulability``).
 5. A joint disturbance observer on every coordinate adds its estimate; torques are saturated
    at the URDF limits and rate limited.
+
+Speed (bench/bench_controller.py): pinocchio is a small share of a tick; most of it is numpy's
+per-call overhead on 2- to 10-sized arrays, so the code keeps the number of array operations
+down (one dynamics pass, constants built once, 2-vectors in plain floats, no full update of the
+observer on any one tick). test/core/test_controller_equivalence.py holds the original
+algorithm and checks that the torques agree.
 
 A tick that cannot be computed (non-finite input, singular task) returns a defined safe command
 (``mode='brake'``: arm gravity-compensated and damped, wheels braked) with the reason; nothing
@@ -182,9 +190,9 @@ class WholeBodyController:
         self._J_k = dd.J_k(self.base)
         self._wheel_to_reduced = Jkinv.T[:, ::-1].copy()      # [tau_l, tau_r] -> [f, tau_z]
         self._reduced_to_wheel = dd.J_k(self.base).T[::-1].copy()   # [f, tau_z] -> [l, r]
-        self._S_arm = np.zeros((NQ, NU))                      # S with the base block zero
-        self._S_arm[3:, 2:] = np.eye(7)
-        self._S_arm[2, 1] = 1.0
+        self._S_template = np.zeros((NQ, NU))    # S(yaw) but for cos/sin of the base block
+        self._S_template[3:, 2:] = np.eye(7)
+        self._S_template[2, 1] = 1.0
         self._lower = np.tril_indices(NQ, -1)
         self._kp = np.array([config.kp_position] * 3 + [config.kp_orientation] * 3)[:self.n_task]
         self._kd = np.array([config.kd_position] * 3 + [config.kd_orientation] * 3)[:self.n_task]
@@ -258,7 +266,7 @@ class WholeBodyController:
         model, data, frame = self.model.model, self.model.data, self.model.ee_frame_id
         yaw = float(q[2])
         c, s = math.cos(yaw), math.sin(yaw)
-        S = self._S_arm.copy()
+        S = self._S_template.copy()
         S[0, 0], S[1, 0] = c, s                    # the base block S_b(yaw)
         qdot = S @ nu
         v0w0 = float(nu[0]) * float(nu[1])
@@ -340,8 +348,9 @@ class WholeBodyController:
         return Command(effort=effort, mode=mode, saturated=saturated, base_command=base_cmd,
                        ee_position=oMe.translation.copy(),
                        ee_quaternion=pin.Quaternion(oMe.rotation).coeffs().copy(),
-                       ee_twist=ee_twist, manipulability=self.manipulability.measure(J_full[:, ARM]),
-                       disturbance=dhat.copy())
+                       ee_twist=ee_twist, disturbance=dhat.copy(),
+                       # w at q from this tick's Jacobian (no second kinematics pass)
+                       manipulability=self.manipulability.measure(J_full[:, ARM]))
 
     def _task_acceleration(self, ref: Reference, R_ref: np.ndarray, oMe: pin.SE3,
                            ee_twist: np.ndarray) -> np.ndarray:
