@@ -46,6 +46,7 @@ from . import diffdrive as dd
 from .dob import JointDisturbanceObserver
 from .manipulability import ManipulabilityConfig, ManipulabilityObserver
 from .model import ARM, NQ, RobotModel
+from .zmp_feedforward import cancelling_base_acceleration, zmp_shift_rows
 from .opspace import SingularTaskError, TaskDynamics, task_bias_force, task_dynamics
 from .robot_parameters import RobotParameters
 
@@ -124,6 +125,8 @@ class BaseCommand:
     psi0_dot: float = 0.0     # [rad/s]
     v0_dot: float = 0.0       # [m/s^2]
     psi0_ddot: float = 0.0    # [rad/s^2]
+    cancel_zmp_shift: bool = False   # add the base acceleration that cancels the ZMP shift
+                                     # of the tool task (core/zmp_feedforward.py)
 
 
 @dataclass
@@ -199,6 +202,7 @@ class WholeBodyController:
         self._hold: Reference | None = None
         self._last_effort: np.ndarray | None = None
         self._ticks = 0
+        self._a_cancel = None
         self._q_star_velocity = np.zeros(7)
         self._q_star_prev: np.ndarray | None = None
 
@@ -319,7 +323,7 @@ class WholeBodyController:
         nud_task = task.Jtilde @ (alpha - drift)                        # what h_c accelerates
 
         # 3. priority 2: the base, in the null space of the task
-        nud_base, N2 = self._base_acceleration(obs, base_cmd, task, M_inv, nud_task)
+        nud_base, N2 = self._base_acceleration(obs, base_cmd, task, M_inv, nud_task, q, rd)
 
         # 4. priority 3: the arm toward greatest manipulability, eq. 40
         self._observe_manipulability(q, ref, R_ref, dt)
@@ -366,8 +370,8 @@ class WholeBodyController:
         return acceleration + self._kd * (velocity - ee_twist) + self._kp * error
 
     def _base_acceleration(self, obs: Observation, base_cmd: BaseCommand, task: TaskDynamics,
-                           M_inv: np.ndarray, nud_task: np.ndarray
-                           ) -> tuple[np.ndarray, np.ndarray]:
+                           M_inv: np.ndarray, nud_task: np.ndarray, q: np.ndarray,
+                           rd: 'ReducedDynamics') -> tuple[np.ndarray, np.ndarray]:
         """Priority 2 (eqs. 21-27, 33): (nud with the base's share, the null space left)."""
         cfg = self.config
         wheel_v = obs.wheel_velocity
@@ -385,6 +389,18 @@ class WholeBodyController:
         # The base task's Jacobian is [I_2 0]: seen through the task's null space it is the
         # first two rows of N, and its velocity the first two entries.
         base_task = task_dynamics(task.N[:2], M_inv, cfg.max_condition)
+        if base_cmd.cancel_zmp_shift:
+            # what the ZMP would do with the base not accelerating, cancelled by the base
+            R, r0 = zmp_shift_rows(self.model.model, self.model.data, q, rd.qdot, rd.S,
+                                   rd.Sdot_nu, self.model.total_mass, self.model.gravity)
+            still = nud_task - base_task.Jtilde @ nud_task[:2]
+            a_cancel = cancelling_base_acceleration(R, r0, still, base_task.Jtilde)
+            # low-passed (time constant 20 ms): the cancelling acceleration moves the
+            # base, which moves the task's own acceleration; unfiltered the two chatter.
+            if self._a_cancel is None:
+                self._a_cancel = a_cancel
+            self._a_cancel = self._a_cancel + (a_cancel - self._a_cancel) * 0.05
+            alpha_base = alpha_base + self._a_cancel
         nud_base = nud_task + base_task.Jtilde @ (alpha_base - nud_task[:2])
         return nud_base, task.N @ base_task.N
 
