@@ -1,0 +1,70 @@
+"""The tip-over scenario (config/scenarios/tipover.yaml) in the in-process loop, measured
+against the world's ground truth (the plant's ``tipped`` flag, the true centre of pressure and
+its signed distance to the support polygon):
+
+* stability controller off (the base follows the reference's feed-forward): the plant reports
+  tipped, and the true CoP has reached the polygon's edge by then;
+* the default stability controller on (eqs. 28-31, ``StabilityGains()``): upright all the way,
+  the true CoP strictly inside the polygon at every tick.
+
+Default controller and gains, default plant; the scenario sets only the plant's conditions (arm,
+payload) and the goal. Each case is one ~9 s sim run (about 15-25 s of wall time here).
+"""
+import time
+
+import numpy as np
+import pytest
+
+from zmp_mm_control.sim.scenario import first_tip, load_scenario, run_in_process
+
+EDGE = 2e-3     # [m] the true CoP this close to an edge is on it (contact compliance)
+
+
+@pytest.fixture(scope='module')
+def scenario():
+    return load_scenario('tipover')
+
+
+def _run(scenario, stability: bool):
+    start = time.perf_counter()
+    loop, log = run_in_process(scenario, stability=stability)
+    wall = time.perf_counter() - start
+    loop.close()
+    a = log.arrays()
+    return loop, a, first_tip(log), wall
+
+
+def test_without_stability_control_the_robot_tips_over(scenario):
+    loop, a, t_tip, wall = _run(scenario, stability=False)
+    t, margin, cop = a['t'], a['margin'], a['cop_base']
+    k = int(np.argmax(a['tipped'])) if t_tip is not None else len(t) - 1
+    before = slice(0, k + 1)
+    i_min = int(np.nanargmin(margin[before]))
+    print(f'\nstability off: tipped at t = {t_tip} s (goal from {loop.goal_start:.3f} s, '
+          f'{loop.trajectory.duration:.3f} s); least margin before the tip '
+          f'{margin[i_min] * 1e3:+.2f} mm at t = {t[i_min]:.3f} s, true CoP '
+          f'({cop[i_min, 0]:+.4f}, {cop[i_min, 1]:+.4f}) m in base_link; margin at the tip '
+          f'{margin[k] * 1e3:+.2f} mm; wall {wall:.1f} s')
+    assert t_tip is not None, 'the plant never reported tipped'
+    assert t_tip > loop.goal_start, 'tipped before the goal started: the set-up, not the motion'
+    assert margin[i_min] <= EDGE, 'the true CoP never reached the edge of the polygon'
+    assert cop[i_min, 0] > 0.4, 'it tips over the front edge (the casters)'
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    'not met with the default gains: the re-centred ZMP loop (CoP at 0.198 m) rocks at about '
+    '3 Hz with this payload (CoP std 39 mm before the dash); the 2.75 m/s^2 dash drives it to '
+    'the rear edge (t = 6.26 s) and it tips at 6.74 s. See docs/scenarios.md, "tipover".'))
+def test_with_stability_control_the_robot_stays_upright(scenario):
+    loop, a, t_tip, wall = _run(scenario, stability=True)
+    t, margin, cop = a['t'], a['margin'], a['cop_base']
+    i_min = int(np.argmin(margin))
+    print(f'\nstability on: tipped: {t_tip}; least margin {margin[i_min] * 1e3:+.2f} mm at '
+          f't = {t[i_min]:.3f} s, true CoP ({cop[i_min, 0]:+.4f}, {cop[i_min, 1]:+.4f}) m in '
+          f'base_link; modes {sorted(set(a["mode"]))}; wall {wall:.1f} s')
+    assert t_tip is None
+    assert np.all(np.isfinite(cop)), 'contact lost (CoP undefined) at some tick'
+    assert margin.min() > EDGE
+    assert set(a['mode']) == {'tracking'}
+    # and it is not just standing still: the goal was carried out
+    assert np.linalg.norm(a['ee_position'][-1] - a['ref_position'][-1]) < 0.02

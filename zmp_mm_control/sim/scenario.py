@@ -1,0 +1,217 @@
+"""Scenarios in-process: a scenario file -> plant conditions + goal, run in the ClosedLoop.
+
+No rclpy. ``load_scenario`` reads what the plant node and ``send_goal`` read from a scenario
+(docs/scenarios.md): the ``plant:`` section (initial arm positions, base pose, model errors) and
+the ``goal:`` section (parsed by ``cli.send_goal``'s own functions). ``run_in_process`` runs it
+the way the node graph would: the reference holds the end-effector pose measured at t = 0 (the
+trajectory generator's hold), the goal is planned from that pose at t = ``hold`` with the
+generator's checks and defaults (``core.goal_validation.validate_goal``: relative goals, kept
+orientations, the scenario's limits, timed waypoints), and the loop runs ``tail`` seconds past
+its end. The stability controller, when on, steers the base from the first tick, as the
+controller node does with the generator's hold reference.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..cli.send_goal import GoalSpec, GoalSpecError, goal_spec_from_dict
+from ..core.goal_validation import Context, Goal, GoalPoint, Workspace, validate_goal
+from ..core.stability import StabilityGains
+from ..core.trajectory import Limits, Trajectory, hold as hold_trajectory
+from ..core.zmp_dob import ZmpObserverParams
+from ..paths import scenario_path
+from .closed_loop import ClosedLoop, LoopLog
+from .model_errors import ModelErrors
+
+#: The keys of a scenario's ``plant:`` section (as ``nodes.plant.PLANT_SECTION_KEYS``).
+PLANT_SECTION_KEYS = ('model_errors', 'initial_arm_positions', 'initial_base_pose')
+#: The trajectory generator's parameter defaults that a scenario does not set
+#: (``nodes.trajectory_generator``: ``limits.*``, ``workspace.*``, ``quaternion_tolerance``,
+#: ``blend``); test_scenario checks they agree.
+GENERATOR_LIMITS = dict(linear_velocity=0.25, linear_acceleration=1.0, linear_jerk=50.0,
+                        angular_velocity=0.5, angular_acceleration=2.0, angular_jerk=50.0)
+GENERATOR_WORKSPACE = dict(min_height=0.05, margin=0.05)
+GENERATOR_QUATERNION_TOLERANCE = 1e-3
+GENERATOR_BLEND = True
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be loaded or run; the message names the file and the culprit."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    path: Path
+    description: str
+    initial_arm_positions: tuple            # (7,) [rad]; (0,) * 7 when not given (the plant's)
+    initial_base_pose: tuple                # (x [m], y [m], yaw [rad]) in odom
+    model_errors: ModelErrors
+    model_errors_label: str                 # 'default', 'none', 'scenario'
+    goal: GoalSpec = field(default_factory=GoalSpec)
+
+    def limits(self) -> Limits:
+        """The generator's limits with the scenario's on top (what send_goal sets)."""
+        return Limits(**{**GENERATOR_LIMITS, **self.goal.limits})
+
+
+def _numbers(value, n: int, what: str) -> tuple:
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise ScenarioError(f'{what} must be a list of {n} numbers, got {value!r}')
+    if any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
+           for x in value):
+        raise ScenarioError(f'{what} must be {n} finite numbers, got {value!r}')
+    return tuple(float(x) for x in value)
+
+
+def scenario_from_dict(data, source: str = 'scenario') -> Scenario:
+    """A parsed scenario file (its ``plant:`` and ``goal:`` sections; others are ignored)."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f'{source}: not a YAML mapping')
+    plant = data.get('plant') or {}
+    if not isinstance(plant, dict):
+        raise ScenarioError(f"{source}: 'plant' must be a mapping")
+    unknown = set(plant) - set(PLANT_SECTION_KEYS)
+    if unknown:
+        raise ScenarioError(f"{source}: unknown keys in 'plant': {sorted(unknown)} "
+                            f'(known: {list(PLANT_SECTION_KEYS)})')
+    raw = plant.get('model_errors', 'default')
+    if raw in ('default', 'none'):
+        label = raw
+    elif isinstance(raw, dict):
+        label = 'scenario'
+    else:
+        raise ScenarioError(f"{source}: plant.model_errors must be 'default', 'none' or a "
+                            f'mapping, got {raw!r}')
+    try:
+        errors = ModelErrors.from_dict(raw)
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f'{source}: plant.{exc}') from None
+    arm = (0.0,) * 7
+    if 'initial_arm_positions' in plant:
+        arm = _numbers(plant['initial_arm_positions'], 7,
+                       f'{source}: plant.initial_arm_positions [rad]')
+    base = (0.0, 0.0, 0.0)
+    if 'initial_base_pose' in plant:
+        base = _numbers(plant['initial_base_pose'], 3,
+                        f'{source}: plant.initial_base_pose [x m, y m, yaw rad]')
+    if 'goal' not in data:
+        raise ScenarioError(f"{source}: no 'goal' section")
+    try:
+        goal = goal_spec_from_dict(data['goal'], source)
+    except GoalSpecError as exc:
+        raise ScenarioError(str(exc)) from None
+    for i, wp in enumerate(goal.waypoints):
+        if wp.time_from_start is not None and not (math.isfinite(wp.time_from_start)
+                                                   and wp.time_from_start > 0):
+            raise ScenarioError(f'{source}: waypoint {i}: time_from_start '
+                                f'{wp.time_from_start} must be > 0 [s]')
+    return Scenario(name=str(data.get('name', Path(source).stem)), path=Path(source),
+                    description=str(data.get('description', '')).strip(),
+                    initial_arm_positions=arm, initial_base_pose=base, model_errors=errors,
+                    model_errors_label=label, goal=goal)
+
+
+def load_scenario(name_or_path) -> Scenario:
+    """A scenario by name (``paper`` -> config/scenarios/paper.yaml) or by path."""
+    import yaml
+    try:
+        path = scenario_path(str(name_or_path))
+    except FileNotFoundError as exc:
+        raise ScenarioError(str(exc)) from None
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f'{path}: not valid YAML: {exc}') from None
+    return scenario_from_dict(data, str(path))
+
+
+def goal_of(spec: GoalSpec, position, quaternion) -> Goal:
+    """The goal as the generator receives it from send_goal (``build_goal_msg``, as plain
+    data): relative positions from `position`, missing orientations kept from the previous
+    waypoint (the first: `quaternion`), stops as zero velocities, times in ns."""
+    points = []
+    orientation = tuple(float(c) for c in quaternion)
+    for wp in spec.waypoints:
+        pos = wp.position
+        if spec.relative:
+            pos = tuple(float(c) + d for c, d in zip(position, wp.position))
+        if wp.orientation is not None:
+            orientation = wp.orientation
+        zero = ((0.0,) * 6,) if wp.stop else ()
+        t_ns = 0 if wp.time_from_start is None else int(round(wp.time_from_start * 1e9))
+        points.append(GoalPoint(positions=(tuple(pos),), quaternions=(tuple(orientation),),
+                                velocities=zero, accelerations=zero, time_from_start_ns=t_ns))
+    return Goal(joint_names=('ee_link',), frame_id='odom', stamp_ns=0, points=tuple(points))
+
+
+def plan_goal(scenario: Scenario, loop: ClosedLoop, start: Trajectory, now: float
+              ) -> Trajectory:
+    """The generator's plan of the scenario's goal received at sim time `now` [s], while its
+    reference is `start` (a hold): validated as the node validates it."""
+    sample = start.sample(0.0)
+    goal = goal_of(scenario.goal, sample.position, sample.quaternion)
+    q, _ = loop.world.model_configuration(loop.state)
+    workspace = Workspace.from_model(loop.model, **GENERATOR_WORKSPACE)
+    context = Context(now_ns=int(round(now * 1e9)), base_pose=(q[0], q[1], q[2]),
+                      state_at=lambda _t: sample)
+    verdict = validate_goal(goal, context, scenario.limits(), workspace,
+                            quaternion_tolerance=GENERATOR_QUATERNION_TOLERANCE,
+                            blend=GENERATOR_BLEND)
+    if not verdict.accepted:
+        raise ScenarioError(f'{scenario.path}: goal rejected: {verdict.code.name}: '
+                            f'{verdict.reason}')
+    return verdict.trajectory
+
+
+def run_in_process(scenario: Scenario, stability: bool | StabilityGains = True, dob: bool = True,
+                   hold: float = 1.0, tail: float = 1.0, seconds: float | None = None,
+                   **closed_loop_kwargs) -> tuple[ClosedLoop, LoopLog]:
+    """Run `scenario` in the ClosedLoop: hold `hold` [s] (the DOB settles), the goal, `tail`
+    [s] more. Returns the loop (open: ``close()`` it) and its log (every tick from t = 0).
+
+    stability: True: eqs. 28-31 steer the base with ``StabilityGains()`` (or the gains given
+    instead of True); False: the base follows the reference's feed-forward.
+    dob: the stability controller is fed the DOB-corrected ZMP (the observer's default form);
+    False: the classic ZMP of eqs. 9-10 (``ZmpObserverParams(zmp_form='classic')``).
+    seconds: stop after this much sim time in all [s] (a piece of a long scenario); None:
+    hold + the goal + tail.
+    ``closed_loop_kwargs`` go to ``ClosedLoop`` (plant, controller, observer, ...).
+    The goal's time 0 is sim time ``loop.goal_start`` [s]; its plan is ``loop.trajectory``.
+    """
+    if not (math.isfinite(hold) and hold >= 0 and math.isfinite(tail) and tail >= 0):
+        raise ValueError(f'hold and tail must be finite and >= 0 [s], got {hold}, {tail}')
+    kwargs = dict(closed_loop_kwargs)
+    kwargs.setdefault('base_xy_yaw', scenario.initial_base_pose)
+    if not dob:
+        kwargs['observer'] = replace(kwargs.get('observer', ZmpObserverParams()),
+                                     zmp_form='classic')
+    gains = stability if isinstance(stability, StabilityGains) else \
+        (StabilityGains() if stability else None)
+    loop = ClosedLoop(scenario.initial_arm_positions, scenario.model_errors,
+                      stability=gains, **kwargs)
+    try:
+        start = loop.start_sample()
+        held = hold_trajectory(start.position, start.quaternion)
+        log = loop.run(held, hold if seconds is None else min(hold, seconds))
+        now = loop.state.t
+        trajectory = plan_goal(scenario, loop, held, now)
+        loop.goal_start, loop.trajectory = now, trajectory
+        rest = trajectory.duration + tail
+        if seconds is not None:
+            rest = min(rest, max(0.0, seconds - now))
+        loop.run(trajectory, rest, log=log, start_time=now)
+    except BaseException:
+        loop.close()
+        raise
+    return loop, log
+
+
+def first_tip(log: LoopLog) -> float | None:
+    """Sim time [s] the plant first reported tipped, or None."""
+    tipped = np.asarray(log.tipped, bool)
+    return float(np.asarray(log.t)[np.argmax(tipped)]) if tipped.any() else None
