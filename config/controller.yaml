@@ -33,3 +33,6 @@ controller:
     k_dpsi: 0.0                  # [1/s] (psi_z - psi_c) damping
     damping_washout: 1.0         # [s] high-pass of the damping terms; 0 = the paper's form
     zmp_des: [0.2, 0.0]          # [m] desired ZMP in base_link (the paper: 0.2 m on x)
+    cancel_zmp_shift: false      # experimental: base acceleration cancelling the tool's ZMP shift
+                                 # instead of eq. 30 (paper run: ZMP_x peak 54 -> 17 mm, base
+                                 # velocity error 0.05 -> 0.17 m/s)
