@@ -10,8 +10,12 @@ Inputs: ``/joint_states`` + ``/odom`` (always), ``/reference`` (``use_reference`
   stamped t_k, then answers once; a state re-published with the same stamp gets the same answer
   again (the core is not stepped twice).
 - realtime: it answers each state with the newest other inputs; an input older than
-  ``watchdog_timeout`` (sim time) is stale: a stale reference or state brakes and holds, a stale
-  ZMP brakes the base (the controller never steers the base on old ZMP data).
+  ``watchdog_timeout`` (sim time) is stale. A stale state (or no reference ever) brakes. A
+  stale reference (the trajectory generator died or lags) is a smooth stop: the tool continues
+  from the last reference with its velocity ramped to zero at ``stop_deceleration`` [m/s^2]
+  (``stop_angular_deceleration`` [rad/s^2] for the rotation), then holds that pose
+  (docs/faults.md). A stale ZMP brakes the base (the controller never steers the base on old
+  ZMP data) and holds the tool.
 """
 from __future__ import annotations
 
@@ -20,6 +24,7 @@ from collections import OrderedDict
 from dataclasses import fields
 
 import numpy as np
+import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
@@ -88,6 +93,13 @@ class ControllerNode(Node):
                           'this are stale', positive),
             ParameterSpec('status_period', 0.1, '[s sim time] /controller/status period',
                           positive),
+            ParameterSpec('stop_deceleration', 1.0, '[m/s^2] realtime: deceleration of the '
+                          'tool to a stop when /reference goes stale', positive),
+            ParameterSpec('base_stop_deceleration', 0.5, '[m/s^2] realtime: deceleration of '
+                          'the base to a stop when /zmp goes stale', positive),
+            ParameterSpec('stop_angular_deceleration', 2.0, '[rad/s^2] realtime: angular '
+                          'deceleration of the tool to a stop when /reference goes stale',
+                          positive),
         ]
         self.values = declare_parameters(self, specs, on_change=self._on_change)
         self.model = RobotModel.from_urdf()
@@ -103,6 +115,9 @@ class ControllerNode(Node):
         self._last_command: Command | None = None
         self._stale = ''
         self._latest = {}
+        self._stop: StopProfile | None = None   # realtime: smooth stop on a stale reference
+        self._base_stop_from = None   # (stamp [ns], v0 [m/s], psi0_dot [rad/s]) on a stale ZMP
+        self._zmp_hold = None         # the tool pose held while the ZMP is stale
 
         self.pub_cmd = self.create_publisher(JointState, 'joint_commands', STATE_QOS)
         self.pub_pose = self.create_publisher(PoseStamped, 'controller/ee_pose', STATE_QOS)
@@ -276,6 +291,10 @@ class ControllerNode(Node):
                 inputs[kind] = None
             else:
                 inputs[kind] = latest[1]
+        ref = inputs.get('ref')
+        if ref is not None and self._latest['ref'][0] < stamp:
+            # the newest reference lags the state (realtime): carried to the state's stamp
+            inputs['ref'] = extrapolate(ref, (stamp - self._latest['ref'][0]) * 1e-9)
         self._drop_through(stamp)
         self._tick(stamp, inputs, stale=','.join(stale))
 
@@ -296,21 +315,71 @@ class ControllerNode(Node):
                           wheel_velocity=vel[7:9], base_pose=odom[0], base_velocity=odom[1],
                           applied_effort=eff)
         reference = inputs.get('ref')
+        stopping = ''
+        if self.values['use_reference'] and reference is None:
+            reference, stopping = self._stop_reference(stamp)
+        elif self._stop is not None:
+            self._stop = None
+            self.get_logger().info(f'fresh /reference at t = {stamp * 1e-9:.3f} s: tracking')
         if self.values['use_reference'] and reference is None:
             command = self.core.brake(obs, f'stale inputs: {stale}')
         else:
             base_command = None
             if self.values['use_zmp']:
                 if inputs.get('zmp') is None or inputs.get('com') is None:
-                    base_command = BaseCommand()         # stale ZMP: brake the base
-                    reference = None                     # and hold the tool where it is
-                elif self._stability_active() and reference is not None:
+                    # stale ZMP: brake the base at a bounded deceleration (a step to zero
+                    # speed pitches a top-heavy robot onto its casters) and hold the tool
+                    base_command = self._base_stop(stamp, odom[1])
+                    if self._zmp_hold is None:
+                        self._zmp_hold = self.core._hold_reference(obs)
+                    reference = self._zmp_hold
+                else:
+                    self._base_stop_from = self._zmp_hold = None
+                if base_command is None and self._stability_active() and \
+                        reference is not None:
                     base_command = self.stability.command(inputs['zmp'], inputs['com'],
                                                           reference, float(odom[0][2]), stamp)
             command = self.core.step(obs, reference, base_command, self.dt)
             if stale and command.mode != 'brake':
-                command.reason = f'stale inputs: {stale}'
+                command.reason = f'stale inputs: {stale}' + (f'; {stopping}' if stopping else '')
+                if (stopping.startswith('stopped') or self._zmp_hold is not None) and \
+                        command.mode == 'tracking':
+                    command.mode = 'hold'
         self._publish(stamp, command)
+
+    def _base_stop(self, stamp: int, base_velocity) -> BaseCommand:
+        """Stale ZMP: the base's speed and yaw rate ramped to zero from what they were."""
+        if self._base_stop_from is None:
+            self._base_stop_from = (stamp, float(base_velocity[0]), float(base_velocity[1]))
+        t0, v0, w0 = self._base_stop_from
+        tau = (stamp - t0) * 1e-9
+        a = float(self.values['base_stop_deceleration'])             # [m/s^2]
+        alpha = float(self.values['stop_angular_deceleration'])      # [rad/s^2]
+        v = math.copysign(max(abs(v0) - a * tau, 0.0), v0)
+        w = math.copysign(max(abs(w0) - alpha * tau, 0.0), w0)
+        return BaseCommand(v0=v, psi0_dot=w, v0_dot=-math.copysign(a, v0) if v else 0.0,
+                           psi0_ddot=-math.copysign(alpha, w0) if w else 0.0)
+
+    def _stop_reference(self, stamp: int):
+        """realtime, /reference stale: the smooth-stop reference for `stamp`, or (None, '') when
+        there is nothing to continue from (no fresh reference ever, or state stale: brake)."""
+        latest = self._latest.get('ref')
+        if latest is None:
+            return None, ''
+        if self._stop is None:
+            # from the last reference carried to the moment it went stale (continuous pose and
+            # velocity), then ramped down
+            t_stale = latest[0] + int(self.values['watchdog_timeout'] * 1e9)
+            self._stop = StopProfile(t_stale, extrapolate(latest[1], (t_stale - latest[0]) * 1e-9),
+                                     float(self.values['stop_deceleration']),
+                                     float(self.values['stop_angular_deceleration']))
+            self.get_logger().warning(
+                f'/reference stale at t = {stamp * 1e-9:.3f} s (last {latest[0] * 1e-9:.3f} s): '
+                f'stopping the tool in {self._stop.duration:.3f} s, then holding')
+        ref = self._stop.sample(stamp)
+        state = 'stopped, holding' if stamp >= self._stop.end_ns else 'stopping'
+        return ref, (f'{state} (smooth stop at {self._stop.deceleration:g} m/s^2 from '
+                     f'{self._stop.speed:.3f} m/s)')
 
     def _publish(self, stamp: int, command: Command) -> None:
         msg = self._cmd_msg
@@ -369,6 +438,8 @@ class ControllerNode(Node):
             'saturated': str(command.saturated).lower(),
             'saturated_ticks': str(self._stats['saturated']),
             'stale_inputs': self._stale or 'none',
+            'stopping': ('none' if self._stop is None else 'stopped' if
+                         self._last_status_ns >= self._stop.end_ns else 'stopping'),
             'stale_ticks': str(self._stats['stale_inputs']),
             'dropped_inputs': str(self._stats['dropped_inputs']),
             'ticks': str(self._stats['ticks']),
@@ -382,6 +453,61 @@ class ControllerNode(Node):
         arr.header.stamp = header_stamp
         arr.status = [status]
         self.pub_status.publish(arr)
+
+
+def extrapolate(ref: Reference, tau: float) -> Reference:
+    """`ref` carried `tau` [s] ahead at its constant acceleration (a lagging reference)."""
+    rotvec = (ref.angular_velocity + 0.5 * ref.angular_acceleration * tau) * tau   # [rad] odom
+    q = pin.Quaternion(pin.exp3(rotvec) @ _rotation(ref.quaternion))
+    return Reference(
+        position=ref.position + (ref.linear_velocity + 0.5 * ref.linear_acceleration * tau) * tau,
+        quaternion=np.array(q.coeffs()),
+        linear_velocity=ref.linear_velocity + ref.linear_acceleration * tau,
+        angular_velocity=ref.angular_velocity + ref.angular_acceleration * tau,
+        linear_acceleration=ref.linear_acceleration.copy(),
+        angular_acceleration=ref.angular_acceleration.copy())
+
+
+class StopProfile:
+    """The tool brought to rest from a reference, velocity ramped down linearly.
+
+    From the reference r0 at stamp t0 (position p0, velocity v0, angular velocity w0): over
+    ``T = max(|v0| / a_lin, |w0| / a_ang)`` the velocity is ``v0 (1 - tau / T)``, so the linear
+    deceleration is ``|v0| / T <= a_lin`` [m/s^2] (the angular one ``|w0| / T <= a_ang``), and
+    the pose is the integral; from ``t0 + T`` on: at rest at the final pose.
+    """
+
+    def __init__(self, t0_ns: int, ref: Reference, deceleration: float,
+                 angular_deceleration: float):
+        self.t0_ns = t0_ns
+        self.ref = ref
+        self.deceleration = deceleration                       # [m/s^2]
+        self.speed = float(np.linalg.norm(ref.linear_velocity))   # [m/s]
+        spin = float(np.linalg.norm(ref.angular_velocity))      # [rad/s]
+        self.duration = max(self.speed / deceleration, spin / angular_deceleration)   # [s]
+        self.end_ns = t0_ns + int(round(self.duration * 1e9))
+
+    def sample(self, stamp_ns: int) -> Reference:
+        r, T = self.ref, self.duration
+        tau = min(max((stamp_ns - self.t0_ns) * 1e-9, 0.0), T)     # [s]
+        if T <= 0.0:
+            return Reference(position=r.position.copy(), quaternion=r.quaternion.copy())
+        scale = 1.0 - tau / T                       # velocity factor
+        travelled = tau - tau * tau / (2.0 * T)     # [s] integral of the factor
+        position = r.position + r.linear_velocity * travelled
+        rotvec = r.angular_velocity * travelled      # [rad] in odom
+        q = pin.Quaternion(pin.exp3(rotvec) @ _rotation(r.quaternion))
+        moving = stamp_ns < self.end_ns
+        return Reference(
+            position=position, quaternion=np.array(q.coeffs()),
+            linear_velocity=r.linear_velocity * scale,
+            angular_velocity=r.angular_velocity * scale,
+            linear_acceleration=(-r.linear_velocity / T) if moving else np.zeros(3),
+            angular_acceleration=(-r.angular_velocity / T) if moving else np.zeros(3))
+
+
+def _rotation(quaternion) -> np.ndarray:
+    return pin.Quaternion(np.asarray(quaternion, float)).normalized().toRotationMatrix()
 
 
 def _vec(v) -> np.ndarray:

@@ -56,7 +56,8 @@ class StabilityBinding:
             trial = dict(getattr(self, '_values', {}) or {})
             trial[name] = value
             try:
-                if name == 'zmp_des' and (not isinstance(value, (list, tuple)) or len(value) != 2):
+                if name == 'zmp_des' and (isinstance(value, str) or not hasattr(value, '__len__')
+                                         or len(value) != 2):  # list, or array('d') at run time
                     return 'must be [x, y] in metres'
                 gains = replace(StabilityGains(), **{
                     k: (tuple(float(x) for x in v) if k == 'zmp_des' else float(v))

@@ -1,0 +1,54 @@
+"""ZMP observer SIGKILLed while the base moves (realtime): the controller stops using the stale
+/zmp, brakes the base (zero base command), holds the tool and reports zmp in stale_inputs."""
+import numpy as np
+
+from fault_helpers import (DT_NS, ee_track, hold_reference, kill, ns,
+                           send_goal, sim_now, start_run, status_values, subscribe_all,
+                           unexpected_dead, wait_sim, wait_status)
+
+WATCHDOG_NS = 20_000_000    # [ns sim time] the controller's default watchdog_timeout
+BASE_STOP_DECELERATION = 0.5   # [m/s^2] the controller's default base_stop_deceleration
+
+
+def test_zmp_observer_sigkill_brakes_the_base_and_holds(graph, probe):
+    start_run(graph, realtime=True)
+    subscribe_all(probe)
+    start = hold_reference(probe)
+    wait_status(probe, '/plant/status', lambda s: s['braking'] == 'false', 60)
+    send_goal(probe, start, (0.3, 0.0, 0.0))
+    t_goal = sim_now(probe)
+    wait_sim(probe, graph, t_goal + 300_000_000, timeout=120)
+    assert kill(graph.nodes['zmp_observer']) == -9
+    t_kill = sim_now(probe)
+    wait_sim(probe, graph, t_kill + 900_000_000, timeout=120)
+    t_zmp = max(ns(m) for m in probe.messages['/zmp'])
+    base = sorted(((ns(m), m.twist.linear.x, m.twist.angular.z, m.twist.linear.y)
+                   for m in probe.messages['/controller/base_command']))
+    before = [v for s, v, _, _ in base if t_zmp - 50_000_000 < s <= t_zmp]
+    stop = [(s, v, a) for s, v, _, a in base if s > t_zmp]
+    ramp = [s for s, v, a in stop if a < 0 or v == 0.0]
+    latency = ramp[0] - t_zmp
+    vs = np.array([(s * 1e-9, v) for s, v, _ in stop if s >= ramp[0]])
+    decel = float(np.max(-np.diff(vs[:, 1]) / np.diff(vs[:, 0])))
+    odom = sorted((ns(m), m.twist.twist.linear.x) for m in probe.messages['/odom'])
+    v_end = max(abs(v) for s, v in odom if s > odom[-1][0] - 50_000_000)
+    t, p = ee_track(probe, since_ns=odom[-1][0] - 100_000_000)
+    tool_drift = float(np.linalg.norm(p[-1] - p[0]))
+    st = [status_values(m) for m in probe.messages['/controller/status'] if ns(m) > t_zmp]
+    print(f'last /zmp {t_zmp * 1e-9:.3f} s; base command {np.mean(before):.3f} m/s before; '
+          f'base stop from {latency * 1e-6:.0f} ms (sim) after the last /zmp, commanded '
+          f'deceleration <= {decel:.3f} m/s^2, final command {vs[-1, 1]:.4f} m/s; base speed at '
+          f'the end {v_end * 1e3:.2f} mm/s; tool drift over the last 100 ms '
+          f'{tool_drift * 1e3:.3f} mm; status {st[-1]["mode"]}, stale {st[-1]["stale_inputs"]}')
+    assert np.mean(before) > 0.05                      # the base was being driven
+    assert WATCHDOG_NS <= latency <= WATCHDOG_NS + 3 * DT_NS
+    assert decel <= BASE_STOP_DECELERATION * 1.01 and vs[-1, 1] == 0.0
+    assert v_end < 0.2 * np.mean(before) and tool_drift < 1e-3   # base stopping, tool held
+    assert st[-1]['mode'] == 'hold' and 'zmp' in st[-1]['stale_inputs'].split(',')
+    assert 'zmp' in st[-1]['reason']
+    plant = [status_values(m) for m in probe.messages['/plant/status']]
+    print(f"plant tipped flag: {plant[-1]['tipped']} (wheel normal forces "
+          f"{plant[-1]['normal_force.left_wheel_link']}, {plant[-1]['normal_force.right_wheel_link']} N;"
+          ' an open finding, docs/faults.md)')
+    assert max(float(s['tilt']) for s in plant) < 0.1
+    assert not unexpected_dead(graph)
