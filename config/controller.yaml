@@ -36,3 +36,7 @@ controller:
     cancel_zmp_shift: false      # experimental: base acceleration cancelling the tool's ZMP shift
                                  # instead of eq. 30 (paper run: ZMP_x peak 54 -> 17 mm, base
                                  # velocity error 0.05 -> 0.17 m/s)
+    # Realtime fault handling (nodes/controller.py)
+    stop_deceleration: 1.0       # [m/s^2] stale /reference: the tool stops at this deceleration
+    stop_angular_deceleration: 2.0   # [rad/s^2] ... and its rotation at this one
+    base_stop_deceleration: 0.5  # [m/s^2] stale /zmp: the base stops at this deceleration

@@ -20,6 +20,6 @@ plant:
     rolling_resistance: 0.01  # [-] wheel rolling resistance coefficient c_rr (torque c_rr N R)
     wheel_friction: 1.0       # [-] wheel-ground Coulomb coefficient
     tilt_limit: 0.1           # [rad] base tilt from vertical reported as tipped
-    lift_time: 0.02           # [s sim time] a wheel off the ground this long: tipped
+    lift_time: 0.1            # [s sim time] a wheel off the ground this long: tipped (a bounce unloads a light wheel for some ms)
     settle_time: 0.3          # [s sim time] braked settling on the ground before t = 0
     solver_iterations: 100    # [-] PyBullet constraint solver iterations, >= 1

@@ -1,10 +1,13 @@
-# A goal that tips a robot without stability control: the arm holds a 7.5 kg payload reached
-# out in front, then a fast forward dash ends in a hard stop (2.75 m/s^2 of deceleration).
-# Format: docs/scenarios.md (its "tipover" section has the measured outcomes).
+# A motion that tips the robot over without stability control: the arm holds a 7.5 kg payload
+# reached out in front, then carries it 0.5 m to the left (and 0.3 m back) slowly. The base
+# follows the reference's feed-forward only (no turn), the centre of mass leaves the support
+# polygon over its left edge, and the robot tips; with the stability controller the base turns
+# and drives under the payload (eqs. 28-31) and the robot stays upright.
+# Format: docs/scenarios.md. The faster forward-dash variant is tipover_dash.yaml.
 name: tipover
 description: >
-  Arm reached forward holding a 7.5 kg payload; reach 0.35 m further forward, then dash
-  1.2 m forward at up to 0.8 m/s and stop hard.
+  Arm reached forward holding a 7.5 kg payload; carry it 0.5 m to the left and 0.3 m back at
+  up to 0.08 m/s.
 
 plant:
   # arm_joint_1 .. arm_joint_7 [rad]: shoulder pitched forward, elbow nearly straight, tool
@@ -19,12 +22,12 @@ plant:
 goal:
   relative: true           # positions are offsets [m] from the end-effector's current position
   limits:
-    linear_velocity: 1.0       # [m/s]
-    linear_acceleration: 2.75  # [m/s^2]
-    linear_jerk: 500.0         # [m/s^3]
-    angular_velocity: 0.5      # [rad/s]
-    angular_acceleration: 2.0  # [rad/s^2]
-    angular_jerk: 50.0         # [rad/s^3]
-  waypoints:               # timed: each waypoint reached at its time_from_start [s], at rest
-    - {position: [0.35, 0.0, 0.0], time_from_start: 5.0, stop: true}
-    - {position: [1.55, 0.0, 0.0], time_from_start: 6.8, stop: true}
+    linear_velocity: 0.08      # [m/s]
+    linear_acceleration: 0.3   # [m/s^2]
+    linear_jerk: 5.0           # [m/s^3]
+    angular_velocity: 0.3      # [rad/s]
+    angular_acceleration: 0.5  # [rad/s^2]
+    angular_jerk: 5.0          # [rad/s^3]
+  waypoints:
+    # 0.5 m lateral is what the generator's reach check allows along the base path
+    - {position: [-0.3, 0.5, 0.0], stop: true}

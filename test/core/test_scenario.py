@@ -25,13 +25,16 @@ def test_paper_scenario():
     assert s.limits() == Limits(0.1, 1.0, 50.0, 0.3, 1.0, 50.0)
 
 
-def test_tipover_scenario():
-    s = load_scenario('tipover')
-    assert s.model_errors_label == 'scenario'
-    assert 3.0 <= s.model_errors.payload_mass <= 8.0
-    assert s.goal.relative
-    assert all(wp.time_from_start is not None for wp in s.goal.waypoints)
-    assert s.limits().linear_acceleration >= 2.0
+def test_tipover_scenarios():
+    side = load_scenario('tipover')
+    assert side.model_errors_label == 'scenario'
+    assert 3.0 <= side.model_errors.payload_mass <= 8.0
+    assert side.goal.relative
+    assert abs(side.goal.waypoints[-1].position[1]) >= 0.4      # carried out to the side
+    dash = load_scenario('tipover_dash')
+    assert dash.goal.relative
+    assert all(wp.time_from_start is not None for wp in dash.goal.waypoints)
+    assert dash.limits().linear_acceleration >= 2.0
 
 
 def test_load_by_path(tmp_path):
@@ -87,7 +90,7 @@ def test_unknown_scenario_name():
 
 
 def test_goal_of_keeps_orientations_and_makes_relative_goals_absolute():
-    s = load_scenario('tipover')
+    s = load_scenario('tipover_dash')
     start = np.array([0.6, 0.0, 0.9])
     quat = (0.0, 1.0, 0.0, 0.0)
     goal = goal_of(s.goal, start, quat)

@@ -1,4 +1,4 @@
-"""The tip-over scenario (config/scenarios/tipover.yaml) in the in-process loop, measured
+"""The tip-over scenarios (config/scenarios/tipover*.yaml) in the in-process loop, measured
 against the world's ground truth (the plant's ``tipped`` flag, the true centre of pressure and
 its signed distance to the support polygon):
 
@@ -8,7 +8,9 @@ its signed distance to the support polygon):
   the true CoP strictly inside the polygon at every tick.
 
 Default controller and gains, default plant; the scenario sets only the plant's conditions (arm,
-payload) and the goal. Each case is one ~9 s sim run (about 15-25 s of wall time here).
+payload) and the goal. ``tipover``: the payload carried sideways (the COM leaves over the left
+edge without control); ``tipover_dash``: a fast forward dash and hard stop, which the default
+stability controller does not yet survive (xfail, strict: it turns red the day it passes).
 """
 import time
 
@@ -25,6 +27,11 @@ def scenario():
     return load_scenario('tipover')
 
 
+@pytest.fixture(scope='module')
+def dash():
+    return load_scenario('tipover_dash')
+
+
 def _run(scenario, stability: bool):
     start = time.perf_counter()
     loop, log = run_in_process(scenario, stability=stability)
@@ -35,28 +42,36 @@ def _run(scenario, stability: bool):
 
 
 def test_without_stability_control_the_robot_tips_over(scenario):
+    """The plant reports the tip (a wheel off the ground: with the payload out to the left the
+    COM crosses the support's diagonal and the rear right wheel lifts first), and the true CoP
+    goes on to reach the polygon's edge as the robot falls about it."""
     loop, a, t_tip, wall = _run(scenario, stability=False)
     t, margin, cop = a['t'], a['margin'], a['cop_base']
-    k = int(np.argmax(a['tipped'])) if t_tip is not None else len(t) - 1
-    before = slice(0, k + 1)
-    i_min = int(np.nanargmin(margin[before]))
-    print(f'\nstability off: tipped at t = {t_tip} s (goal from {loop.goal_start:.3f} s, '
-          f'{loop.trajectory.duration:.3f} s); least margin before the tip '
-          f'{margin[i_min] * 1e3:+.2f} mm at t = {t[i_min]:.3f} s, true CoP '
-          f'({cop[i_min, 0]:+.4f}, {cop[i_min, 1]:+.4f}) m in base_link; margin at the tip '
-          f'{margin[k] * 1e3:+.2f} mm; wall {wall:.1f} s')
     assert t_tip is not None, 'the plant never reported tipped'
     assert t_tip > loop.goal_start, 'tipped before the goal started: the set-up, not the motion'
+    i_min = int(np.nanargmin(margin))
+    print(f'\nstability off: tipped at t = {t_tip:.3f} s (goal from {loop.goal_start:.3f} s, '
+          f'{loop.trajectory.duration:.3f} s); least margin {margin[i_min] * 1e3:+.2f} mm at '
+          f't = {t[i_min]:.3f} s, true CoP ({cop[i_min, 0]:+.4f}, {cop[i_min, 1]:+.4f}) m in '
+          f'base_link; wall {wall:.1f} s')
     assert margin[i_min] <= EDGE, 'the true CoP never reached the edge of the polygon'
-    assert cop[i_min, 0] > 0.4, 'it tips over the front edge (the casters)'
+    assert t[i_min] > loop.goal_start
+
+
+def test_with_stability_control_the_robot_stays_upright(scenario):
+    _check_upright(*_run(scenario, stability=True))
 
 
 @pytest.mark.xfail(strict=True, reason=(
     'not met with the default gains: the re-centred ZMP loop (CoP at 0.198 m) rocks at about '
     '3 Hz with this payload (CoP std 39 mm before the dash); the 2.75 m/s^2 dash drives it to '
-    'the rear edge (t = 6.26 s) and it tips at 6.74 s. See docs/scenarios.md, "tipover".'))
-def test_with_stability_control_the_robot_stays_upright(scenario):
-    loop, a, t_tip, wall = _run(scenario, stability=True)
+    'the rear edge (t = 6.26 s) and it tips at 6.74 s (K_v 20 or cancel_zmp_shift: still tips, '
+    'at 8.4 s / 8.1 s). See docs/scenarios.md, "tipover_dash".'))
+def test_with_stability_control_the_dash_stays_upright(dash):
+    _check_upright(*_run(dash, stability=True))
+
+
+def _check_upright(loop, a, t_tip, wall):
     t, margin, cop = a['t'], a['margin'], a['cop_base']
     i_min = int(np.argmin(margin))
     print(f'\nstability on: tipped: {t_tip}; least margin {margin[i_min] * 1e3:+.2f} mm at '

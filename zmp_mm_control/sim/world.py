@@ -37,7 +37,9 @@ class PlantConfig:
     contact_stiffness: float = 1e7         # [N/m] wheel and caster contacts (tyre compliance)
     contact_damping: float = 2e4           # [N s/m] (about critical for the robot's mass)
     tilt_limit: float = 0.1                # [rad] base tilt reported as tipped
-    lift_time: float = 0.02                # [s] a wheel off the ground this long is tipped
+    lift_time: float = 0.1                 # [s] a wheel off the ground this long is tipped
+                                           # (compliant contacts unload a light wheel for
+                                           # some ms in a bounce: that is not a tip)
     settle_time: float = 0.3               # [s] braked settling on the ground at reset
     solver_iterations: int = 100           # [-] PyBullet constraint solver iterations
     gui: bool = False
