@@ -9,8 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .launch import ProcessGraph
+from .launch import NodeProcess, ProcessGraph, ros_args
 from .paths import config_path
+
+COMPOSED = 'composed'    # the executable (zmp_mm_control.nodes.composed) of a composed run
 
 # Topics the recorder leaves out by default: high-rate and only of use to Foxglove users, who
 # can add them back with --record-all.
@@ -28,6 +30,7 @@ class GraphOptions:
     duration: float | None = None      # [s sim time] the plant stops (brakes) after it
     record: str | None = None          # bag folder to record to; None: no recorder
     record_all: bool = False
+    composed: bool = False             # every node in one process, one executor (nodes/composed.py)
     extra: dict = field(default_factory=dict)   # node -> parameter overrides (tests, tuning)
 
 
@@ -66,9 +69,30 @@ def node_specs(options: GraphOptions) -> list[NodeSpec]:
     return specs
 
 
-def start_graph(graph: ProcessGraph, options: GraphOptions) -> list[NodeSpec]:
-    """Start every node of `options` in `graph` (separate processes)."""
-    specs = node_specs(options)
+def composed_args(specs: list[NodeSpec]) -> list[str]:
+    """The argv of ``zmp_mm_control.nodes.composed`` for `specs`: per node ``--node NAME`` and
+    exactly the ``--ros-args`` its separate process would get."""
+    args = []
     for spec in specs:
-        graph.start(spec.executable, params=spec.params, params_files=spec.params_files)
+        args += ['--node', spec.executable, *ros_args(spec.params, spec.params_files)]
+    return args
+
+
+def start_graph(graph: ProcessGraph, options: GraphOptions) -> list[NodeSpec]:
+    """Start every node of `options` in `graph`: one process per node, or with
+    ``options.composed`` one process (named ``composed``) holding them all."""
+    specs = node_specs(options)
+    if options.composed:
+        start_composed(graph, specs)
+    else:
+        for spec in specs:
+            start_spec(graph, spec)
     return specs
+
+
+def start_spec(graph: ProcessGraph, spec: NodeSpec) -> NodeProcess:
+    return graph.start(spec.executable, params=spec.params, params_files=spec.params_files)
+
+
+def start_composed(graph: ProcessGraph, specs: list[NodeSpec]) -> NodeProcess:
+    return graph.start(COMPOSED, extra_args=composed_args(specs))

@@ -4,13 +4,14 @@
     scripts/demo --no-stability           # the paper's ablation: base follows the feed-forward
     scripts/demo --scenario tipover --no-stability
     scripts/demo --duration 5 --output /tmp/run1
+    scripts/demo --composed               # every node in one process (faster, same results)
 
 Starts plant, ZMP observer, trajectory generator, controller and recorder as separate
-processes on a ROS domain of its own (leased, printed; localhost discovery), sends the
-scenario's goal (as scripts/send_goal does), shows progress (sim time of the total, real-time
-factor), stops every process cleanly once the goal has ended (plus one second) or
-``--duration`` of sim time has passed, then analyses the bag (scripts/analyse): the metric table
-beside the paper's numbers, the figures, an HTML report. It prints where they are.
+processes (``--composed``: all in one process, one executor) on a ROS domain of its own
+(leased, printed; localhost discovery), sends the scenario's goal (as scripts/send_goal
+does), shows progress (sim time of the total, real-time factor), stops every process cleanly
+once the goal has ended (plus one second) or ``--duration`` of sim time has passed, then
+analyses the bag (scripts/analyse): the metric table beside the paper's numbers, the figures, an HTML report. It prints where they are.
 Exit status: 0 when the run completed and the robot stood; 1 if it tipped, the goal was not
 accepted or a node failed; 2 on bad options; 130 when interrupted (Ctrl-C), after stopping
 every process.
@@ -169,13 +170,14 @@ def main(argv=None) -> int:
     tty = sys.stdout.isatty()
     options = GraphOptions(scenario=str(scenario), realtime=args.realtime, gui=args.gui,
                            stability=not args.no_stability, dob=not args.no_dob,
-                           record=str(bag))
+                           record=str(bag), composed=args.composed)
     failure, total, goal_end = None, args.duration, None
     with DomainLease() as lease:
         print(f'demo: scenario {scenario.stem}, stability {"off" if args.no_stability else "on"}'
               f', ZMP {"classic" if args.no_dob else "DOB-corrected"}, '
-              f'{"realtime" if args.realtime else "lockstep"}; ROS_DOMAIN_ID={lease.domain_id}; '
-              f'output {out}', flush=True)
+              f'{"realtime" if args.realtime else "lockstep"}'
+              f'{", composed in one process" if args.composed else ""}; '
+              f'ROS_DOMAIN_ID={lease.domain_id}; output {out}', flush=True)
         graph = ProcessGraph(lease.domain_id, out / 'logs')
         watcher = _Watcher(lease.domain_id)
         sender = None

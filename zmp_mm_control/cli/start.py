@@ -6,13 +6,15 @@
     scripts/start --realtime --duration 10
     ROS_DOMAIN_ID=7 scripts/start --scenario tipover --log-dir /tmp/run1
     scripts/start --lease-domain           # a ROS domain no other graph on this machine holds
+    scripts/start --composed               # every node in one process, one executor (faster)
 
 Plant, ZMP observer, trajectory generator and controller (and the recorder with --record), as
 ``zmp_mm_control/graph.py`` defines them: every node gets its ``config/<node>.yaml`` and the
 options below as parameter overrides. The domain is ``ROS_DOMAIN_ID`` (0 when unset, like ROS itself) unless
 ``--lease-domain``; discovery is localhost-only unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says
 otherwise. Node output goes to ``LOG_DIR/<node>.log`` and is echoed here with the node's name.
-If a node exits on its own, everything is stopped and the exit status is non-zero.
+If a node exits on its own, everything is stopped and the exit status is non-zero. With
+``--composed`` the same nodes, parameters and topics run in one process (log ``composed.log``).
 """
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from zmp_mm_control.graph import GraphOptions, node_specs
+from zmp_mm_control.graph import GraphOptions, node_specs, start_composed, start_spec
 from zmp_mm_control.launch import DomainLease, ProcessGraph
 
 
@@ -48,6 +50,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument('--duration', type=float, default=None, metavar='S',
                     help='the plant stops stepping at this sim time [s] (braked); '
                          'default: forever')
+    ap.add_argument('--composed', action='store_true',
+                    help='every node in one process with one executor (same topics, same '
+                         'results, faster; zmp_mm_control/nodes/composed.py)')
     ap.add_argument('--log-dir', default=None, metavar='DIR',
                     help='where node logs go (default: a new directory under the temp dir)')
     ap.add_argument('--lease-domain', action='store_true',
@@ -121,11 +126,19 @@ def main(argv=None) -> int:
     try:
         options = GraphOptions(scenario=args.scenario, realtime=args.realtime, gui=args.gui,
                                stability=not args.no_stability, dob=not args.no_dob,
-                               duration=args.duration, record=args.record)
-        for spec in node_specs(options):
-            node = graph.start(spec.executable, params=spec.params,
-                               params_files=spec.params_files)
+                               duration=args.duration, record=args.record,
+                               composed=args.composed)
+        specs = node_specs(options)
+        if options.composed:
+            node = start_composed(graph, specs)
+            print(f'started {", ".join(s.executable for s in specs)} composed in one process '
+                  f'(pid {node.pid})', flush=True)
+        for spec in specs:
             shown = ' '.join(f'{k}:={v}' for k, v in spec.params.items())
+            if options.composed:
+                print(f'  {spec.executable}: {shown}', flush=True)
+                continue
+            node = start_spec(graph, spec)
             print(f'started {spec.executable} (pid {node.pid}) {shown}', flush=True)
         print(f'ROS_DOMAIN_ID={domain_id} (discovery {discovery}); logs in {log_dir}; '
               'Ctrl-C stops everything', flush=True)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
 from dataclasses import dataclass
 from typing import Callable
@@ -124,6 +125,102 @@ def declare_parameters(node: Node, specs: list[ParameterSpec],
     return values
 
 
+class CallbackTiming:
+    """Per-tick callback time of one node, for bench/bench_loop.py (off unless asked for).
+
+    Wraps every subscription callback of `node` with perf_counter and adds its duration to the
+    tick of the message's stamp (``header.stamp``, or ``clock`` for /clock): in lockstep every
+    callback a node runs for tick t_k carries stamp t_k, so a bucket is that node's whole work
+    for the tick, in this process or in a composed one. ``dump()`` writes
+    ``<dir>/<node>.npz`` (stamps [ns], per-tick callback time [us], per-callback counts).
+    """
+
+    def __init__(self, node: Node, directory: str):
+        import time as _time
+        self._perf = _time.perf_counter
+        self.node = node
+        self.directory = directory
+        self.ticks: dict[int, float] = {}
+        self.calls = 0
+        for sub in list(node.subscriptions):
+            sub.callback = self._wrap(sub.callback)
+
+    def _wrap(self, callback):
+        perf, ticks = self._perf, self.ticks
+
+        def timed(msg):
+            t0 = perf()
+            try:
+                return callback(msg)
+            finally:
+                dt = (perf() - t0) * 1e6
+                header = getattr(msg, 'header', None)
+                stamp = header.stamp if header is not None else getattr(msg, 'clock', None)
+                key = stamp.sec * 1_000_000_000 + stamp.nanosec if stamp is not None else -1
+                ticks[key] = ticks.get(key, 0.0) + dt
+                self.calls += 1
+        return timed
+
+    def dump(self) -> None:
+        import os
+        import numpy as np
+        os.makedirs(self.directory, exist_ok=True)
+        keys = sorted(k for k in self.ticks if k >= 0)
+        np.savez(os.path.join(self.directory, f'{self.node.get_name()}.npz'),
+                 stamps=np.array(keys, dtype=np.int64),
+                 us=np.array([self.ticks[k] for k in keys]), calls=np.array(self.calls))
+
+
+def attach_timing(node: Node) -> CallbackTiming | None:
+    """A CallbackTiming on `node` when the environment names ZMP_TIMING_DIR, else None."""
+    import os
+    directory = os.environ.get('ZMP_TIMING_DIR')
+    return CallbackTiming(node, directory) if directory else None
+
+
+def spin_profiled(executor) -> None:
+    """executor.spin(), under cProfile when ZMP_PROFILE names a file (written at the end;
+    ``{pid}`` in the name is replaced by the process id)."""
+    import os
+    path = os.environ.get('ZMP_PROFILE')
+    if not path:
+        executor.spin()
+        return
+    import cProfile
+    profile = cProfile.Profile()
+    try:
+        profile.runcall(executor.spin)
+    finally:
+        profile.dump_stats(path.replace('{pid}', str(os.getpid())))
+
+
+def drop_qos_event_handlers(node: Node) -> int:
+    """Remove the default QoS event handlers rclpy gives every publisher and subscription
+    (incompatible QoS / type warnings): the SingleThreadedExecutor rebuilds its wait set from
+    every waitable on every wait, two per endpoint, which was the largest single cost of the
+    lockstep loop (docs/speed.md). Returns how many were removed. Only EventHandlers are
+    touched; other waitables stay."""
+    from rclpy.event_handler import EventHandler
+    removed = 0
+    for waitable in list(node.waitables):
+        if isinstance(waitable, EventHandler):
+            node.remove_waitable(waitable)
+            waitable.destroy()
+            removed += 1
+    return removed
+
+
+def default_executor():
+    """The executor a node spins in: SingleThreadedExecutor, or rclpy's EventsExecutor when
+    ZMP_EXECUTOR=events (docs/speed.md)."""
+    import os
+    if os.environ.get('ZMP_EXECUTOR') == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
 def run_node(make_node: Callable[[], Node], executor_factory=None, args=None) -> int:
     """main() as ros2/demos: spin, stop on SIGINT/SIGTERM, destroy, shut down.
 
@@ -133,21 +230,24 @@ def run_node(make_node: Callable[[], Node], executor_factory=None, args=None) ->
     # rclpy's own handlers (SignalHandlerOptions.ALL) turn SIGINT and SIGTERM into a context
     # shutdown: spin() then raises ExternalShutdownException and cleanup below runs.
     node = None
+    timing = None
     code = 0
     try:
         node = make_node()
-        if executor_factory is None:
-            rclpy.spin(node)
-        else:
-            executor = executor_factory()
-            executor.add_node(node)
-            executor.spin()
+        if os.environ.get('ZMP_QOS_EVENTS', '1') == '0':
+            drop_qos_event_handlers(node)
+        timing = attach_timing(node)
+        executor = (executor_factory or default_executor)()
+        executor.add_node(node)
+        spin_profiled(executor)
     except ParameterError as exc:
         print(f'[ERROR] {exc}', file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if timing is not None:
+            timing.dump()
         if node is not None:
             close = getattr(node, 'close', None)
             if callable(close):
