@@ -29,8 +29,9 @@ controller:
     # Stability controller, eqs. 28-31 (used when use_zmp is true; core/stability.py)
     k_ps: 3.0                    # [1/s] ZMP error -> forward velocity
     k_ds: 2.5                    # [1/s] (COM - ZMP) damping, < k_ps
-    k_ppsi: 1.0                  # [1/s] ZMP angle -> heading rate
-    k_dpsi: 0.0                  # [1/s] (psi_z - psi_c) damping
+    k_ppsi: 5.0                  # [1/s] ZMP angle -> heading rate
+    k_dpsi: -4.0                 # [1/s] (psi_z - psi_c) term, >= -k_ppsi: the heading follows
+                                 # the COM's angle mostly (k_ppsi + k_dpsi: the ZMP's, fast part)
     damping_washout: 1.0         # [s] high-pass of the damping terms; 0 = the paper's form
     zmp_des: [0.2, 0.0]          # [m] desired ZMP in base_link (the paper: 0.2 m on x)
     cancel_zmp_shift: false      # experimental: base acceleration cancelling the tool's ZMP shift

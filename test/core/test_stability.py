@@ -87,7 +87,7 @@ def test_off_axis_zmp_des_measures_angles_from_its_direction():
     (dict(k_ps=0.0), 'k_ps'),
     (dict(k_ds=6.0), 'k_ds'),
     (dict(k_ppsi=float('nan')), 'k_ppsi'),
-    (dict(k_dpsi=-1.0), 'k_dpsi'),
+    (dict(k_ppsi=1.0, k_dpsi=-1.5), 'k_dpsi'),     # below -k_ppsi
 ])
 def test_bad_gains_are_refused_naming_them(kwargs, culprit):
     with pytest.raises(ValueError, match=culprit):

@@ -46,14 +46,20 @@ import numpy as np
 from .support_polygon import SupportPolygon
 
 
+def _finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
 @dataclass(frozen=True)
 class StabilityGains:
     """Gains and set point of eqs. 28-31; units in brackets."""
     k_ps: float = 3.0                 # [1/s] ZMP error -> forward velocity
     k_ds: float = 2.5                 # [1/s] COM - ZMP damping, < k_ps
-    k_ppsi: float = 1.0               # [1/s] ZMP angle -> heading rate
-    k_dpsi: float = 0.0               # [1/s] ZMP - COM angle damping (it adds to the ZMP
-                                      # angle's direct feedthrough of the yaw acceleration)
+    k_ppsi: float = 5.0               # [1/s] ZMP angle -> heading rate
+    k_dpsi: float = -4.0              # [1/s] (psi_z - psi_c) term; >= -k_ppsi. Negative: the
+                                      # heading follows mostly the COM's angle, which the yaw
+                                      # acceleration does not move (the ZMP's does: with
+                                      # k_ppsi + k_dpsi > ~3 the heading loop chatters)
     zmp_des: tuple = (0.2, 0.0)       # [m] desired ZMP in base_link (the paper: 0.2 m on x)
     zmp_des_margin: float = 0.05      # [m] ZMP_des must be this far inside the polygon
     heading_min_distance: float = 0.05   # [m] forward floor of the atan2 of eq. 31
@@ -64,8 +70,9 @@ class StabilityGains:
         for name in ('k_ps', 'k_ds', 'k_ppsi', 'k_dpsi', 'zmp_des_margin',
                      'heading_min_distance', 'damping_washout'):
             value = getattr(self, name)
+            floor = -self.k_ppsi if name == 'k_dpsi' and _finite_number(self.k_ppsi) else 0.0
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not math.isfinite(value) or value < 0:
+                    or not math.isfinite(value) or value < floor:
                 raise ValueError(f'stability gain {name} must be a finite number >= 0, '
                                  f'got {value!r}')
         if self.k_ps <= 0:
