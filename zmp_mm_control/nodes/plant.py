@@ -43,6 +43,8 @@ from std_msgs.msg import String
 from ..core.model import JOINT_NAMES
 from ..paths import scenario_path, urdf_path
 from ..sim.model_errors import ModelErrors, apply_model_errors
+from ..sim.plant_conditions import (PLANT_SECTION_KEYS, PlantConditions,  # noqa: F401
+                                    load_plant_conditions, plant_conditions)
 from ..sim.world import CASTER_LINKS, WHEEL_LINKS, PlantConfig, PlantState, World
 from ._common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
                       declare_parameters, non_negative, one_of, positive, run_node,
@@ -55,7 +57,6 @@ MAX_CATCH_UP = 20           # [steps] realtime: most steps taken in one timer ca
 LOG_THROTTLE = 1.0          # [s wall] at most one rejection / stale log line this often
 TIMING_WINDOW = 1000        # [steps] ring buffer of step timings for the status medians
 STATUS_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
-PLANT_SECTION_KEYS = ('model_errors', 'initial_arm_positions', 'initial_base_pose')
 
 # PlantConfig fields exposed as parameters (same names): unit, description.
 _PHYSICS = {
@@ -132,71 +133,7 @@ def parameter_specs() -> list[ParameterSpec]:
     return specs
 
 
-# --- scenario ------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class PlantConditions:
-    """What a scenario's ``plant:`` section sets (None: not given)."""
-    model_errors: ModelErrors | None = None
-    model_errors_label: str | None = None     # 'default', 'none', 'scenario'
-    initial_arm_positions: tuple | None = None   # (7,) [rad]
-    initial_base_pose: tuple | None = None       # (x [m], y [m], yaw [rad])
-
-
-def _numbers(value, n: int, what: str) -> tuple:
-    if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise ValueError(f'{what} must be a list of {n} numbers, got {value!r}')
-    out = []
-    for x in value:
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-            raise ValueError(f'{what} must be {n} finite numbers, got {value!r}')
-        out.append(float(x))
-    return tuple(out)
-
-
-def plant_conditions(scenario: dict, source: str = 'scenario') -> PlantConditions:
-    """The ``plant:`` section of a parsed scenario (other top-level sections are ignored)."""
-    if not isinstance(scenario, dict):
-        raise ValueError(f'{source}: not a YAML mapping')
-    section = scenario.get('plant')
-    if section is None:
-        return PlantConditions()
-    if not isinstance(section, dict):
-        raise ValueError(f"{source}: 'plant' must be a mapping")
-    unknown = set(section) - set(PLANT_SECTION_KEYS)
-    if unknown:
-        raise ValueError(f"{source}: unknown keys in 'plant': {sorted(unknown)} "
-                         f'(known: {list(PLANT_SECTION_KEYS)})')
-    errors = label = None
-    if 'model_errors' in section:
-        raw = section['model_errors']
-        if raw in ('default', 'none'):
-            label = raw
-        elif isinstance(raw, dict):
-            label = 'scenario'
-        else:
-            raise ValueError(f"{source}: plant.model_errors must be 'default', 'none' or a "
-                             f'mapping, got {raw!r}')
-        try:
-            errors = ModelErrors.from_dict(raw)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f'{source}: plant.{exc}') from None
-    arm = base = None
-    if 'initial_arm_positions' in section:
-        arm = _numbers(section['initial_arm_positions'], 7,
-                       f'{source}: plant.initial_arm_positions [rad]')
-    if 'initial_base_pose' in section:
-        base = _numbers(section['initial_base_pose'], 3,
-                        f'{source}: plant.initial_base_pose [x m, y m, yaw rad]')
-    return PlantConditions(errors, label, arm, base)
-
-
-def load_plant_conditions(name_or_path: str) -> PlantConditions:
-    path = scenario_path(name_or_path)
-    try:
-        data = yaml.safe_load(Path(path).read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f'{path}: not valid YAML: {exc}') from None
-    return plant_conditions(data, str(path))
+# --- scenario: sim/plant_conditions.py -----------------------------------------------------
 
 
 def _arm_limits(urdf_text: str) -> tuple[np.ndarray, np.ndarray]:

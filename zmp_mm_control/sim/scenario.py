@@ -26,9 +26,8 @@ from ..core.zmp_dob import ZmpObserverParams
 from ..paths import scenario_path
 from .closed_loop import ClosedLoop, LoopLog
 from .model_errors import ModelErrors
+from .plant_conditions import plant_conditions
 
-#: The keys of a scenario's ``plant:`` section (as ``nodes.plant.PLANT_SECTION_KEYS``).
-PLANT_SECTION_KEYS = ('model_errors', 'initial_arm_positions', 'initial_base_pose')
 #: The trajectory generator's parameter defaults that a scenario does not set
 #: (``nodes.trajectory_generator``: ``limits.*``, ``workspace.*``, ``quaternion_tolerance``,
 #: ``blend``); test_scenario checks they agree.
@@ -59,46 +58,18 @@ class Scenario:
         return Limits(**{**GENERATOR_LIMITS, **self.goal.limits})
 
 
-def _numbers(value, n: int, what: str) -> tuple:
-    if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise ScenarioError(f'{what} must be a list of {n} numbers, got {value!r}')
-    if any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
-           for x in value):
-        raise ScenarioError(f'{what} must be {n} finite numbers, got {value!r}')
-    return tuple(float(x) for x in value)
-
-
 def scenario_from_dict(data, source: str = 'scenario') -> Scenario:
     """A parsed scenario file (its ``plant:`` and ``goal:`` sections; others are ignored)."""
     if not isinstance(data, dict):
         raise ScenarioError(f'{source}: not a YAML mapping')
-    plant = data.get('plant') or {}
-    if not isinstance(plant, dict):
-        raise ScenarioError(f"{source}: 'plant' must be a mapping")
-    unknown = set(plant) - set(PLANT_SECTION_KEYS)
-    if unknown:
-        raise ScenarioError(f"{source}: unknown keys in 'plant': {sorted(unknown)} "
-                            f'(known: {list(PLANT_SECTION_KEYS)})')
-    raw = plant.get('model_errors', 'default')
-    if raw in ('default', 'none'):
-        label = raw
-    elif isinstance(raw, dict):
-        label = 'scenario'
-    else:
-        raise ScenarioError(f"{source}: plant.model_errors must be 'default', 'none' or a "
-                            f'mapping, got {raw!r}')
     try:
-        errors = ModelErrors.from_dict(raw)
-    except (TypeError, ValueError) as exc:
-        raise ScenarioError(f'{source}: plant.{exc}') from None
-    arm = (0.0,) * 7
-    if 'initial_arm_positions' in plant:
-        arm = _numbers(plant['initial_arm_positions'], 7,
-                       f'{source}: plant.initial_arm_positions [rad]')
-    base = (0.0, 0.0, 0.0)
-    if 'initial_base_pose' in plant:
-        base = _numbers(plant['initial_base_pose'], 3,
-                        f'{source}: plant.initial_base_pose [x m, y m, yaw rad]')
+        plant = plant_conditions(data, source)       # the plant node's own parser
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    errors = plant.model_errors if plant.model_errors is not None else ModelErrors.default()
+    label = plant.model_errors_label or 'default'
+    arm = plant.initial_arm_positions or (0.0,) * 7
+    base = plant.initial_base_pose or (0.0, 0.0, 0.0)
     if 'goal' not in data:
         raise ScenarioError(f"{source}: no 'goal' section")
     try:
