@@ -2,7 +2,7 @@
 
     scripts/bag info BAG                 topics, types, counts, QoS, duration, warnings
     scripts/bag repair BAG               rebuild the index and metadata.yaml after a crash
-    scripts/bag play BAG [--rate 2] [--loop] [--topics /a /b] [--start-offset 1.5]
+    scripts/bag play BAG [--rate 2] [--loop] [--topics /a /b] [--start-offset 1.5] [--lockstep]
     scripts/bag record [--output DIR] [--topics /a /b | --regex RE] [--use-sim-time]
 
 ``play`` and ``record`` run the ``player`` / ``recorder`` node in this process; anything after
@@ -107,6 +107,11 @@ def cmd_play(args, ros_args) -> int:
               'delay': float(args.delay), 'wait_for_subscribers': args.wait_for_subscribers}
     if args.topics:
         params['topics'] = args.topics
+    if args.lockstep:
+        params['lockstep'] = True
+    for name in ('lockstep_topic', 'lockstep_type', 'lockstep_timeout'):
+        if getattr(args, name) is not None:
+            params[name] = getattr(args, name)
     return player.main(['player'] + _node_args(params, ros_args))
 
 
@@ -158,6 +163,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help='wall-clock wait before the first message (default 0.5)')
     p.add_argument('--wait-for-subscribers', type=int, default=0, metavar='N',
                    help='wait (max 10 s) until the publishers have N subscriptions in total')
+    p.add_argument('--lockstep', action='store_true',
+                   help='play one state (header stamp) at a time, each after the answer to '
+                        'the previous one (docs/bags.md); needs --topics')
+    p.add_argument('--lockstep-topic', metavar='TOPIC',
+                   help='lockstep: the answer topic (default /zmp)')
+    p.add_argument('--lockstep-type', metavar='TYPE',
+                   help='lockstep: the answer type (default geometry_msgs/msg/PointStamped)')
+    p.add_argument('--lockstep-timeout', type=float, metavar='SECONDS',
+                   help='lockstep: wall-clock wait for an answer (default 5)')
 
     p = sub.add_parser('record', help='record topics to a new bag (the recorder node)',
                        description='Run the recorder node until Ctrl-C / SIGTERM. Extra node '

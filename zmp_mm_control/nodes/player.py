@@ -14,15 +14,37 @@ Parameters:
   player's publishers (``/clock`` included) have that many subscriptions in total.
 - ``linger`` [s, wall] (>= 0, default 0.5): stay up after the last message so reliable
   subscribers get it, then exit 0.
+- ``lockstep`` (bool, default false): instead of the recorded timing, play one *state* (the
+  played topics' messages with one header stamp) at a time and wait until the downstream
+  answer stamped the same arrives on ``lockstep_topic``, then the next (see below).
+- ``lockstep_topic`` (string, default ``/zmp``) and ``lockstep_type`` (default
+  ``geometry_msgs/msg/PointStamped``): the answer; its type must begin with a
+  ``std_msgs/Header``.
+- ``lockstep_timeout`` [s, wall] (> 0, default 5.0): give up waiting for the answer of a
+  state after this (a warning, counted); the state is re-published every 0.5 s meanwhile.
 
 Each topic is published with the QoS its recorded publishers offered (reliability and
 durability from the bag's ``offered_qos_profiles``; keep_last 1000, or 1 when latched).
 Messages go out as recorded bytes (raw publishers): nothing is deserialized.
 Message ``i`` is published at wall time ``start + (t_i - t_first) / rate``
 (:func:`schedule`); a late message goes out at once, so the order is always the bag's.
+
+**Lockstep** (deterministic replay into a node, e.g. the ZMP observer on a recorded run): every
+played topic must be stamped (a message type beginning with ``std_msgs/Header``). Messages are
+grouped by header stamp (read from the CDR bytes, nothing else is deserialized); a state is
+played when it has a message on every played topic (a reorder window of
+``LOCKSTEP_WINDOW`` stamps absorbs a realtime recording's interleaving), in stamp order,
+``/clock`` = its stamp first. A repeated message (a lockstep plant's re-publication: same
+topic, same stamp) or one not newer than the last played state is skipped and counted
+(``repeats``); a state that lacks a topic is published without waiting for an answer
+(``incomplete``). Before the first state the player waits (up to 30 s) until every state
+publisher has a subscription and the answer topic a publisher. ``rate`` is not used;
+``loop`` is refused (the downstream drops stamps that are not newer). The final log line is
+``lockstep: N states, A answered, U unanswered, I incomplete, R repeats skipped``.
 """
 from __future__ import annotations
 
+import struct
 import sys
 import threading
 import time
@@ -40,6 +62,26 @@ from zmp_mm_control.bag.types import UnknownMessageType, message_class, qos_from
 
 class ParameterError(ValueError):
     """A parameter value the player refuses; the message names the parameter."""
+
+
+LOCKSTEP_WINDOW = 64        # stamps a lockstep replay keeps pending while a state completes
+LOCKSTEP_REPUBLISH = 0.5    # [s wall] lockstep: re-publish the waiting state this often
+LOCKSTEP_MATCH_TIMEOUT = 30.0   # [s wall] lockstep: wait this long for the downstream to match
+
+
+def header_stamp_ns(cdr: bytes) -> int:
+    """[ns] the header stamp of a serialized message whose first field is a std_msgs/Header
+    (CDR: 4 bytes of encapsulation, then ``int32 sec``, ``uint32 nanosec``)."""
+    if len(cdr) < 12:
+        raise ValueError(f'a {len(cdr)}-byte message has no header stamp')
+    sec, nanosec = struct.unpack_from('<iI' if cdr[1] & 1 else '>iI', cdr, 4)
+    return sec * 10**9 + nanosec
+
+
+def has_header(cls) -> bool:
+    """Whether messages of the rclpy class `cls` begin with a std_msgs/Header."""
+    fields = cls.get_fields_and_field_types()
+    return bool(fields) and next(iter(fields.items())) == ('header', 'std_msgs/Header')
 
 
 def schedule(log_time_ns: int, first_ns: int, rate: float) -> float:
@@ -62,6 +104,12 @@ class Player(Node):
         d('wait_for_subscribers', 0, 'subscriptions (total over the publishers) to wait for '
           'before playing (max 10 s)')
         d('linger', 0.5, '[s] wall-clock stay after the last message, >= 0')
+        d('lockstep', False, 'play one state (a header stamp) at a time, each after the answer '
+          'to the previous one arrived on lockstep_topic')
+        d('lockstep_topic', '/zmp', 'lockstep: the topic of the downstream answer')
+        d('lockstep_type', 'geometry_msgs/msg/PointStamped',
+          'lockstep: the answer type (stamped: it begins with a std_msgs/Header)')
+        d('lockstep_timeout', 5.0, '[s] lockstep: wall-clock wait for an answer, > 0')
 
         g = lambda name: self.get_parameter(name).value  # noqa: E731
         self.rate = float(g('rate'))
@@ -80,6 +128,19 @@ class Player(Node):
         if self.wait_subscribers < 0:
             raise ParameterError("parameter 'wait_for_subscribers' must be >= 0")
         self.publish_clock = bool(g('publish_clock'))
+        self.lockstep = g('lockstep')
+        if not isinstance(self.lockstep, bool):
+            raise ParameterError(f"parameter 'lockstep' must be a boolean, got {self.lockstep!r}")
+        self.lockstep_timeout = g('lockstep_timeout')
+        if (isinstance(self.lockstep_timeout, bool)
+                or not isinstance(self.lockstep_timeout, (int, float))
+                or not self.lockstep_timeout > 0):
+            raise ParameterError(f"parameter 'lockstep_timeout' must be > 0 [s], "
+                                 f'got {self.lockstep_timeout!r}')
+        self.lockstep_timeout = float(self.lockstep_timeout)
+        if self.lockstep and self.loop:
+            raise ParameterError("parameter 'loop' cannot be used with 'lockstep' (a second pass "
+                                 'repeats stamps the downstream has already processed)')
         bag = g('bag')
         if not bag:
             raise ParameterError("parameter 'bag' is required: the bag folder or .mcap file")
@@ -97,6 +158,9 @@ class Player(Node):
         if missing:
             raise ParameterError(f"parameter 'topics': {missing} not in bag '{bag}' "
                                  f'(it has {sorted(channels)})')
+        if self.lockstep and not requested:
+            raise ParameterError("parameter 'topics' is required with 'lockstep': the state "
+                                 "topics to play (e.g. ['/joint_states', '/odom'])")
         selected = requested or sorted(channels)
         if self.publish_clock and not requested:
             selected = [t for t in selected if t != '/clock']
@@ -106,10 +170,24 @@ class Player(Node):
             try:
                 cls = message_class(channel.type)
             except (UnknownMessageType, ValueError) as exc:
+                if self.lockstep:
+                    raise ParameterError(f"parameter 'topics': '{topic}' cannot be played in "
+                                         f'lockstep: {exc}') from None
                 self.get_logger().warning(f"not playing '{topic}': {exc}")
                 continue
+            if self.lockstep and not has_header(cls):
+                raise ParameterError(f"parameter 'topics': '{topic}' ({channel.type}) has no "
+                                     'header stamp; lockstep plays stamped topics only')
             self.publishers_by_topic[topic] = self.create_publisher(
                 cls, topic, qos_from_dicts(channel.offered_qos_profiles(), depth=1000))
+        self.answer_sub = None
+        self.answer_topic = str(g('lockstep_topic'))
+        self._answer_ns: int | None = None
+        self._answer_cond = threading.Condition()
+        self.lockstep_counts = dict.fromkeys(
+            ('states', 'answered', 'unanswered', 'incomplete', 'repeats'), 0)
+        if self.lockstep:
+            self._make_answer_subscription(str(g('lockstep_type')))
         self.clock_pub = None
         if self.publish_clock:
             from rosgraph_msgs.msg import Clock
@@ -122,11 +200,43 @@ class Player(Node):
         self.done = threading.Event()
         self.stop = threading.Event()
         self.add_on_set_parameters_callback(self._on_set)
+        clock = ''
+        if self.publish_clock:
+            clock = ', /clock = state stamps' if self.lockstep else ', /clock from log times'
+        how = (f'in lockstep with {self.answer_topic}' if self.lockstep
+               else f'at rate {self.rate}')
         self.get_logger().info(
-            f"playing '{bag}' at rate {self.rate}"
+            f"playing '{bag}' {how}"
             f"{', looping' if self.loop else ''}, from +{self.start_offset} s: "
-            f'{len(self.publishers_by_topic)} topics'
-            f"{', /clock from log times' if self.publish_clock else ''}")
+            f'{len(self.publishers_by_topic)} topics{clock}')
+
+    def _make_answer_subscription(self, type_name: str) -> None:
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        if not self.answer_topic:
+            raise ParameterError("parameter 'lockstep_topic' must name the answer topic")
+        if self.answer_topic in self.publishers_by_topic:
+            raise ParameterError(f"parameter 'lockstep_topic': '{self.answer_topic}' is also "
+                                 'played; the answer must come from downstream')
+        try:
+            cls = message_class(type_name)
+        except (UnknownMessageType, ValueError) as exc:
+            raise ParameterError(f"parameter 'lockstep_type': {exc}") from None
+        if not has_header(cls):
+            raise ParameterError(f"parameter 'lockstep_type': '{type_name}' has no header "
+                                 'stamp to match the answers with')
+        self.answer_sub = self.create_subscription(
+            cls, self.answer_topic, self._on_answer,
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE), raw=True)
+
+    def _on_answer(self, data: bytes) -> None:
+        try:
+            stamp = header_stamp_ns(data)
+        except (ValueError, struct.error):
+            return
+        with self._answer_cond:
+            if self._answer_ns is None or stamp > self._answer_ns:
+                self._answer_ns = stamp
+            self._answer_cond.notify_all()
 
     def _on_set(self, params) -> SetParametersResult:
         for p in params:
@@ -150,6 +260,105 @@ class Player(Node):
             time.sleep(0.02)
         self.get_logger().warning(f'only {total} of {self.wait_subscribers} subscriptions '
                                   f'matched after 10 s; playing anyway')
+
+    def _wait_for_downstream(self) -> None:
+        """lockstep: until every state publisher has a subscription and the answer topic a
+        publisher (max LOCKSTEP_MATCH_TIMEOUT)."""
+        deadline = time.monotonic() + LOCKSTEP_MATCH_TIMEOUT
+        while not self.stop.is_set():
+            unmatched = [t for t, p in self.publishers_by_topic.items()
+                         if p.get_subscription_count() == 0]
+            if self.answer_sub.get_publisher_count() == 0:
+                unmatched.append(f'{self.answer_topic} (no publisher)')
+            if not unmatched:
+                return
+            if time.monotonic() > deadline:
+                self.get_logger().warning(f'lockstep: {unmatched} not matched after '
+                                          f'{LOCKSTEP_MATCH_TIMEOUT} s; playing anyway')
+                return
+            time.sleep(0.02)
+
+    def play_lockstep(self) -> None:
+        """Play state after state, each when the previous one's answer has arrived."""
+        start_ns = self.reader.start_time_ns
+        if start_ns is None:
+            return
+        first_ns = start_ns + int(round(self.start_offset * 1e9))
+        self._wait_for_downstream()
+        topics = list(self.publishers_by_topic)
+        counts = self.lockstep_counts
+        pending: dict[int, dict[str, bytes]] = {}
+        last_played = None
+        for m in self.reader.raw_records(topics):
+            if self.stop.is_set():
+                return
+            if m.log_time < first_ns:
+                continue
+            try:
+                stamp = header_stamp_ns(m.data)
+            except (ValueError, struct.error):
+                counts['repeats'] += 1   # unreadable: never a state
+                continue
+            if last_played is not None and stamp <= last_played:
+                counts['repeats'] += 1
+                continue
+            state = pending.setdefault(stamp, {})
+            if m.topic in state:
+                counts['repeats'] += 1
+                continue
+            state[m.topic] = m.data
+            while pending:
+                oldest = min(pending)
+                if len(pending[oldest]) < len(topics) and len(pending) <= LOCKSTEP_WINDOW:
+                    break
+                if not self._play_state(oldest, pending.pop(oldest), topics):
+                    return
+                last_played = oldest
+        for stamp in sorted(pending):
+            if not self._play_state(stamp, pending[stamp], topics):
+                return
+
+    def _play_state(self, stamp: int, state: dict[str, bytes], topics: list[str]) -> bool:
+        """Publish one state (and /clock = its stamp), wait for its answer; False: stopped."""
+        counts = self.lockstep_counts
+        counts['states'] += 1
+
+        def publish():
+            if self.clock_pub is not None:
+                self.clock_pub.publish(self._clock_type(clock=_time_msg(stamp)))
+                self.clock_count += 1
+            for topic in topics:
+                if topic in state:
+                    self.publishers_by_topic[topic].publish(state[topic])
+                    self.counts[topic] += 1
+
+        publish()
+        if len(state) < len(topics):
+            counts['incomplete'] += 1
+            self.get_logger().warning(
+                f'lockstep: the state stamped {stamp} ns lacks '
+                f'{[t for t in topics if t not in state]}; published without waiting',
+                throttle_duration_sec=2.0)
+            return not self.stop.is_set()
+        deadline = time.monotonic() + self.lockstep_timeout
+        republish = time.monotonic() + LOCKSTEP_REPUBLISH
+        with self._answer_cond:
+            while not (self._answer_ns is not None and self._answer_ns >= stamp):
+                if self.stop.is_set():
+                    return False
+                now = time.monotonic()
+                if now >= deadline:
+                    counts['unanswered'] += 1
+                    self.get_logger().warning(
+                        f'lockstep: no {self.answer_topic} stamped {stamp} ns within '
+                        f'{self.lockstep_timeout} s; going on', throttle_duration_sec=2.0)
+                    return True
+                if now >= republish:   # the downstream may have missed it (a late match)
+                    publish()
+                    republish = now + LOCKSTEP_REPUBLISH
+                self._answer_cond.wait(min(0.1, deadline - now, max(republish - now, 0.0)))
+        counts['answered'] += 1
+        return True
 
     def play_once(self) -> None:
         start_ns = self.reader.start_time_ns
@@ -184,7 +393,9 @@ class Player(Node):
             if self.stop.wait(self.delay):
                 return
             self._wait_for_subscribers()
-            while not self.stop.is_set():
+            if self.lockstep:
+                self.play_lockstep()
+            while not self.lockstep and not self.stop.is_set():
                 self.play_once()
                 if not self.loop:
                     break
@@ -192,6 +403,12 @@ class Player(Node):
                 self.get_logger().warning(f'bag: {warning}')
             self.get_logger().info(f'published {sum(self.counts.values())} messages, '
                                    f'{self.clock_count} /clock')
+            if self.lockstep:
+                c = self.lockstep_counts
+                self.get_logger().info(
+                    f"lockstep: {c['states']} states, {c['answered']} answered, "
+                    f"{c['unanswered']} unanswered, {c['incomplete']} incomplete, "
+                    f"{c['repeats']} repeats skipped")
             self.stop.wait(self.linger)
         finally:
             self.done.set()
