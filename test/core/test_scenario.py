@@ -115,7 +115,7 @@ def test_generator_defaults_agree_with_the_node():
 
 def test_plant_section_agrees_with_the_plant_node():
     pytest.importorskip('rclpy')
-    from zmp_mm_control.nodes.plant import load_plant_conditions
+    from zmp_mm_control.sim.plant_conditions import load_plant_conditions
     for name in ('paper', 'tipover'):
         node = load_plant_conditions(name)
         mine = load_scenario(name)

@@ -23,11 +23,8 @@ from __future__ import annotations
 import array
 import math
 import time
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-import yaml
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped
@@ -41,10 +38,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from ..core.model import JOINT_NAMES
-from ..paths import scenario_path, urdf_path
+from ..paths import urdf_path
 from ..sim.model_errors import ModelErrors, apply_model_errors
-from ..sim.plant_conditions import (PLANT_SECTION_KEYS, PlantConditions,  # noqa: F401
-                                    load_plant_conditions, plant_conditions)
+from ..sim.plant_conditions import PlantConditions, load_plant_conditions
 from ..sim.world import CASTER_LINKS, WHEEL_LINKS, PlantConfig, PlantState, World
 from ._common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
                       declare_parameters, non_negative, one_of, positive, run_node,
@@ -131,9 +127,6 @@ def parameter_specs() -> list[ParameterSpec]:
         specs.append(ParameterSpec(name, getattr(defaults, name), f'{text} [{unit}]', check,
                                    read_only=True))
     return specs
-
-
-# --- scenario: sim/plant_conditions.py -----------------------------------------------------
 
 
 def _arm_limits(urdf_text: str) -> tuple[np.ndarray, np.ndarray]:
