@@ -15,7 +15,9 @@ sent, so the three runs do exactly the same ticks), for ``--duration`` seconds o
 - (c) separate: one process per node (what ``scripts/start`` runs).
 
 Printed: real-time factor (sim time / wall time between the plant's first step and its last)
-of each, the ratios of wall time per tick (b)/(a) and (c)/(a), per-node step times (median,
+of each, the ratios of wall time per tick (b)/(a) and (c)/(a), the CPU time per tick of all the
+run's processes and its ratio to the floor's (the figure to read when other jobs load the
+machine: it does not count time spent waiting for a core), per-node step times (median,
 p99 over ticks of the node's whole callback time for a tick, from ``ZMP_TIMING_DIR``
 instrumentation: ``nodes/_common.CallbackTiming``) and the CPU share of each process (utime +
 stime from /proc/<pid>/stat over the same wall interval, in % of one core). ``--profile DIR``
@@ -205,15 +207,20 @@ def main(argv=None) -> int:
         print(f'  {w:<9} {r["sim"]:.2f} s sim in {r["wall"]:.2f} s wall: real-time factor '
               f'{r["rtf"]:.3f}', flush=True)
 
-    print('\n| run | real-time factor | wall per tick [us] | vs floor |')
-    print('|---|---|---|---|')
+    print('\n| run | real-time factor | wall per tick [us] | vs floor (wall) | CPU per tick [us] '
+          '| vs floor (CPU) |')
+    print('|---|---|---|---|---|---|')
     floor = results.get('floor')
     labels = {'floor': '(a) floor: core + PyBullet, no ROS', 'composed': '(b) composed, one '
               'process', 'separate': '(c) separate processes'}
     for w, r in results.items():
         per_tick = r['wall'] / r['sim'] * 1e3   # [us] per 1 ms tick
         ratio = f'{(1 / r["rtf"]) / (1 / floor["rtf"]):.2f}x' if floor else '-'
-        print(f'| {labels[w]} | {r["rtf"]:.3f} | {per_tick:.0f} | {ratio} |')
+        cpu_tick = sum(r['cpu'].values()) * per_tick     # [us CPU] per tick, all processes
+        cpu_ratio = (f'{cpu_tick / (sum(floor["cpu"].values()) / floor["rtf"] * 1e3):.2f}x'
+                     if floor else '-')
+        print(f'| {labels[w]} | {r["rtf"]:.3f} | {per_tick:.0f} | {ratio} | {cpu_tick:.0f} | '
+              f'{cpu_ratio} |')
     print('\nper-node step time: the node\'s callbacks for one tick, summed [us]')
     print('| run | node | median | p99 | ticks |')
     print('|---|---|---|---|---|')

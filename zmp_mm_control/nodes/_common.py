@@ -199,15 +199,22 @@ def drop_qos_event_handlers(node: Node) -> int:
     (incompatible QoS / type warnings): the SingleThreadedExecutor rebuilds its wait set from
     every waitable on every wait, two per endpoint, which was the largest single cost of the
     lockstep loop (docs/speed.md). Returns how many were removed. Only EventHandlers are
-    touched; other waitables stay."""
+    touched; other waitables stay. ``run_node`` and the composed process call it unless
+    ZMP_QOS_EVENTS=1 (keep rclpy's incompatible-QoS warnings, e.g. to debug a QoS mismatch)."""
     from rclpy.event_handler import EventHandler
-    removed = 0
-    for waitable in list(node.waitables):
-        if isinstance(waitable, EventHandler):
-            node.remove_waitable(waitable)
-            waitable.destroy()
-            removed += 1
-    return removed
+    removed = [w for w in node.waitables if isinstance(w, EventHandler)]
+    for waitable in removed:
+        node.remove_waitable(waitable)    # its endpoint still owns and destroys it
+    node._zmp_dropped_event_handlers = removed
+    return len(removed)
+
+
+def restore_qos_event_handlers(node: Node) -> None:
+    """Put back what drop_qos_event_handlers took (before ``destroy_node()``, which removes
+    every endpoint's handlers from the node's waitables and fails on a missing one)."""
+    for waitable in getattr(node, '_zmp_dropped_event_handlers', ()):
+        node.add_waitable(waitable)
+    node._zmp_dropped_event_handlers = []
 
 
 def default_executor():
@@ -234,7 +241,7 @@ def run_node(make_node: Callable[[], Node], executor_factory=None, args=None) ->
     code = 0
     try:
         node = make_node()
-        if os.environ.get('ZMP_QOS_EVENTS', '1') == '0':
+        if os.environ.get('ZMP_QOS_EVENTS', '0') != '1':
             drop_qos_event_handlers(node)
         timing = attach_timing(node)
         executor = (executor_factory or default_executor)()
@@ -252,6 +259,7 @@ def run_node(make_node: Callable[[], Node], executor_factory=None, args=None) ->
             close = getattr(node, 'close', None)
             if callable(close):
                 close()
+            restore_qos_event_handlers(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -114,13 +114,39 @@ def build_nodes(nodes: list[tuple[str, list[str]]], context=None) -> list:
     return built
 
 
+def share_time_source(built: list) -> int:
+    """One /clock subscription for every sim-time node of the process instead of one each.
+
+    rclpy gives every node with ``use_sim_time`` its own TimeSource and /clock subscription;
+    in one process they would all take and convert every /clock message. The first sim-time
+    node's TimeSource keeps its subscription and drives the other nodes' clocks too (the same
+    messages, so the same times); the others' subscriptions are destroyed. Returns how many.
+    """
+    shared = None
+    removed = 0
+    for node in built:
+        source = getattr(node, '_time_source', None)
+        if source is None or not source.ros_time_is_active or source._clock_sub is None:
+            continue
+        if shared is None:
+            shared = source
+            continue
+        node.destroy_subscription(source._clock_sub)
+        source._clock_sub = None
+        shared.attach_clock(node.get_clock())
+        removed += 1
+    return removed
+
+
 def destroy_nodes(built: list) -> None:
+    from ._common import restore_qos_event_handlers
     for node in reversed(built):
         close = getattr(node, 'close', None)
         try:
             if callable(close):
                 close()
         finally:
+            restore_qos_event_handlers(node)
             node.destroy_node()
 
 
@@ -162,7 +188,8 @@ def main(argv=None) -> int:
     executor = None
     try:
         built = build_nodes(nodes)
-        if os.environ.get('ZMP_QOS_EVENTS', '1') == '0':
+        share_time_source(built)        # before the handlers go: it destroys subscriptions
+        if os.environ.get('ZMP_QOS_EVENTS', '0') != '1':
             for node in built:
                 drop_qos_event_handlers(node)
         timings = [t for t in (attach_timing(n) for n in built) if t is not None]
