@@ -14,7 +14,7 @@ from zmp_mm_control.graph import GraphOptions, composed_args, node_specs, start_
 from zmp_mm_control.nodes._common import stamp_to_ns
 from zmp_mm_control.nodes.composed import ProtocolError, split_argv
 
-DURATION = 0.5                                 # [s sim time] of each lockstep run
+DURATION = 1.5          # [s sim time] of each lockstep run: long enough to outlast discovery
 END_NS = int(round(DURATION * 1e9))
 
 
@@ -47,9 +47,10 @@ def test_composed_and_separate_processes_give_identical_joint_states(graph, prob
     probe.subscribe('/joint_states', JointState, depth=5000)
     separate = run_and_collect(graph, probe, composed=False)
     composed = run_and_collect(graph, probe, composed=True)
-    # The probe may join a run late (discovery): compare every stamp both runs delivered.
+    # The probe joins a run when discovery lets it (a composed graph starts stepping at once):
+    # compare every stamp both runs delivered, at least the last fifth of the run.
     common = sorted(set(separate) & set(composed))
-    assert len(common) >= 0.5 * END_NS / 1e6, (len(separate), len(composed), len(common))
+    assert len(common) >= 0.2 * END_NS / 1e6, (len(separate), len(composed), len(common))
     assert common[-1] == END_NS
     for ns in common:
         a, b = separate[ns], composed[ns]
