@@ -50,15 +50,19 @@ class Controller:
             probe.subscribe('/ground_truth/cop', PointStamped, depth=5000)
             probe.subscribe('/robot_description', String, latched=True)
         self.pub = probe.publisher('/joint_commands', JointState, depth=100)
+        self.topics = topics
 
     @property
     def m(self):
         return self.probe.messages
 
     def connect(self) -> None:
-        ok = self.probe.spin_until(lambda: self.m['/joint_states'] and self.m['/plant/status']
+        # every state topic subscribed has delivered (they are discovered one by one)
+        states = ['/joint_states'] + (['/odom'] if 'all' in self.topics else [])
+        ok = self.probe.spin_until(lambda: all(self.m[t] for t in states)
+                                   and self.m['/plant/status']
                                    and self.pub.get_subscription_count() > 0, UP_TIMEOUT)
-        assert ok, 'plant did not come up (no /joint_states, /plant/status or subscriber)'
+        assert ok, f'plant did not come up (no {states}, /plant/status or subscriber)'
 
     def latest_stamp(self) -> int:
         return stamp_to_ns(self.m['/joint_states'][-1].header.stamp)
