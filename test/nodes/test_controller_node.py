@@ -60,7 +60,8 @@ def test_line_goal_tracked_through_the_node_graph(graph, probe):
     probe.subscribe('/clock', Clock)
     goal_pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
     # wait for the hold reference: the generator knows the current pose; let the DOB settle
-    assert probe.spin_until(lambda: len(probe.messages['/reference']) > 500, 60), \
+    assert probe.spin_until(lambda: len(probe.messages['/reference']) > 500
+                            and probe.messages['/clock'], 60), \
         graph.nodes['trajectory_generator'].log_text()
     r0 = probe.messages['/reference'][-1].points[0].transforms[0]
     goal = MultiDOFJointTrajectory()
