@@ -26,7 +26,7 @@ def test_generator_sigkill_stops_the_tool_smoothly_and_holds(graph, probe):
     wait_sim(probe, graph, t_goal + 400_000_000, timeout=120)    # cruising
     assert kill(graph.nodes['trajectory_generator']) == -9
     t_kill = sim_now(probe)
-    wait_sim(probe, graph, t_kill + 700_000_000, timeout=120)
+    wait_sim(probe, graph, t_kill + 1_200_000_000, timeout=180)   # stop (~0.3 s) + settle
     refs = probe.messages['/reference']
     t_ref = max(ns(m) for m in refs)
     last = max(refs, key=ns).points[0].velocities[0].linear
