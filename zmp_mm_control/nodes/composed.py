@@ -180,7 +180,6 @@ def main(argv=None) -> int:
 
     from ._common import (ParameterError, attach_timing, drop_qos_event_handlers,
                           spin_profiled)
-    from .recorder import ParameterError as RecorderParameterError
 
     rclpy.init(args=['composed', *global_args])
     built, timings = [], []
@@ -200,7 +199,7 @@ def main(argv=None) -> int:
         built[0].get_logger().info(f'composed: {names} in one process, {opts.executor} '
                                    'executor')
         spin_profiled(executor)
-    except (ParameterError, RecorderParameterError, ParameterException, TypeError) as exc:
+    except (ParameterError, ParameterException, TypeError) as exc:
         print(f'[ERROR] {exc}', file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -36,7 +36,7 @@ from ..core.controller import (BaseCommand, Command, ControllerConfig, Observati
                                WholeBodyController)
 from ..core.model import JOINT_NAMES, RobotModel, yaw_from_quaternion
 from ._common import (STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
-                      non_negative, one_of, positive, run_node, stamp_to_ns)
+                      one_of, positive, run_node, stamp_to_ns)
 
 NODE_NAME = 'controller'
 PENDING_LIMIT = 200   # [stamps] inputs kept while waiting for the rest of a tick

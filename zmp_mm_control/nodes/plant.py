@@ -25,7 +25,6 @@ import math
 import time
 
 import numpy as np
-from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Odometry
@@ -43,8 +42,8 @@ from ..sim.model_errors import ModelErrors, apply_model_errors
 from ..sim.plant_conditions import PlantConditions, load_plant_conditions
 from ..sim.world import CASTER_LINKS, WHEEL_LINKS, PlantConfig, PlantState, World
 from ._common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
-                      declare_parameters, non_negative, one_of, positive, run_node,
-                      stamp_to_ns)
+                      declare_parameters, non_negative, ns_to_stamp, one_of, positive,
+                      run_node, stamp_to_ns)
 
 NODE_NAME = 'plant'
 N_JOINTS = len(JOINT_NAMES)
@@ -225,10 +224,6 @@ class _Throttled:
         self._suppressed = 0
 
 
-def _stamp(ns: int) -> TimeMsg:
-    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def _quat_to_matrix(q) -> np.ndarray:
     x, y, z, w = q
     return np.array([
@@ -406,7 +401,7 @@ class PlantNode(Node):
     def publish_state(self) -> None:
         """Publish /clock, then the state messages, all for the current sim time t_k."""
         s = self._state
-        stamp = _stamp(self._t_ns)
+        stamp = ns_to_stamp(self._t_ns)
         self._clock_msg.clock = stamp
         self.pub_clock.publish(self._clock_msg)
         js = self._js_msg
@@ -489,7 +484,7 @@ class PlantNode(Node):
             st.level, st.message = DiagnosticStatus.OK, 'waiting for the first command'
         else:
             st.level, st.message = DiagnosticStatus.OK, 'running'
-        self._status_msg.header.stamp = _stamp(self._t_ns)
+        self._status_msg.header.stamp = ns_to_stamp(self._t_ns)
         self.pub_status.publish(self._status_msg)
 
     # --- stepping ----------------------------------------------------------------------

@@ -58,10 +58,7 @@ from rclpy.parameter import Parameter
 
 from zmp_mm_control.bag.reader import BagReader, NotMcapError
 from zmp_mm_control.bag.types import UnknownMessageType, message_class, qos_from_dicts
-
-
-class ParameterError(ValueError):
-    """A parameter value the player refuses; the message names the parameter."""
+from zmp_mm_control.nodes._common import ParameterError, ns_to_stamp
 
 
 LOCKSTEP_WINDOW = 64        # stamps a lockstep replay keeps pending while a state completes
@@ -325,7 +322,7 @@ class Player(Node):
 
         def publish():
             if self.clock_pub is not None:
-                self.clock_pub.publish(self._clock_type(clock=_time_msg(stamp)))
+                self.clock_pub.publish(self._clock_type(clock=ns_to_stamp(stamp)))
                 self.clock_count += 1
             for topic in topics:
                 if topic in state:
@@ -381,7 +378,7 @@ class Player(Node):
             if self.stop.is_set():
                 return
             if self.clock_pub is not None and (last_clock is None or m.log_time > last_clock):
-                self.clock_pub.publish(self._clock_type(clock=_time_msg(m.log_time)))
+                self.clock_pub.publish(self._clock_type(clock=ns_to_stamp(m.log_time)))
                 self.clock_count += 1
                 last_clock = m.log_time
             self.publishers_by_topic[m.topic].publish(m.data)
@@ -412,11 +409,6 @@ class Player(Node):
             self.stop.wait(self.linger)
         finally:
             self.done.set()
-
-
-def _time_msg(ns: int):
-    from builtin_interfaces.msg import Time
-    return Time(sec=ns // 10**9, nanosec=ns % 10**9)
 
 
 def main(args=None) -> int:

@@ -41,12 +41,9 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 
 from zmp_mm_control.bag.types import UnknownMessageType, message_class, qos_to_dict, type_hash
 from zmp_mm_control.bag.writer import BagExistsError, BagWriter
+from zmp_mm_control.nodes._common import ParameterError
 
 STATUS_TOPIC = '/recorder/status'
-
-
-class ParameterError(ValueError):
-    """A parameter value the recorder refuses; the message names the parameter."""
 
 
 def default_output(scenario: str, now: datetime.datetime | None = None,
