@@ -217,3 +217,14 @@ def first_braked_state(s_stamps, s_eff, t_cmd: int, window_ns: int = 60_000_000)
     assert same.any(), 'no held command seen after the last command'
     last_held = np.nonzero(same)[0][-1] + 1
     return int(st[last_held] + DT_NS)
+
+
+def start_moving(graph, probe, offset) -> tuple[list, str, int]:
+    """The realtime graph up, the brakes off, and a goal `offset` [m] from the held tool sent:
+    (the node specs, the goal id, the sim time [ns] it was sent at)."""
+    specs = start_run(graph, realtime=True)
+    subscribe_all(probe)
+    start = hold_reference(probe)
+    wait_status(probe, '/plant/status', lambda s: s['braking'] == 'false', 60)
+    goal_id = send_goal(probe, start, offset)
+    return specs, goal_id, sim_now(probe)

@@ -3,9 +3,9 @@ the robot does not tip, /plant/status says why; the restarted controller takes o
 without a torque jump beyond its rate limit."""
 import numpy as np
 
-from fault_helpers import (DT_NS, first_braked_state, arrays, assert_not_tipped, hold_reference, kill, ns,
-                           plant_statuses, restart, send_goal, sim_now, start_run,
-                           subscribe_all, unexpected_dead, wait_sim, wait_status, watchdog_command_stamp)
+from fault_helpers import (DT_NS, arrays, assert_not_tipped, first_braked_state, kill, ns,
+                           restart, sim_now, start_moving, unexpected_dead, wait_sim, wait_status,
+                           watchdog_command_stamp)
 from zmp_mm_control.core.controller import ControllerConfig
 
 WATCHDOG_NS = 20_000_000      # [ns sim time] the plant's default watchdog_timeout
@@ -13,12 +13,7 @@ KILL_AFTER_NS = 120_000_000   # [ns sim time] after the goal is accepted
 
 
 def test_controller_sigkill_brakes_within_the_watchdog_and_restart_is_smooth(graph, probe):
-    specs = start_run(graph, realtime=True)
-    subscribe_all(probe)
-    start = hold_reference(probe)
-    wait_status(probe, '/plant/status', lambda s: s['braking'] == 'false', 60)
-    goal_id = send_goal(probe, start, (0.15, 0.0, 0.0))
-    t_goal = sim_now(probe)
+    specs, goal_id, t_goal = start_moving(graph, probe, (0.15, 0.0, 0.0))
     # moving: accelerating, the tool at about 0.1 m/s (see docs/faults.md for cruise speed)
     wait_sim(probe, graph, t_goal + KILL_AFTER_NS, timeout=90)
     ctrl = graph.nodes['controller']

@@ -2,9 +2,8 @@
 (a bounded deceleration, measured on the plant's ground truth) and holds; its status says why."""
 import numpy as np
 
-from fault_helpers import (assert_not_tipped, ee_track, hold_reference, kill, ns, send_goal,
-                           sim_now, start_run, status_values, subscribe_all, unexpected_dead,
-                           wait_sim, wait_status)
+from fault_helpers import (assert_not_tipped, ee_track, kill, ns, sim_now, start_moving,
+                           status_values, unexpected_dead, wait_sim)
 
 STOP_DECELERATION = 1.0     # [m/s^2] the controller's default stop_deceleration
 WATCHDOG = 0.02             # [s sim time] the controller's default watchdog_timeout
@@ -17,12 +16,7 @@ def smoothed_derivative(t, x, window: int):
 
 
 def test_generator_sigkill_stops_the_tool_smoothly_and_holds(graph, probe):
-    start_run(graph, realtime=True)
-    subscribe_all(probe)
-    start = hold_reference(probe)
-    wait_status(probe, '/plant/status', lambda s: s['braking'] == 'false', 60)
-    send_goal(probe, start, (0.3, 0.0, 0.0))
-    t_goal = sim_now(probe)
+    _, _, t_goal = start_moving(graph, probe, (0.3, 0.0, 0.0))
     wait_sim(probe, graph, t_goal + 400_000_000, timeout=120)    # cruising
     assert kill(graph.nodes['trajectory_generator']) == -9
     t_kill = sim_now(probe)

@@ -2,21 +2,15 @@
 /zmp, brakes the base (zero base command), holds the tool and reports zmp in stale_inputs."""
 import numpy as np
 
-from fault_helpers import (DT_NS, ee_track, hold_reference, kill, ns,
-                           send_goal, sim_now, start_run, status_values, subscribe_all,
-                           unexpected_dead, wait_sim, wait_status)
+from fault_helpers import (DT_NS, ee_track, kill, ns, sim_now, start_moving, status_values,
+                           unexpected_dead, wait_sim)
 
 WATCHDOG_NS = 20_000_000    # [ns sim time] the controller's default watchdog_timeout
 BASE_STOP_DECELERATION = 0.5   # [m/s^2] the controller's default base_stop_deceleration
 
 
 def test_zmp_observer_sigkill_brakes_the_base_and_holds(graph, probe):
-    start_run(graph, realtime=True)
-    subscribe_all(probe)
-    start = hold_reference(probe)
-    wait_status(probe, '/plant/status', lambda s: s['braking'] == 'false', 60)
-    send_goal(probe, start, (0.3, 0.0, 0.0))
-    t_goal = sim_now(probe)
+    _, _, t_goal = start_moving(graph, probe, (0.3, 0.0, 0.0))
     wait_sim(probe, graph, t_goal + 300_000_000, timeout=120)
     assert kill(graph.nodes['zmp_observer']) == -9
     t_kill = sim_now(probe)
