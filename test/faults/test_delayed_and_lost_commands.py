@@ -1,11 +1,10 @@
 """Delayed and lost /joint_commands through a relay (zmp_mm_control.testing_relay): the realtime
 watchdog fires; lockstep stays correct and deterministic (identical /joint_states)."""
 import numpy as np
-import pytest
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from fault_helpers import (DT_NS, arrays, start_run, subscribe_all, unexpected_dead, wait_sim,
+from fault_helpers import (DT_NS, arrays, ns, start_run, subscribe_all, unexpected_dead, wait_sim,
                            wait_status, watchdog_command_stamp)
 
 RELAY = 'zmp_mm_control.testing_relay'
@@ -31,12 +30,22 @@ def run_lockstep(graph, probe, steps: int, relay: dict | None):
     probe.spin_for(1.0)            # what the previous run still had in flight, then forget it
     for topic in ('/joint_states', '/clock'):
         probe.messages[topic].clear()
+    remaps = RAW if relay is not None else None
     if relay is not None:
         graph.start(RELAY, params={'use_sim_time': True, **relay})
-        start_run(graph, realtime=False, remaps=RAW)
-    else:
-        start_run(graph, realtime=False)
+    # the controller last, once the probe hears the plant (it re-publishes its first state
+    # every 0.5 s until a command comes): the probe then sees every state from t = 0, in both
+    # runs, whatever discovery costs on a loaded machine
+    specs = start_run(graph, realtime=False, remaps=remaps, skip=('controller',))
+    assert probe.spin_until(lambda: len(probe.messages['/joint_states']) > 0, 60), \
+        'no /joint_states before the controller started'
+    ctl = next(s for s in specs if s.executable == 'controller')
+    graph.start(ctl.executable, params=ctl.params, params_files=ctl.params_files,
+                remaps=(remaps or {}).get('controller'))
     wait_sim(probe, graph, steps * DT_NS, timeout=120)
+    # /clock of t_k comes before /joint_states of t_k: wait for that one too
+    assert probe.spin_until(lambda: any(ns(m) >= steps * DT_NS
+                                        for m in probe.messages['/joint_states'][-5:]), 30)
     stamps, q = arrays(probe.messages['/joint_states'], 'position')
     _, v = arrays(probe.messages['/joint_states'], 'velocity')
     _, e = arrays(probe.messages['/joint_states'], 'effort')
@@ -47,9 +56,6 @@ def run_lockstep(graph, probe, steps: int, relay: dict | None):
     return out
 
 
-@pytest.mark.xfail(reason='open finding (docs/faults.md): with lost commands the lockstep run '
-                   'differs from a direct run (max 0.10 in /joint_states); re-published states '
-                   'are not answered idempotently somewhere in the graph', strict=False)
 def test_lockstep_with_lost_and_delayed_commands_is_identical(graph, probe):
     steps = 300
     probe.subscribe('/joint_states', JointState, depth=100000)

@@ -112,3 +112,124 @@ def test_bad_parameter_exits_naming_it(graph):
     node = graph.start('controller', params={'kp_position': -5.0})
     assert node.popen.wait(timeout=30) != 0
     assert 'kp_position' in node.log_text()
+
+
+# --- in-process: one answer per state stamp ------------------------------------------------
+class _Feed:
+    """A PlantNode and ControllerNode(s) in this process, no executor: the test calls their
+    callbacks itself with the plant's own messages (state, odom), a hold reference at the
+    plant's tool pose and a fixed ZMP / COM, and records every command each controller
+    publishes and how often its core steps."""
+
+    def __init__(self, context, modes):
+        from rclpy.parameter import Parameter
+
+        from zmp_mm_control.nodes.controller import ControllerNode
+        from zmp_mm_control.nodes.plant import PlantNode
+        self.plant = PlantNode(context=context, parameter_overrides=[
+            Parameter('scenario', value='paper')])
+        self.controllers, self.sent, self.steps = [], [], []
+        for i, mode in enumerate(modes):
+            c = ControllerNode(context=context, cli_args=[
+                '--ros-args', '--params-file', str(config_path('controller.yaml')),
+                '-r', f'__node:=controller_{i}'], parameter_overrides=[
+                Parameter('mode', value=mode), Parameter('use_reference', value=True),
+                Parameter('use_zmp', value=True)])
+            sent, steps = [], [0]
+            publish = c.pub_cmd.publish
+            c.pub_cmd.publish = lambda m, sent=sent, publish=publish: (
+                sent.append((ns(m), list(m.effort))), publish(m))
+            step = c.core.step
+
+            def counted(*a, steps=steps, step=step, **k):
+                steps[0] += 1
+                return step(*a, **k)
+            c.core.step = counted
+            self.controllers.append(c)
+            self.sent.append(sent)
+            self.steps.append(steps)
+
+    def inputs(self):
+        from geometry_msgs.msg import PointStamped
+        from zmp_mm_control.core.trajectory import hold
+        from zmp_mm_control.nodes.trajectory_generator import reference_msg
+        t = self.plant.sim_time_ns
+        ee = self.plant._ee_msg.pose
+        p, o = ee.position, ee.orientation
+        ref = reference_msg(hold(np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w]))
+                            .sample(0.0), t, 0)
+        zmp, com = PointStamped(), PointStamped()
+        zmp.header.stamp = com.header.stamp = self.plant._js_msg.header.stamp
+        zmp.point.x, com.point.x, com.point.z = 0.2, 0.2, 0.43
+        return [('_on_state', self.plant._js_msg), ('_on_odom', self.plant._odom_msg),
+                ('_on_reference', ref), ('_on_zmp', zmp), ('_on_com', com)]
+
+    def feed(self, c, items):
+        for name, msg in items:
+            getattr(c, name)(msg)
+
+    def close(self):
+        for node in (*self.controllers, self.plant):
+            getattr(node, 'close', lambda: None)()
+            node.destroy_node()
+
+
+def test_a_repeated_state_gets_the_same_answer_and_steps_nothing(ros_domain):
+    """lockstep: controller 0 gets every input of some ticks twice (the plant re-publishing
+    the state of a lost command, the observer and generator answering it again), controller 1
+    once: one core step per stamp, a repeated state answered with the cached command (once,
+    not per input), and the same commands from both."""
+    import rclpy
+    from rclpy.context import Context
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    try:
+        f = _Feed(context, ['lockstep', 'lockstep'])
+        twice, direct = f.controllers
+        for k in range(40):
+            items = f.inputs()
+            f.feed(direct, items)
+            f.feed(twice, items)
+            if k % 3 == 1:
+                f.feed(twice, items)            # the whole tick again, same stamp
+                f.feed(twice, items[2:] + items[:2])   # and again, another order
+            assert f.sent[1][-1][0] == f.plant.sim_time_ns
+            f.plant._on_command(_cmd(f.sent[1][-1]))
+        assert f.steps == [[40], [40]]
+        repeats = sum(1 for k in range(40) if k % 3 == 1)
+        assert len(f.sent[1]) == 40 and len(f.sent[0]) == 40 + 2 * repeats
+        first = {}
+        for stamp, effort in f.sent[0]:
+            assert first.setdefault(stamp, effort) == effort      # same answer again
+        assert first == dict(f.sent[1])
+        f.close()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_realtime_answers_each_state_once(ros_domain):
+    """realtime: one command per new state stamp, whatever else arrives for it."""
+    import rclpy
+    from rclpy.context import Context
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    try:
+        f = _Feed(context, ['realtime'])
+        (c,) = f.controllers
+        for _ in range(30):
+            f.feed(c, f.inputs())
+            f.plant._on_command(_cmd(f.sent[0][-1]))   # (a lockstep plant: it steps)
+        stamps = [s for s, _ in f.sent[0]]
+        assert stamps == sorted(set(stamps)) and len(stamps) == 30
+        assert f.steps == [[29]]    # the first answer is a brake: no /reference had come yet
+        f.close()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def _cmd(sent):
+    from zmp_mm_control.core.model import JOINT_NAMES
+    from zmp_mm_control.nodes._common import ns_to_stamp
+    msg = JointState(name=list(JOINT_NAMES), effort=sent[1])
+    msg.header.stamp = ns_to_stamp(sent[0])
+    return msg

@@ -9,7 +9,8 @@ Inputs: ``/joint_states`` + ``/odom`` (always), ``/reference`` (``use_reference`
 - lockstep: for each state stamp t_k the node waits until it holds every configured input
   stamped t_k, then answers once; a state re-published with the same stamp gets the same answer
   again (the core is not stepped twice).
-- realtime: it answers each state with the newest other inputs; an input older than
+- realtime: it answers each state once (on its arrival) with the newest other inputs,
+  whatever arrives after that for the same stamp publishes nothing; an input older than
   ``watchdog_timeout`` (sim time) is stale. A stale state (or no reference ever) brakes. A
   stale reference (the trajectory generator died or lags) is a smooth stop: the tool continues
   from the last reference with its velocity ramped to zero at ``stop_deceleration`` [m/s^2]
@@ -174,18 +175,33 @@ class ControllerNode(Node):
 
     # --- inputs -----------------------------------------------------------------------
     def _store(self, kind: str, stamp_ns: int, value) -> None:
+        self._latest[kind] = (stamp_ns, value)
+        if self._answered is not None and stamp_ns <= self._answered[0]:
+            # an input of a tick already answered (the lockstep plant re-publishing the state
+            # it waits on, and the observer's and generator's answers to it): kept out of
+            # the pending inputs, or the next tick would find that stamp complete again and
+            # step the core a second time for it
+            return
         pending = self._pending[kind]
         pending[stamp_ns] = value
         while len(pending) > PENDING_LIMIT:
             pending.popitem(last=False)
-        self._latest[kind] = (stamp_ns, value)
 
     def _on_state(self, msg: JointState) -> None:
         parsed = self._parse_state(msg)
         if parsed is None:
             return
-        self._store('state', stamp_to_ns(msg.header.stamp), parsed)
-        self._try_answer()
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self._answered is not None and stamp < self._answered[0]:
+            # sim time went back (a restarted plant): answer the new time line from scratch
+            self.get_logger().warning(
+                f'/joint_states stamped {stamp * 1e-9:.6f} s, before the last answered '
+                f'{self._answered[0] * 1e-9:.6f} s: sim time went back, answering anew')
+            self._answered = None
+            for pending in self._pending.values():
+                pending.clear()
+        self._store('state', stamp, parsed)
+        self._try_answer(state=True)
 
     def _on_odom(self, msg: Odometry) -> None:
         p = msg.pose.pose
@@ -259,12 +275,18 @@ class ControllerNode(Node):
             kinds += ['zmp', 'com']
         return kinds
 
-    def _try_answer(self) -> None:
+    def _try_answer(self, state: bool = False) -> None:
+        """After an input arrived (`state`: it was /joint_states): answer the newest state
+        once. A state already answered gets its cached answer again only when the state itself
+        comes again (the lockstep plant re-publishing the state whose command was lost); the
+        other inputs of an answered tick (and, realtime, the inputs that arrive after the
+        answer) publish nothing: one command per state stamp."""
         if 'state' not in self._latest:
             return
         stamp = self._latest['state'][0]
-        if self._answered is not None and self._answered[0] == stamp:
-            self.pub_cmd.publish(self._answered[1])      # a re-published state: same answer
+        if self._answered is not None and stamp <= self._answered[0]:
+            if state and stamp == self._answered[0]:
+                self.pub_cmd.publish(self._answered[1])  # a re-published state: same answer
             return
         if self.mode == 'lockstep':
             self._answer_lockstep()
@@ -274,7 +296,10 @@ class ControllerNode(Node):
     def _answer_lockstep(self) -> None:
         # the newest state stamp for which every required input is present
         state_pending = self._pending['state']
+        answered = self._answered[0] if self._answered is not None else None
         for stamp in reversed(state_pending):
+            if answered is not None and stamp <= answered:
+                break         # never a second answer (and core step) for a stamp
             if all(stamp in self._pending[k] for k in self._required()):
                 inputs = {k: self._pending[k][stamp] for k in self._required()}
                 self._drop_through(stamp)
@@ -387,11 +412,8 @@ class ControllerNode(Node):
         msg.header.stamp.nanosec = stamp % 1_000_000_000
         msg.effort = command.effort.tolist()
         self.pub_cmd.publish(msg)
-        answered = JointState()
-        answered.header.stamp = msg.header.stamp
-        answered.name = msg.name
-        answered.effort = msg.effort
-        self._answered = (stamp, answered)
+        # the message itself is the cached answer: it is not touched until the next answer
+        self._answered = (stamp, msg)
         self._last_command = command
         self._stats['ticks'] += 1
         self._stats['saturated'] += int(command.saturated)

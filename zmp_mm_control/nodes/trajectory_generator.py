@@ -158,6 +158,7 @@ class TrajectoryGenerator(Node):
         self.pending: _ActiveGoal | None = None
         self.goal_count = 0
         self.last_good: ReferenceSample | None = None
+        self._answer_cache: tuple[int, MultiDOFJointTrajectory] | None = None   # (tick, msg)
 
         self.pub_reference = self.create_publisher(MultiDOFJointTrajectory, 'reference',
                                                    STATE_QOS)
@@ -248,6 +249,11 @@ class TrajectoryGenerator(Node):
         self.last_tick_ns = t
         if self._period_ns > 0 and t % self._period_ns != 0:
             return
+        if self._answer_cache is not None and self._answer_cache[0] == t:
+            # the lockstep plant re-publishing the tick it waits on: the same answer again,
+            # without a second pass through the goal state machine
+            self.pub_reference.publish(self._answer_cache[1])
+            return
         if self.hold_traj is None:
             self.unanswered_tick_ns = t     # answered as soon as the state is known
             return
@@ -255,6 +261,7 @@ class TrajectoryGenerator(Node):
 
     def _time_went_back(self, t: int) -> None:
         reason = f'sim time went back from {self.last_tick_ns / 1e9:.6f} s to {t / 1e9:.6f} s'
+        self._answer_cache = None
         for g in (self.active, self.pending):
             if g is not None:
                 self._status(ABORTED, g, Code.OK, reason, level=DiagnosticStatus.ERROR,
@@ -289,7 +296,9 @@ class TrajectoryGenerator(Node):
             self.active = None
             goal = None
         since = t - goal.start_ns if goal is not None and t >= goal.start_ns else 0
-        self.pub_reference.publish(reference_msg(sample, t, since))
+        msg = reference_msg(sample, t, since)
+        self.pub_reference.publish(msg)
+        self._answer_cache = (t, msg)
         self.last_good = sample
         if goal is not None and goal.started and t >= goal.end_ns:
             final = goal.trajectory.final_sample
