@@ -4,6 +4,7 @@
     scripts/bench plant                # bench/bench_plant.py only
     scripts/bench --list               # what there is, with each one's first docstring line
     scripts/bench plant -- --steps 5000   # arguments after -- go to each selected benchmark
+    scripts/bench soak -- --sim-minutes 3 # bench/soak.py: long runs, only when named
 
 Benchmarks print figures and assert nothing (the machines are shared and noisy: read medians and
 ratios). Each runs in its own process with this interpreter; the exit status is non-zero if any
@@ -18,6 +19,8 @@ import sys
 from pathlib import Path
 
 BENCH_DIR = Path(__file__).resolve().parents[2] / 'bench'
+# Long runs (minutes to an hour): run only when named, never by a bare `scripts/bench`.
+ON_REQUEST = {'soak': 'soak.py'}
 
 
 def discover(bench_dir: Path = BENCH_DIR) -> dict[str, Path]:
@@ -49,7 +52,8 @@ def main(argv=None) -> int:
         'figures.', epilog='Arguments after -- are passed to each selected benchmark '
         '(e.g. scripts/bench plant -- --help).', formatter_class=argparse.RawTextHelpFormatter)
     parser.add_argument('names', nargs='*', metavar='NAME',
-                        help='benchmarks to run (bench/bench_NAME.py); default: all')
+                        help='benchmarks to run (bench/bench_NAME.py, or soak: bench/soak.py); '
+                        'default: all but soak')
     parser.add_argument('--list', action='store_true', help='list the benchmarks and exit')
     args = parser.parse_args(argv)
     if not BENCH_DIR.is_dir():
@@ -57,12 +61,16 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     benches = discover()
+    default = list(benches)
+    benches.update({name: BENCH_DIR / file for name, file in ON_REQUEST.items()
+                    if (BENCH_DIR / file).is_file()})
     if args.list:
         for name, path in benches.items():
-            print(f'{name:<16} {summary(path)}')
+            note = '' if name in default else '  (only when named)'
+            print(f'{name:<16} {summary(path)}{note}')
         return 0
     names = [n[len('bench_'):] if n.startswith('bench_') else n for n in args.names]
-    names = [n[:-3] if n.endswith('.py') else n for n in names] or list(benches)
+    names = [n[:-3] if n.endswith('.py') else n for n in names] or default
     unknown = [n for n in names if n not in benches]
     if unknown:
         print(f'unknown benchmark(s) {unknown}; known: {list(benches)}', file=sys.stderr)
