@@ -81,7 +81,7 @@ def kill(node, sig=signal.SIGKILL, timeout: float = 10.0) -> int:
     raise AssertionError(f'{node.name} (pid {node.pid}) did not exit after signal {sig}')
 
 
-def subscribe_all(probe, depth: int = 100000):
+def subscribe_all(probe, depth: int = 100000, status_depth: int = 100):
     for topic, msg_type in (('/clock', Clock), ('/joint_states', JointState),
                             ('/joint_commands', JointState), ('/odom', Odometry),
                             ('/ground_truth/ee_pose', PoseStamped),
@@ -91,7 +91,7 @@ def subscribe_all(probe, depth: int = 100000):
                             ('/controller/status', DiagnosticArray),
                             ('/plant/status', DiagnosticArray)):
         probe.subscribe(topic, msg_type, depth=depth)
-    probe.subscribe('/trajectory_status', DiagnosticArray, depth=100, latched=True)
+    probe.subscribe('/trajectory_status', DiagnosticArray, depth=status_depth, latched=True)
 
 
 def sim_now(probe) -> int:

@@ -18,6 +18,7 @@ from geometry_msgs.msg import PoseStamped, Transform, Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
@@ -31,7 +32,10 @@ from ._common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, Paramet
                       run_node, stamp_to_ns)
 
 NODE_NAME = 'trajectory_generator'
-GOAL_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+# Deep enough that a burst of goals is queued, not dropped unseen: a KEEP_LAST reader that is
+# full drops the oldest goal before the callback takes it (no verdict, no goal id). With depth
+# 10, 50 of a burst of 60 goals got no verdict (test/faults/test_floods.py).
+GOAL_QOS = QoSProfile(depth=1000, reliability=QoSReliabilityPolicy.RELIABLE)
 
 # Status states (the ``state`` value of /trajectory_status)
 ACCEPTED, REJECTED, EXECUTING = 'accepted', 'rejected', 'executing'
@@ -102,29 +106,40 @@ def goal_from_msg(msg: MultiDOFJointTrajectory) -> Goal:
 
 
 def _set_vec(dst, v) -> None:
-    dst.x, dst.y, dst.z = float(v[0]), float(v[1]), float(v[2])
+    x, y, z = np.asarray(v, dtype=float).tolist()
+    dst.x, dst.y, dst.z = x, y, z
 
 
 def reference_msg(sample: ReferenceSample, stamp_ns: int, since_start_ns: int
                   ) -> MultiDOFJointTrajectory:
+    """/reference for `sample` at `stamp_ns`, a new message (see fill_reference)."""
     msg = MultiDOFJointTrajectory()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = 'odom'
     msg.joint_names = ['ee_link']
     pt = MultiDOFJointTrajectoryPoint()
-    tf = Transform()
+    pt.transforms, pt.velocities, pt.accelerations = [Transform()], [Twist()], [Twist()]
+    msg.points = [pt]
+    return fill_reference(msg, sample, stamp_ns, since_start_ns)
+
+
+def fill_reference(msg: MultiDOFJointTrajectory, sample: ReferenceSample, stamp_ns: int,
+                   since_start_ns: int) -> MultiDOFJointTrajectory:
+    """Write `sample` into a message made by reference_msg (no new objects: the generator
+    reuses one message every tick)."""
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    pt = msg.points[0]
+    tf = pt.transforms[0]
     _set_vec(tf.translation, sample.position)
-    q = sample.quaternion
-    tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = (float(c) for c in q)
-    vel, acc = Twist(), Twist()
+    q = np.asarray(sample.quaternion, dtype=float).tolist()
+    rot = tf.rotation
+    rot.x, rot.y, rot.z, rot.w = q[0], q[1], q[2], q[3]
+    vel, acc = pt.velocities[0], pt.accelerations[0]
     _set_vec(vel.linear, sample.linear_velocity)
     _set_vec(vel.angular, sample.angular_velocity)
     _set_vec(acc.linear, sample.linear_acceleration)
     _set_vec(acc.angular, sample.angular_acceleration)
-    pt.transforms, pt.velocities, pt.accelerations = [tf], [vel], [acc]
     since = max(int(since_start_ns), 0)
     pt.time_from_start.sec, pt.time_from_start.nanosec = since // 10**9, since % 10**9
-    msg.points = [pt]
     return msg
 
 
@@ -159,6 +174,9 @@ class TrajectoryGenerator(Node):
         self.goal_count = 0
         self.last_good: ReferenceSample | None = None
         self._answer_cache: tuple[int, MultiDOFJointTrajectory] | None = None   # (tick, msg)
+        self._reference_out = reference_msg(hold(np.zeros(3), np.array([0.0, 0, 0, 1]))
+                                            .sample(0.0), 0, 0)
+        self._raw_state: dict[str, bytes] = {}   # the newest /joint_states, /odom, unparsed
 
         self.pub_reference = self.create_publisher(MultiDOFJointTrajectory, 'reference',
                                                    STATE_QOS)
@@ -166,8 +184,14 @@ class TrajectoryGenerator(Node):
         self.pub_status = self.create_publisher(DiagnosticArray, 'trajectory_status',
                                                 LATCHED_QOS)
         self.create_subscription(Clock, 'clock', self._on_clock, CLOCK_QOS)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, STATE_QOS)
+        # The state is needed only to capture the pose to hold (at start, after time went back)
+        # and to validate a goal: taken serialized (no message objects built every tick) and
+        # deserialized only then.
+        self.create_subscription(JointState, 'joint_states',
+                                 lambda data: self._on_raw_state('joint_states', data),
+                                 STATE_QOS, raw=True)
+        self.create_subscription(Odometry, 'odom', lambda data: self._on_raw_state('odom', data),
+                                 STATE_QOS, raw=True)
         self.create_subscription(MultiDOFJointTrajectory, 'goal_trajectory', self._on_goal,
                                  GOAL_QOS)
         self.get_logger().info(
@@ -195,6 +219,19 @@ class TrajectoryGenerator(Node):
         self._path_dt = float(p['path_resolution'])
 
     # -- state ------------------------------------------------------------------------------
+    def _on_raw_state(self, topic: str, data: bytes) -> None:
+        self._raw_state[topic] = data
+        if self.hold_traj is None:
+            self._parse_state()
+
+    def _parse_state(self) -> None:
+        """The newest /joint_states and /odom received, into joint_positions and base_pose."""
+        raw, self._raw_state = self._raw_state, {}
+        if 'joint_states' in raw:
+            self._on_joint_states(deserialize_message(raw['joint_states'], JointState))
+        if 'odom' in raw:
+            self._on_odom(deserialize_message(raw['odom'], Odometry))
+
     def _on_joint_states(self, msg: JointState) -> None:
         if not msg.name or len(msg.position) != len(msg.name):
             return
@@ -262,6 +299,7 @@ class TrajectoryGenerator(Node):
     def _time_went_back(self, t: int) -> None:
         reason = f'sim time went back from {self.last_tick_ns / 1e9:.6f} s to {t / 1e9:.6f} s'
         self._answer_cache = None
+        self._parse_state()
         for g in (self.active, self.pending):
             if g is not None:
                 self._status(ABORTED, g, Code.OK, reason, level=DiagnosticStatus.ERROR,
@@ -296,7 +334,7 @@ class TrajectoryGenerator(Node):
             self.active = None
             goal = None
         since = t - goal.start_ns if goal is not None and t >= goal.start_ns else 0
-        msg = reference_msg(sample, t, since)
+        msg = fill_reference(self._reference_out, sample, t, since)   # reused every tick
         self.pub_reference.publish(msg)
         self._answer_cache = (t, msg)
         self.last_good = sample
@@ -317,6 +355,7 @@ class TrajectoryGenerator(Node):
         goal = goal_from_msg(msg)
         digest = goal_digest(goal)
         now = self.last_tick_ns if self.last_tick_ns is not None else 0
+        self._parse_state()
         if not self._state_known() or self.hold_traj is None:
             verdict = Verdict(code=Code.NO_STATE, reason='no /joint_states and /odom received '
                               'yet: the current end-effector pose is unknown',
