@@ -8,6 +8,7 @@ SIGINT (lockstep): the bag is complete: every /joint_states the plant published 
 to the stop, as many as the plant's step count says and the same messages a probe received.
 """
 import os
+import re
 import signal
 import struct
 
@@ -15,14 +16,27 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 
 from fault_helpers import (DT_NS, arrays, assert_not_tipped, ee_track, hold_reference, kill, ns,
-                           plant_statuses, send_goal, sim_now, start_run, subscribe_all,
-                           unexpected_dead, wait_sim, wait_status)
+                           plant_statuses, send_goal, sim_now, start_run, status_values,
+                           subscribe_all, unexpected_dead, wait_sim, wait_status)
 from zmp_mm_control.bag.reader import BagReader
 from zmp_mm_control.bag.repair import repair_bag
 
 SEED = int(os.environ.get('ZMP_FAULT_SEED', '8'))
 FLUSH_NS = 500_000_000        # [ns] the recorder's default flush_interval (0.5 s of log time)
 RECORDER = {'status_period': 0.05}
+# Realtime here: the plant's and the controller's watchdogs at 0.1 s of sim time (2 s of wall
+# time at RT_FACTOR 0.05) instead of 20 ms (0.4 s of wall). This test is not about the
+# watchdogs' latency (test_controller_killed.py is): with 20 ms, a node of this loaded 2-core
+# machine descheduled for 0.4 s brakes the plant now and then with or without a recorder kill
+# (seen: load average 8); a recorder death that held up the graph would still brake it.
+WATCHDOG = {'plant': {'watchdog_timeout': 0.1}, 'controller': {'watchdog_timeout': 0.1}}
+
+
+def plant_log_brakes(graph) -> list[float]:
+    """[s sim] every 'braking at t = ...' of the plant's log (its statuses come at 10 Hz of wall
+    time and can miss a brake of a few steps; the log has every one)."""
+    return [float(m.group(1)) for m in
+            re.finditer(r'braking at t = ([0-9.]+) s', graph.nodes['plant'].log_text())]
 _STAMP = struct.Struct('<iI')
 
 
@@ -46,15 +60,16 @@ def test_recorder_sigkill_mid_goal_bag_readable_to_the_flush_bound_rest_unaffect
         graph, probe, tmp_path):
     bag = tmp_path / 'bag'
     probe.subscribe('/recorder/status', DiagnosticArray, depth=10000)
-    start_run(graph, realtime=True, record=str(bag), extra={'recorder': RECORDER})
+    start_run(graph, realtime=True, record=str(bag), extra={'recorder': RECORDER, **WATCHDOG})
     subscribe_all(probe)
     start = hold_reference(probe)
     wait_status(probe, '/plant/status', lambda s: s['braking'] == 'false', 60)
     t_released = sim_now(probe)
-    offset = (0.2, 0.0, 0.0)
+    offset = (0.3, 0.0, 0.0)           # ~1.45 s of sim time, cruising at 0.25 m/s
     goal_id = send_goal(probe, start, offset)
     t_goal = sim_now(probe)
-    delay_ns = int(np.random.default_rng(SEED).uniform(0.15, 0.6) * 1e9)
+    # later than one flush interval into the recording, while the goal still executes
+    delay_ns = int(np.random.default_rng(SEED).uniform(0.6, 1.2) * 1e9)
     wait_sim(probe, graph, t_goal + delay_ns, timeout=120)
     assert probe.spin_until(lambda: recorder_time(probe) > t_goal, 30)
     t_status = recorder_time(probe)
@@ -98,18 +113,25 @@ def test_recorder_sigkill_mid_goal_bag_readable_to_the_flush_bound_rest_unaffect
     gaps_ms = np.diff(after) * 1e-6
     statuses = [s for s in plant_statuses(probe) if float(s['sim_time']) * 1e9 > t_released]
     braked = [s for s in statuses if s['braking'] == 'true']
+    t_last = s_stamps[-1]
+    log_brakes = [t for t in plant_log_brakes(graph) if t * 1e9 <= t_last]
+    stale = [s for s in (status_values(m) for m in probe.messages['/controller/status']
+                         if ns(m) > t_kill) if s.get('stale_inputs', 'none') != 'none']
     t, p = ee_track(probe, since_ns=t_end)
     target = np.array([start.translation.x, start.translation.y, start.translation.z]) + offset
     error = float(np.linalg.norm(p[-1] - target))
     max_tilt = assert_not_tipped(probe)
     print(f'after the kill: plant stepped to {s_stamps[-1] * 1e-9:.3f} s; {len(after)} commands, '
-          f'largest gap between command stamps {gaps_ms.max():.1f} ms (watchdog 20 ms); braked '
-          f'in {len(braked)} of {len(statuses)} statuses since the release; goal {goal_id} '
+          f'largest gap between command stamps {gaps_ms.max():.1f} ms; braked '
+          f'in {len(braked)} of {len(statuses)} statuses since the release, plant log brakes '
+          f'{log_brakes}; controller statuses with stale inputs after the kill {len(stale)}; '
+          f'goal {goal_id} '
           f'succeeded at {t_end * 1e-9:.3f} s, final tool error {error * 1e3:.2f} mm; max tilt '
           f'{max_tilt:.5f} rad')
     assert s_stamps[-1] >= t_end + 300_000_000 - 2 * DT_NS
     assert len(after) > 0 and gaps_ms.max() < 20.0
-    assert not braked, braked[0]
+    assert not braked and not log_brakes, (braked[:1], log_brakes)
+    assert not stale, stale[0]
     assert error < 5e-3
     assert unexpected_dead(graph) == []
 
