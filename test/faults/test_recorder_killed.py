@@ -99,7 +99,9 @@ def test_recorder_sigkill_mid_goal_bag_readable_to_the_flush_bound_rest_unaffect
     assert np.all(np.diff(stamps) == DT_NS)                   # no gap
     assert logs == sorted(logs)
     assert kept >= t_status - FLUSH_NS - 2 * DT_NS            # the recorder's own bound
-    assert kept >= t_kill - FLUSH_NS - 300_000_000            # and near the kill (sim time)
+    # and measured from the kill: the flush bound plus what the recorder's clock lags the
+    # probe's (1-5 ms seen; 100 ms of sim = 2 s of wall allowed)
+    assert kept >= t_kill - FLUSH_NS - 100_000_000
     report = repair_bag(bag)
     assert report.counts['/joint_states'] == len(stamps)
     repaired = BagReader(bag)
