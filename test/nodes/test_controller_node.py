@@ -40,9 +40,11 @@ def test_plant_and_controller_alone_make_a_working_loop(graph, probe):
     assert not graph.dead()
     cmds = probe.messages['/joint_commands']
     assert cmds and all(len(c.effort) == 9 for c in cmds)
-    # every command answers a state: its stamp is one the clock published
+    # every command answers a state: its stamp is one the clock published (from the first
+    # /clock the probe heard: it may match the controller's publisher before the plant's)
     clock = {stamp_to_ns(c.clock) for c in probe.messages['/clock']}
-    assert {ns(c) for c in cmds[:-1]} <= clock
+    answered = {ns(c) for c in cmds[:-1] if ns(c) >= min(clock)}
+    assert answered and answered <= clock
     poses = probe.messages['/ground_truth/ee_pose']
     p = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in poses])
     assert np.linalg.norm(p[-1] - p[0]) < 1e-3           # holds the tool within 1 mm

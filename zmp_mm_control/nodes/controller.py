@@ -20,7 +20,9 @@ Inputs: ``/joint_states`` + ``/odom`` (always), ``/reference`` (``use_reference`
 """
 from __future__ import annotations
 
+import array
 import math
+import struct
 from collections import OrderedDict
 from dataclasses import fields
 
@@ -30,16 +32,19 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.controller import (BaseCommand, Command, ControllerConfig, Observation, Reference,
                                WholeBodyController)
 from ..core.model import JOINT_NAMES, RobotModel, yaw_from_quaternion
+from . import cdr
 from ._common import (STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
                       one_of, positive, run_node, stamp_to_ns)
 
 NODE_NAME = 'controller'
+_CDR_ERRORS = (cdr.CdrError, struct.error, ValueError)
 PENDING_LIMIT = 200   # [stamps] inputs kept while waiting for the rest of a tick
 
 _UNITS = {
@@ -125,16 +130,31 @@ class ControllerNode(Node):
         self.pub_twist = self.create_publisher(TwistStamped, 'controller/ee_twist', STATE_QOS)
         self.pub_base = self.create_publisher(TwistStamped, 'controller/base_command', STATE_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'controller/status', 10)
-        self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, STATE_QOS)
+        # Every input is taken serialized and read with nodes/cdr.py (no Python message objects
+        # every tick); _on_state, _on_odom, ... take message objects (the fallback for a
+        # buffer cdr.py does not read).
+        self._js_reader = cdr.JointStateReader()
+        self.create_subscription(JointState, 'joint_states', self._on_state_raw, STATE_QOS,
+                                 raw=True)
+        self.create_subscription(Odometry, 'odom', self._on_odom_raw, STATE_QOS, raw=True)
         if self.values['use_reference']:
-            self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
-                                     STATE_QOS)
+            self.create_subscription(MultiDOFJointTrajectory, 'reference',
+                                     self._on_reference_raw, STATE_QOS, raw=True)
         if self.values['use_zmp']:
-            self.create_subscription(PointStamped, 'zmp', self._on_zmp, STATE_QOS)
-            self.create_subscription(PointStamped, 'com', self._on_com, STATE_QOS)
+            self.create_subscription(PointStamped, 'zmp', self._on_zmp_raw, STATE_QOS, raw=True)
+            self.create_subscription(PointStamped, 'com', self._on_com_raw, STATE_QOS, raw=True)
+        # preallocated outputs; the command's efforts are filled through a numpy view of the
+        # message's own array
         self._cmd_msg = JointState()
         self._cmd_msg.name = list(JOINT_NAMES)
+        self._cmd_msg.effort = array.array('d', bytes(8 * len(JOINT_NAMES)))
+        self._cmd_effort = np.frombuffer(self._cmd_msg.effort, dtype=np.float64)
+        self._pose_msg = PoseStamped()
+        self._pose_msg.header.frame_id = 'odom'
+        self._twist_msg = TwistStamped()
+        self._twist_msg.header.frame_id = 'odom'
+        self._base_msg = TwistStamped()
+        self._base_msg.header.frame_id = 'base_link'
         self.get_logger().info(
             f"controller ready: mode={self.mode}, task={self.core.config.task}, "
             f"use_reference={self.values['use_reference']}, use_zmp={self.values['use_zmp']}, "
@@ -187,11 +207,79 @@ class ControllerNode(Node):
         while len(pending) > PENDING_LIMIT:
             pending.popitem(last=False)
 
+    # serialized inputs (the subscriptions)
+    def _decode(self, data: bytes, msg_type, callback) -> None:
+        try:
+            msg = deserialize_message(data, msg_type)
+        except Exception as exc:  # noqa: BLE001 -- a message that cannot be read is dropped
+            self._stats['dropped_inputs'] += 1
+            self.get_logger().error(f'undecodable {msg_type.__name__}: {exc}',
+                                    throttle_duration_sec=1.0)
+            return
+        callback(msg)
+
+    def _on_state_raw(self, data: bytes) -> None:
+        try:
+            stamp, names, position, velocity, effort = self._js_reader.read(data)
+        except _CDR_ERRORS:
+            self._decode(data, JointState, self._on_state)
+            return
+        self._state_arrived(stamp, self._parse_arrays(names, position, velocity, effort))
+
+    def _on_odom_raw(self, data: bytes) -> None:
+        try:
+            stamp, _, (ox, oy, oz, ow), lin, ang = odom = cdr.read_odometry(data)
+        except _CDR_ERRORS:
+            self._decode(data, Odometry, self._on_odom)
+            return
+        p = odom[1]
+        self._store('odom', stamp, (np.array([p[0], p[1], yaw_from_quaternion(ox, oy, oz, ow)]),
+                                    np.array([lin[0], ang[2]])))
+        self._try_answer()
+
+    def _on_reference_raw(self, data: bytes) -> None:
+        try:
+            stamp, tf, vel, acc = cdr.read_reference(data)
+        except _CDR_ERRORS:
+            self._decode(data, MultiDOFJointTrajectory, self._on_reference)
+            return
+        if tf is None:
+            self._stats['dropped_inputs'] += 1
+            return
+        z3 = np.zeros(3)
+        self._store('ref', stamp, Reference(
+            position=np.array(tf[:3]), quaternion=np.array(tf[3:]),
+            linear_velocity=np.array(vel[:3]) if vel else z3,
+            angular_velocity=np.array(vel[3:]) if vel else z3,
+            linear_acceleration=np.array(acc[:3]) if acc else z3,
+            angular_acceleration=np.array(acc[3:]) if acc else z3))
+        self._try_answer()
+
+    def _on_zmp_raw(self, data: bytes) -> None:
+        try:
+            stamp, p = cdr.read_point_stamped(data)
+        except _CDR_ERRORS:
+            self._decode(data, PointStamped, self._on_zmp)
+            return
+        self._store('zmp', stamp, np.array(p[:2]))
+        self._try_answer()
+
+    def _on_com_raw(self, data: bytes) -> None:
+        try:
+            stamp, p = cdr.read_point_stamped(data)
+        except _CDR_ERRORS:
+            self._decode(data, PointStamped, self._on_com)
+            return
+        self._store('com', stamp, np.array(p))
+        self._try_answer()
+
+    # message objects
     def _on_state(self, msg: JointState) -> None:
-        parsed = self._parse_state(msg)
+        self._state_arrived(stamp_to_ns(msg.header.stamp), self._parse_state(msg))
+
+    def _state_arrived(self, stamp: int, parsed) -> None:
         if parsed is None:
             return
-        stamp = stamp_to_ns(msg.header.stamp)
         if self._answered is not None and stamp < self._answered[0]:
             # sim time went back (a restarted plant): answer the new time line from scratch
             self.get_logger().warning(
@@ -242,23 +330,25 @@ class ControllerNode(Node):
         self._try_answer()
 
     def _parse_state(self, msg: JointState):
-        if self._joint_index is None or len(msg.name) != len(self._joint_index[1]) or \
-                tuple(msg.name) != self._joint_index[1]:
+        return self._parse_arrays(tuple(msg.name), msg.position, msg.velocity, msg.effort)
+
+    def _parse_arrays(self, names: tuple, position, velocity, effort):
+        if self._joint_index is None or names is not self._joint_index[1] and \
+                names != self._joint_index[1]:
             try:
-                self._joint_index = ([list(msg.name).index(n) for n in JOINT_NAMES],
-                                     tuple(msg.name))
+                self._joint_index = ([names.index(n) for n in JOINT_NAMES], names)
             except ValueError:
                 self._stats['dropped_inputs'] += 1
                 self.get_logger().error(
-                    f'/joint_states lacks joints: {set(JOINT_NAMES) - set(msg.name)}',
+                    f'/joint_states lacks joints: {set(JOINT_NAMES) - set(names)}',
                     throttle_duration_sec=1.0)
                 self._joint_index = None
                 return None
         idx = self._joint_index[0]
         try:
-            pos = np.asarray(msg.position, float)[idx]
-            vel = np.asarray(msg.velocity, float)[idx]
-            eff = np.asarray(msg.effort, float)[idx] if len(msg.effort) else None
+            pos = np.asarray(position, float)[idx]
+            vel = np.asarray(velocity, float)[idx]
+            eff = np.asarray(effort, float)[idx] if len(effort) else None
         except IndexError:
             self._stats['dropped_inputs'] += 1
             self.get_logger().error('/joint_states arrays shorter than its names',
@@ -410,7 +500,7 @@ class ControllerNode(Node):
         msg = self._cmd_msg
         msg.header.stamp.sec = stamp // 1_000_000_000
         msg.header.stamp.nanosec = stamp % 1_000_000_000
-        msg.effort = command.effort.tolist()
+        self._cmd_effort[:] = command.effort          # the message's own buffer
         self.pub_cmd.publish(msg)
         # the message itself is the cached answer: it is not touched until the next answer
         self._answered = (stamp, msg)
@@ -418,29 +508,32 @@ class ControllerNode(Node):
         self._stats['ticks'] += 1
         self._stats['saturated'] += int(command.saturated)
         header_stamp = msg.header.stamp
-        if np.all(np.isfinite(command.ee_position)):
-            pose = PoseStamped()
+        # what the controller believes and commands: only when someone listens (the recorder,
+        # a test); a publisher without readers delivers to nobody
+        if self.pub_pose.get_subscription_count() and np.all(np.isfinite(command.ee_position)):
+            pose = self._pose_msg
             pose.header.stamp = header_stamp
-            pose.header.frame_id = 'odom'
-            (pose.pose.position.x, pose.pose.position.y,
-             pose.pose.position.z) = command.ee_position.tolist()
-            (pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z,
-             pose.pose.orientation.w) = command.ee_quaternion.tolist()
+            p, q = command.ee_position.tolist(), command.ee_quaternion.tolist()
+            pos, orn = pose.pose.position, pose.pose.orientation
+            pos.x, pos.y, pos.z = p[0], p[1], p[2]
+            orn.x, orn.y, orn.z, orn.w = q[0], q[1], q[2], q[3]
             self.pub_pose.publish(pose)
-            twist = TwistStamped()
+        if self.pub_twist.get_subscription_count() and np.all(np.isfinite(command.ee_position)):
+            twist = self._twist_msg
             twist.header.stamp = header_stamp
-            twist.header.frame_id = 'odom'
             t = command.ee_twist.tolist()
-            (twist.twist.linear.x, twist.twist.linear.y, twist.twist.linear.z) = t[:3]
-            (twist.twist.angular.x, twist.twist.angular.y, twist.twist.angular.z) = t[3:]
+            lin, ang = twist.twist.linear, twist.twist.angular
+            lin.x, lin.y, lin.z = t[0], t[1], t[2]
+            ang.x, ang.y, ang.z = t[3], t[4], t[5]
             self.pub_twist.publish(twist)
-        base = TwistStamped()
-        base.header.stamp = header_stamp
-        base.header.frame_id = 'base_link'
-        base.twist.linear.x = float(command.base_command.v0)
-        base.twist.angular.z = float(command.base_command.psi0_dot)
-        base.twist.linear.y = float(command.base_command.v0_dot)   # v0dot_cmd [m/s^2] (eq. 30)
-        self.pub_base.publish(base)
+        if self.pub_base.get_subscription_count():
+            base = self._base_msg
+            base.header.stamp = header_stamp
+            bc = command.base_command
+            base.twist.linear.x = float(bc.v0)
+            base.twist.angular.z = float(bc.psi0_dot)
+            base.twist.linear.y = float(bc.v0_dot)   # v0dot_cmd [m/s^2] (eq. 30)
+            self.pub_base.publish(base)
         period = int(self.values['status_period'] * 1e9)
         if self._last_status_ns is None or stamp - self._last_status_ns >= period:
             self._last_status_ns = stamp

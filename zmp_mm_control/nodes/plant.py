@@ -425,19 +425,22 @@ class PlantNode(Node):
         tw.linear.x, tw.linear.y, tw.linear.z = float(v[0]), float(v[1]), float(v[2])
         tw.angular.x, tw.angular.y, tw.angular.z = float(w[0]), float(w[1]), float(w[2])
         self.pub_odom.publish(od)
-        ee = self._ee_msg
-        ee.header.stamp = stamp
-        p, q = s.ee_position, s.ee_orientation
-        ee.pose.position.x, ee.pose.position.y, ee.pose.position.z = float(p[0]), float(p[1]), \
-            float(p[2])
-        ee.pose.orientation.x, ee.pose.orientation.y, ee.pose.orientation.z, \
-            ee.pose.orientation.w = float(q[0]), float(q[1]), float(q[2]), float(q[3])
-        self.pub_ee.publish(ee)
-        cop = self._cop_msg
-        cop.header.stamp = stamp
-        c = s.cop
-        cop.point.x, cop.point.y, cop.point.z = float(c[0]), float(c[1]), float(c[2])
-        self.pub_cop.publish(cop)
+        # the ground truth only when someone listens (the recorder, a test): a publisher
+        # without readers delivers to nobody, so skipping it changes nothing but the cost
+        if self.pub_ee.get_subscription_count():
+            ee = self._ee_msg
+            ee.header.stamp = stamp
+            p, q = s.ee_position.tolist(), s.ee_orientation.tolist()
+            pos, orn = ee.pose.position, ee.pose.orientation
+            pos.x, pos.y, pos.z = p[0], p[1], p[2]
+            orn.x, orn.y, orn.z, orn.w = q[0], q[1], q[2], q[3]
+            self.pub_ee.publish(ee)
+        if self.pub_cop.get_subscription_count():
+            cop = self._cop_msg
+            cop.header.stamp = stamp
+            c = s.cop.tolist()
+            cop.point.x, cop.point.y, cop.point.z = c[0], c[1], c[2]
+            self.pub_cop.publish(cop)
 
     def publish_status(self) -> None:
         now = time.monotonic()

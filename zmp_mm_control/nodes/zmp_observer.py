@@ -8,6 +8,8 @@ Publishes, stamped with the state's stamp (lockstep: the controller waits for th
 ``marker_rate`` of sim time), ``/support_polygon`` (PolygonStamped, base_link, latched) and
 ``/zmp_observer/status`` (DiagnosticArray: counts of what came in, what was dropped and why,
 the per-message cost; every second of wall time and at once when something is dropped).
+``/zmp/classic``, ``/stability`` and ``/markers`` are built and published only while they have
+a subscriber (the recorder, a viewer): without one, a message goes nowhere anyway.
 
 Input that is non-finite, has missing joints, wrong lengths, a non-unit quaternion, a stamp not
 newer than the last processed one, or never finds its partner (a joint state and an odometry
@@ -17,21 +19,25 @@ message with the same stamp) is dropped, counted, and logged (throttled). The ma
 from __future__ import annotations
 
 import math
+import struct
 import time
 from collections import deque
 
 import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point32, PointStamped, PolygonStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.model import ARM_JOINTS, WHEEL_JOINTS, RobotModel, yaw_from_quaternion
 from ..core.support_polygon import force_angle_from_zmp, support_polygon_from_urdf
 from ..core.zmp_dob import ZMP_FORMS, ZmpObserver, ZmpObserverParams
+from . import cdr
 from ._common import (LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
                       non_negative, ns_to_stamp, one_of, positive, run_node, stamp_to_ns)
 
@@ -146,8 +152,13 @@ class ZmpObserverNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, 'markers', STATE_QOS)
         self.pub_polygon = self.create_publisher(PolygonStamped, 'support_polygon', LATCHED_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, '~/status', STATE_QOS)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, STATE_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, STATE_QOS)
+        self._zmp_msg, self._classic_msg, self._com_msg = (self._point(TimeMsg(), (0, 0, 0))
+                                                           for _ in range(3))
+        self._stability_out = self.stability_msg(TimeMsg(), None)
+        self._js_reader = cdr.JointStateReader()
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states_raw,
+                                 STATE_QOS, raw=True)
+        self.create_subscription(Odometry, 'odom', self._on_odom_raw, STATE_QOS, raw=True)
         self.create_timer(1.0, self.publish_status, clock=self._steady)
         self._publish_polygon()
         self.get_logger().info(
@@ -174,21 +185,59 @@ class ZmpObserverNode(Node):
         self._window = int(merged['pairing_window'])
 
     # -- input ----------------------------------------------------------------------------
+    # The subscriptions take the serialized messages and read the numbers with nodes/cdr.py
+    # (no Python message objects every tick); _on_joint_states / _on_odom take message objects
+    # (the fallback for a buffer cdr.py does not read, and bench/bench_zmp_observer.py).
+    def _on_joint_states_raw(self, data: bytes) -> None:
+        try:
+            stamp, names, position, velocity, effort = self._js_reader.read(data)
+        except (cdr.CdrError, struct.error, ValueError):
+            self._from_serialized(data, JointState, self._on_joint_states)
+            return
+        self.counts['joint_states'] += 1
+        self._arrived(stamp, (names, position, velocity, effort), self._joints, self._odoms,
+                      'joint')
+
+    def _on_odom_raw(self, data: bytes) -> None:
+        try:
+            stamp, *odom = cdr.read_odometry(data)
+        except (cdr.CdrError, struct.error, ValueError):
+            self._from_serialized(data, Odometry, self._on_odom)
+            return
+        self.counts['odom'] += 1
+        self._arrived(stamp, tuple(odom), self._odoms, self._joints, 'odom')
+
+    def _from_serialized(self, data: bytes, msg_type, callback) -> None:
+        try:
+            msg = deserialize_message(data, msg_type)
+        except Exception as exc:  # noqa: BLE001 -- a message that cannot be read is dropped
+            self._drop('inconsistent', f'undecodable {msg_type.__name__}: {exc}')
+            return
+        callback(msg)
+
     def _on_joint_states(self, msg: JointState) -> None:
         self.counts['joint_states'] += 1
-        self._arrived(stamp_to_ns(msg.header.stamp), msg, self._joints, self._odoms, 'joint')
+        self._arrived(stamp_to_ns(msg.header.stamp),
+                      (tuple(msg.name), msg.position, msg.velocity, msg.effort),
+                      self._joints, self._odoms, 'joint')
 
     def _on_odom(self, msg: Odometry) -> None:
         self.counts['odom'] += 1
-        self._arrived(stamp_to_ns(msg.header.stamp), msg, self._odoms, self._joints, 'odom')
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        tw = msg.twist.twist
+        self._arrived(stamp_to_ns(msg.header.stamp),
+                      ((p.x, p.y, p.z), (o.x, o.y, o.z, o.w),
+                       (tw.linear.x, tw.linear.y, tw.linear.z),
+                       (tw.angular.x, tw.angular.y, tw.angular.z)),
+                      self._odoms, self._joints, 'odom')
 
     def _arrived(self, t_ns: int, msg, mine: dict, other: dict, what: str) -> None:
         if t_ns == self._last_ns and what == 'joint' and self._last_outputs is not None:
             # The lockstep plant re-publishes a state it is still waiting on (a late joiner
             # may have missed our answer): answer again, the same, without a second update.
-            for pub, out in zip((self.pub_zmp, self.pub_classic, self.pub_com,
-                                 self.pub_stability), self._last_outputs):
-                pub.publish(out)
+            outputs = self._last_outputs
+            for i in range(0, len(outputs), 2):
+                outputs[i].publish(outputs[i + 1])
             return
         if t_ns == self._last_ns:
             return
@@ -234,9 +283,12 @@ class ZmpObserverNode(Node):
         if now - self._last_status_wall > 0.1:
             self.publish_status()
 
-    def state_from_messages(self, joints: JointState, odom: Odometry):
-        """(q, v, tau_arm, wheel_rates) of the core model; raises BadInput."""
-        names = tuple(joints.name)
+    def state_from_messages(self, joints: tuple, odom: tuple):
+        """(q, v, tau_arm, wheel_rates) of the core model; raises BadInput.
+
+        `joints`: (names, position, velocity, effort) of a /joint_states; `odom`: (position
+        (3), orientation (x, y, z, w), twist linear (3), twist angular (3)) of an /odom."""
+        names, position, velocity, effort = joints
         if self._index_cache is None or self._index_cache[0] != names:
             index = {n: i for i, n in enumerate(names)}
             missing = [n for n in ARM_JOINTS if n not in index]
@@ -249,31 +301,30 @@ class ZmpObserverNode(Node):
             self._index_cache = (names, arm, wheels)
         _, arm, wheels = self._index_cache
         n = len(names)
-        if len(joints.position) != n or len(joints.velocity) != n or len(joints.effort) != n:
+        if len(position) != n or len(velocity) != n or len(effort) != n:
             raise BadInput('inconsistent', f'joint_states has {n} names but '
-                           f'{len(joints.position)} positions, {len(joints.velocity)} '
-                           f'velocities, {len(joints.effort)} efforts')
-        pos = np.asarray(joints.position, float)
-        vel = np.asarray(joints.velocity, float)
-        eff = np.asarray(joints.effort, float)
-        p, o = odom.pose.pose.position, odom.pose.pose.orientation
-        tw = odom.twist.twist
-        base = np.array([p.x, p.y, o.x, o.y, o.z, o.w, tw.linear.x, tw.linear.y, tw.angular.z])
-        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))
-                and np.all(np.isfinite(eff)) and np.all(np.isfinite(base))):
+                           f'{len(position)} positions, {len(velocity)} '
+                           f'velocities, {len(effort)} efforts')
+        pos = np.asarray(position, float)
+        vel = np.asarray(velocity, float)
+        eff = np.asarray(effort, float)
+        (px, py, _), (ox, oy, oz, ow), lin, ang = odom
+        base = (px, py, ox, oy, oz, ow, lin[0], lin[1], ang[2])
+        if not (np.isfinite(pos).all() and np.isfinite(vel).all()
+                and np.isfinite(eff).all() and all(map(math.isfinite, base))):
             raise BadInput('non_finite', 'non-finite value in joint_states or odom')
-        if abs(math.sqrt(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w) - 1.0) > 1e-3:
+        if abs(math.sqrt(ox * ox + oy * oy + oz * oz + ow * ow) - 1.0) > 1e-3:
             raise BadInput('inconsistent', 'odom orientation is not a unit quaternion')
-        psi = yaw_from_quaternion(o.x, o.y, o.z, o.w)
+        psi = yaw_from_quaternion(ox, oy, oz, ow)
         c, s = math.cos(psi), math.sin(psi)
         q = np.empty(10)
         v = np.empty(10)
-        q[0], q[1], q[2] = p.x, p.y, psi
+        q[0], q[1], q[2] = px, py, psi
         q[3:] = pos[arm]
         # twist in base_link (REP 105) -> odom axes
-        v[0] = c * tw.linear.x - s * tw.linear.y
-        v[1] = s * tw.linear.x + c * tw.linear.y
-        v[2] = tw.angular.z
+        v[0] = c * lin[0] - s * lin[1]
+        v[1] = s * lin[0] + c * lin[1]
+        v[2] = ang[2]
         v[3:] = vel[arm]
         return q, v, eff[arm], (None if wheels is None else vel[wheels])
 
@@ -287,19 +338,31 @@ class ZmpObserverNode(Node):
             raise BadInput('inconsistent', str(exc)) from exc
         self._last_ns = t_ns
         self.counts['processed'] += 1
-        stamp = ns_to_stamp(t_ns)
-        zmp_b = est.zmp_selected_base
-        outputs = (self._point(stamp, zmp_b), self._point(stamp, est.zmp_classic_base),
-                   self._point(stamp, est.com_base), self.stability_msg(stamp, est))
-        for pub, out in zip((self.pub_zmp, self.pub_classic, self.pub_com, self.pub_stability),
-                            outputs):
-            pub.publish(out)
+        sec, nanosec = divmod(t_ns, 1_000_000_000)
+        # /zmp and /com every state (the controller waits for them); /zmp/classic, /stability
+        # and /markers only when someone listens (a publisher without readers delivers to
+        # nobody: skipping it changes nothing but the cost). The messages are reused: what
+        # was published stays as it was until the next state (the re-send cache).
+        outputs = [self.pub_zmp, _fill_point(self._zmp_msg, sec, nanosec,
+                                             est.zmp_selected_base)]
+        if self.pub_classic.get_subscription_count():
+            outputs += [self.pub_classic, _fill_point(self._classic_msg, sec, nanosec,
+                                                      est.zmp_classic_base)]
+        outputs += [self.pub_com, _fill_point(self._com_msg, sec, nanosec, est.com_base)]
+        if self.pub_stability.get_subscription_count():
+            msg = self._stability_out
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+            msg.position = [float(x) for x in self.stability_values(est)]
+            outputs += [self.pub_stability, msg]
+        for i in range(0, len(outputs), 2):
+            outputs[i].publish(outputs[i + 1])
         self._last_outputs = outputs
         if self._marker_period_ns is not None and (
                 self._last_marker_ns is None
-                or t_ns - self._last_marker_ns >= self._marker_period_ns):
+                or t_ns - self._last_marker_ns >= self._marker_period_ns) and \
+                self.pub_markers.get_subscription_count():
             self._last_marker_ns = t_ns
-            self.pub_markers.publish(self.markers_msg(stamp, est))
+            self.pub_markers.publish(self.markers_msg(ns_to_stamp(t_ns), est))
         return est
 
     @staticmethod
@@ -329,11 +392,13 @@ class ZmpObserverNode(Node):
                 float(ground_b[2]), *(float(e) for e in edges), 1.0 if est.dynamic else 0.0]
 
     def stability_msg(self, stamp, est) -> JointState:
+        """/stability for `est` (None: the names only, no values)."""
         msg = JointState()
         msg.header.stamp = stamp
         msg.header.frame_id = BASE_FRAME
         msg.name = list(STABILITY_FIELDS)
-        msg.position = [float(x) for x in self.stability_values(est)]
+        if est is not None:
+            msg.position = [float(x) for x in self.stability_values(est)]
         return msg
 
     def markers_msg(self, stamp, est) -> MarkerArray:
@@ -403,6 +468,13 @@ class ZmpObserverNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = [st]
         self.pub_status.publish(msg)
+
+
+def _fill_point(msg: PointStamped, sec: int, nanosec: int, p) -> PointStamped:
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    pt = msg.point
+    pt.x, pt.y, pt.z = float(p[0]), float(p[1]), float(p[2])
+    return msg
 
 
 def main(args=None) -> None:
