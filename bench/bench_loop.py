@@ -1,7 +1,7 @@
 """Closed-loop speed: the floor (no ROS) vs all nodes composed vs separate processes, side by side.
 
     .venv/bin/python bench/bench_loop.py [--duration 5] [--only floor,composed,separate]
-        [--executor single|events] [--profile DIR]
+        [--executor lean|single|events] [--profile DIR]
     scripts/bench loop [-- --duration 10]
 
 The paper scenario's plant conditions (initial arm pose, default model errors), lockstep at
@@ -178,7 +178,7 @@ def main(argv=None) -> int:
                     help='sim time of each run [s] (default 5)')
     ap.add_argument('--only', default='floor,composed,separate',
                     help='comma-separated subset of floor,composed,separate')
-    ap.add_argument('--executor', choices=('single', 'events'), default=None,
+    ap.add_argument('--executor', choices=('lean', 'single', 'events'), default=None,
                     help='executor of the node processes (env ZMP_EXECUTOR / '
                          'ZMP_COMPOSED_EXECUTOR; default: the nodes\' own)')
     ap.add_argument('--profile', default=None, metavar='DIR',

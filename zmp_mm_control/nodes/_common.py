@@ -146,6 +146,7 @@ class CallbackTiming:
             sub.callback = self._wrap(sub.callback)
 
     def _wrap(self, callback):
+        from .cdr import stamp_ns
         perf, ticks = self._perf, self.ticks
 
         def timed(msg):
@@ -154,9 +155,16 @@ class CallbackTiming:
                 return callback(msg)
             finally:
                 dt = (perf() - t0) * 1e6
-                header = getattr(msg, 'header', None)
-                stamp = header.stamp if header is not None else getattr(msg, 'clock', None)
-                key = stamp.sec * 1_000_000_000 + stamp.nanosec if stamp is not None else -1
+                if isinstance(msg, bytes):      # a raw subscription: the header's stamp
+                    try:
+                        key = stamp_ns(msg)
+                    except Exception:  # noqa: BLE001 -- not a stamped message
+                        key = -1
+                else:
+                    header = getattr(msg, 'header', None)
+                    stamp = header.stamp if header is not None else getattr(msg, 'clock', None)
+                    key = stamp.sec * 1_000_000_000 + stamp.nanosec if stamp is not None \
+                        else -1
                 ticks[key] = ticks.get(key, 0.0) + dt
                 self.calls += 1
         return timed
@@ -219,15 +227,26 @@ def restore_qos_event_handlers(node: Node) -> None:
     node._zmp_dropped_event_handlers = []
 
 
-def default_executor():
-    """The executor a node spins in: SingleThreadedExecutor, or rclpy's EventsExecutor when
-    ZMP_EXECUTOR=events (docs/speed.md)."""
-    import os
-    if os.environ.get('ZMP_EXECUTOR') == 'events':
+def make_executor(kind: str | None = None, context=None):
+    """The executor nodes spin in (docs/speed.md): 'lean' (``lean_executor.LeanExecutor``, one
+    prebuilt wait set; the default), 'single' (rclpy's SingleThreadedExecutor) or 'events'
+    (rclpy.experimental.EventsExecutor). `kind` None: env ZMP_EXECUTOR, else 'lean'."""
+    kind = kind or os.environ.get('ZMP_EXECUTOR') or 'lean'
+    if kind == 'events':
         from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    from rclpy.executors import SingleThreadedExecutor
-    return SingleThreadedExecutor()
+        return EventsExecutor(context=context)
+    if kind == 'single':
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor(context=context)
+    if kind == 'lean':
+        from .lean_executor import LeanExecutor
+        return LeanExecutor(context=context)
+    raise ValueError(f"executor {kind!r}: one of 'lean', 'single', 'events'")
+
+
+def default_executor():
+    """The executor a node process spins in: make_executor() (env ZMP_EXECUTOR)."""
+    return make_executor()
 
 
 def run_node(make_node: Callable[[], Node], executor_factory=None, args=None) -> int:

@@ -1,6 +1,6 @@
 """composed: every node of a run in ONE process, spun by one executor (same topics, same results).
 
-    python -m zmp_mm_control.nodes.composed [--executor single|events] \\
+    python -m zmp_mm_control.nodes.composed [--executor lean|single|events] \\
         --node plant --ros-args --params-file config/plant.yaml -p scenario:=paper \\
         --node zmp_observer --ros-args --params-file config/zmp_observer.yaml \\
         --node trajectory_generator --ros-args --params-file config/trajectory_generator.yaml \\
@@ -88,13 +88,10 @@ def split_argv(argv: list[str]) -> tuple[list[str], list[str], list[tuple[str, l
 
 
 def make_executor(kind: str, context=None):
-    """'single': rclpy's SingleThreadedExecutor (the default); 'events': the experimental
-    EventsExecutor (see docs/speed.md for what works with it)."""
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    from rclpy.executors import SingleThreadedExecutor
-    return SingleThreadedExecutor(context=context)
+    """'lean' (``lean_executor.LeanExecutor``, the default), 'single' (rclpy's
+    SingleThreadedExecutor) or 'events' (the experimental EventsExecutor); docs/speed.md."""
+    from ._common import make_executor as make
+    return make(kind, context)
 
 
 def build_nodes(nodes: list[tuple[str, list[str]]], context=None) -> list:
@@ -155,10 +152,11 @@ def parser() -> argparse.ArgumentParser:
                                  description=__doc__.split('\n\n')[0],
                                  epilog=__doc__.split('\n\n', 1)[1],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--executor', choices=('single', 'events'),
-                    default=os.environ.get('ZMP_COMPOSED_EXECUTOR', 'single'),
-                    help='the one executor: single (SingleThreadedExecutor, default) or events '
-                         '(rclpy.experimental.EventsExecutor); env ZMP_COMPOSED_EXECUTOR')
+    ap.add_argument('--executor', choices=('lean', 'single', 'events'),
+                    default=os.environ.get('ZMP_COMPOSED_EXECUTOR', 'lean'),
+                    help='the one executor: lean (one prebuilt wait set, default), single '
+                         '(SingleThreadedExecutor) or events (rclpy.experimental.'
+                         'EventsExecutor); env ZMP_COMPOSED_EXECUTOR')
     return ap
 
 
