@@ -21,7 +21,7 @@ controller:
     manipulability_period: 10    # [ticks] between manipulability observer updates
     joint_damping: 2.0           # [1/s] arm damping in the last null space
     dob_enabled: true            # joint disturbance observer on every coordinate
-    dob_cutoff: 100.0            # [rad/s] DOB cut-off
+    dob_cutoff: 400.0            # [rad/s] DOB cut-off (100: tool velocity error 0.018 m/s with zmp_shaping)
     torque_rate_limit: 20000.0   # [N m/s] largest torque change (20 N m per 1 ms tick)
     max_condition: 100000000.0   # [-] cond(J M^-1 J^T) beyond which the task is singular
     brake_arm_damping: 20.0      # [N m s/rad] safe brake: arm damping
@@ -34,9 +34,16 @@ controller:
                                  # the COM's angle mostly (k_ppsi + k_dpsi: the ZMP's, fast part)
     damping_washout: 1.0         # [s] high-pass of the damping terms; 0 = the paper's form
     zmp_des: [0.2, 0.0]          # [m] desired ZMP in base_link (the paper: 0.2 m on x)
-    cancel_zmp_shift: false      # experimental: base acceleration cancelling the tool's ZMP shift
-                                 # instead of eq. 30 (paper run: ZMP_x peak 54 -> 17 mm, base
-                                 # velocity error 0.05 -> 0.17 m/s)
+    zmp_shaping: true            # true: base accelerations that hold the predicted ZMP at zmp_des
+                                 # (paper run: ZMP_x at the 1 m/s^2 peaks 54 -> 4.8 mm);
+                                 # false: eqs. 28-30 as published (the paper's controller)
+    zmp_damping: 0.01            # [s] zmp_shaping: ZMP target moves by this times (v0 - v0_cmd)
+    zmp_yaw_damping: 0.02        # [m s/rad] ... and by this times (psi0dot - psi0dot_cmd)
+    zmp_offset_filter: 0.02      # [s] low-pass of the observer's ZMP minus the predicted one
+    zmp_target_approach: 1.0     # [s] the target approaches zmp_des from where the ZMP was
+    zmp_target_window: 0.02      # [m] ... and stays this close to the static ZMP (COM + model error)
+    zmp_max_acceleration: 2.0    # [m/s^2] bound on the shaping's base acceleration
+    zmp_max_angular_acceleration: 3.0  # [rad/s^2]
     # Realtime fault handling (nodes/controller.py)
     stop_deceleration: 1.0       # [m/s^2] stale /reference: the tool stops at this deceleration
     stop_angular_deceleration: 2.0   # [rad/s^2] ... and its rotation at this one

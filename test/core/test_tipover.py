@@ -63,10 +63,9 @@ def test_with_stability_control_the_robot_stays_upright(scenario):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    'not met with the default gains: the re-centred ZMP loop (CoP at 0.198 m) rocks at about '
-    '3 Hz with this payload (CoP std 39 mm before the dash); the 2.75 m/s^2 dash drives it to '
-    'the rear edge (t = 6.26 s) and it tips at 6.74 s (K_v 20 or cancel_zmp_shift: still tips, '
-    'at 8.4 s / 8.1 s). See docs/scenarios.md, "tipover_dash".'))
+    'not met: the 2.75 m/s^2 forward dash and hard stop with the 7.5 kg payload tips the robot '
+    'with ZMP shaping (at 6.80 s) as with the paper\'s eqs. 28-30 (6.74 s). See '
+    'docs/scenarios.md, "tipover_dash".'))
 def test_with_stability_control_the_dash_stays_upright(dash):
     _check_upright(*_run(dash, stability=True))
 

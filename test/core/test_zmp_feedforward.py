@@ -4,7 +4,7 @@ import numpy as np
 from zmp_mm_control.core.controller import NU, WholeBodyController
 from zmp_mm_control.core.model import RobotModel
 from zmp_mm_control.core.zmp import ZmpCalculator, to_base_frame
-from zmp_mm_control.core.zmp_feedforward import cancelling_base_acceleration, zmp_shift_rows
+from zmp_mm_control.core.zmp_feedforward import zmp_shift_rows
 
 
 def test_shift_rows_match_the_zmp_of_eqs_9_10():
@@ -24,13 +24,3 @@ def test_shift_rows_match_the_zmp_of_eqs_9_10():
         # the only approximation: p_z' dropped from the denominator (|p_z'| << m g)
         rel = abs(sums.momentum_rate[2]) / (model.total_mass * model.gravity)
         np.testing.assert_allclose(R @ nud + r0, shift, atol=2 * rel * np.abs(shift).max() + 1e-9)
-
-
-def test_cancelling_acceleration_zeroes_the_shift():
-    rng = np.random.default_rng(1)
-    R = rng.normal(size=(2, NU))
-    B = rng.normal(size=(NU, 2))
-    still = rng.normal(size=NU)
-    r0 = rng.normal(size=2)
-    a = cancelling_base_acceleration(R, r0, still, B)
-    np.testing.assert_allclose(R @ (still + B @ a) + r0, 0.0, atol=1e-12)

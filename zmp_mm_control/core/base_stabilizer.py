@@ -13,13 +13,21 @@ from .stability import StabilityController
 
 def stabilizing_base_command(stability: StabilityController, zmp_base, com_base,
                              reference: Reference, yaw: float, dt: float,
-                             cancel_zmp_shift: bool = False) -> BaseCommand:
+                             zmp_shaping: bool = True) -> BaseCommand:
     """Eqs. 28-31 for the ZMP and COM in base_link [m], the reference (odom), heading [rad]
-    and the time since the last call dt [s]."""
+    and the time since the last call dt [s].
+
+    zmp_shaping True: the controller gives the base the accelerations that hold the ZMP at
+    ZMP_des (core/controller.py ``_shaped_base_command``), eq. 28's feed-forward velocity and
+    eq. 29's heading rate as the rates its damping refers to; False: eqs. 28-30 as published."""
     cmd = stability.step(np.asarray(zmp_base, float), np.asarray(com_base, float),
                          reference.linear_velocity, reference.linear_acceleration, yaw, dt)
-    if cancel_zmp_shift:   # experimental, off: the base chatters with it (see the module)
+    if zmp_shaping:
         # eq. 30's feed-forward would accelerate the whole robot with the tool (the ZMP moves
-        # by h/g per m/s^2); instead the base gets the acceleration that cancels the shift.
-        return BaseCommand(v0=cmd.v0_cmd, psi0_dot=cmd.psi0dot_cmd, cancel_zmp_shift=True)
+        # by h/g per m/s^2, 44 mm at 1 m/s^2); eq. 28 reacts a sample late
+        heading = np.array([np.cos(yaw), np.sin(yaw)])
+        return BaseCommand(v0=float(heading @ np.asarray(reference.linear_velocity)[:2]),
+                           psi0_dot=cmd.psi0dot_cmd, zmp_shaping=True,
+                           zmp_target=tuple(stability.gains.zmp_des),
+                           zmp_measured=tuple(np.asarray(zmp_base, float)[:2]))
     return BaseCommand(v0=cmd.v0_cmd, psi0_dot=cmd.psi0dot_cmd, v0_dot=cmd.v0dot_cmd)

@@ -46,7 +46,7 @@ from . import diffdrive as dd
 from .dob import JointDisturbanceObserver
 from .manipulability import ManipulabilityConfig, ManipulabilityObserver
 from .model import ARM, NQ, RobotModel
-from .zmp_feedforward import cancelling_base_acceleration, zmp_shift_rows
+from .zmp_feedforward import zmp_shift_rows
 from .opspace import SingularTaskError, TaskDynamics, task_bias_force, task_dynamics
 from .robot_parameters import RobotParameters
 
@@ -68,11 +68,24 @@ class ControllerConfig:
     manipulability_period: int = 10    # [ticks] between manipulability observer updates
     joint_damping: float = 2.0         # [1/s] extra damping of the arm's last null space
     dob_enabled: bool = True
-    dob_cutoff: float = 100.0          # [rad/s] joint DOB cut-off
+    dob_cutoff: float = 400.0          # [rad/s] joint DOB cut-off (with ZMP shaping the base
+                                       # accelerates at up to ~1.5 m/s^2: at 100 the tool's
+                                       # velocity error reached 0.018 m/s, at 400 0.0095)
     torque_rate_limit: float = 20000.0  # [N m/s] largest change of a joint torque
     max_condition: float = 1e8         # [-] J M^-1 J^T condition beyond which the task is singular
     brake_arm_damping: float = 20.0    # [N m s/rad] arm damping in the safe brake
     brake_wheel_damping: float = 20.0  # [N m s/rad] wheel damping in the safe brake
+    # ZMP shaping (BaseCommand.zmp_shaping, _shaped_base_command): the base accelerations
+    # that hold the predicted ZMP at zmp_target, with these damping and model-error terms.
+    zmp_damping: float = 0.01          # [s] ZMP target moves by this times (v0 - v0_cmd)
+    zmp_yaw_damping: float = 0.02      # [m s/rad] ... and by this times (psi0dot - cmd)
+    zmp_offset_filter: float = 0.02    # [s] low-pass of the observer's minus the predicted ZMP
+    zmp_target_approach: float = 1.0   # [s] time constant of the target's approach to
+                                       # zmp_target from where the ZMP was when shaping began
+    zmp_target_window: float = 0.02    # [m] the target stays this close to the static ZMP
+                                       # (COM + model error): bounds the base's effort
+    zmp_max_acceleration: float = 2.0  # [m/s^2] bound on the shaping's base acceleration
+    zmp_max_angular_acceleration: float = 3.0  # [rad/s^2]
 
     def validate(self) -> None:
         if self.task not in ('pose', 'position'):
@@ -125,8 +138,12 @@ class BaseCommand:
     psi0_dot: float = 0.0     # [rad/s]
     v0_dot: float = 0.0       # [m/s^2]
     psi0_ddot: float = 0.0    # [rad/s^2]
-    cancel_zmp_shift: bool = False   # add the base acceleration that cancels the ZMP shift
-                                     # of the tool task (core/zmp_feedforward.py)
+    zmp_shaping: bool = False        # the base accelerations that hold the predicted ZMP at
+                                     # zmp_target (core/zmp_feedforward.py) instead of
+                                     # following v0_dot; v0 and psi0_dot are then the
+                                     # velocities its damping term refers to
+    zmp_target: tuple = (0.2, 0.0)       # [m] base_link, for zmp_shaping
+    zmp_measured: tuple | None = None    # [m] base_link, the observer's ZMP of the last interval
 
 
 @dataclass
@@ -202,7 +219,10 @@ class WholeBodyController:
         self._hold: Reference | None = None
         self._last_effort: np.ndarray | None = None
         self._ticks = 0
-        self._a_cancel = None
+        self._v_shaped: np.ndarray | None = None
+        self._zmp_predicted: np.ndarray | None = None
+        self._zmp_offset = np.zeros(2)
+        self._zmp_goal: np.ndarray | None = None
         self._q_star_velocity = np.zeros(7)
         self._q_star_prev: np.ndarray | None = None
 
@@ -213,6 +233,10 @@ class WholeBodyController:
         self._hold = None
         self._last_effort = None
         self._ticks = 0
+        self._v_shaped = None
+        self._zmp_predicted = None
+        self._zmp_offset[:] = 0.0
+        self._zmp_goal = None
         self._q_star_prev = None
         self._q_star_velocity[:] = 0.0
 
@@ -323,7 +347,8 @@ class WholeBodyController:
         nud_task = task.Jtilde @ (alpha - drift)                        # what h_c accelerates
 
         # 3. priority 2: the base, in the null space of the task
-        nud_base, N2 = self._base_acceleration(obs, base_cmd, task, M_inv, nud_task, q, rd)
+        nud_base, N2, base_cmd = self._base_acceleration(obs, base_cmd, task, M_inv, nud_task,
+                                                         q, rd, dt)
 
         # 4. priority 3: the arm toward greatest manipulability, eq. 40
         self._observe_manipulability(q, ref, R_ref, dt)
@@ -371,38 +396,104 @@ class WholeBodyController:
 
     def _base_acceleration(self, obs: Observation, base_cmd: BaseCommand, task: TaskDynamics,
                            M_inv: np.ndarray, nud_task: np.ndarray, q: np.ndarray,
-                           rd: 'ReducedDynamics') -> tuple[np.ndarray, np.ndarray]:
-        """Priority 2 (eqs. 21-27, 33): (nud with the base's share, the null space left)."""
+                           rd: 'ReducedDynamics', dt: float
+                           ) -> tuple[np.ndarray, np.ndarray, BaseCommand]:
+        """Priority 2 (eqs. 21-27, 33): (nud with the base's share, the null space left, the
+        base command the velocity loop followed)."""
         cfg = self.config
         wheel_v = obs.wheel_velocity
-        thetadd_ref = self.wheel_controller.reference_acceleration(   # eq. 27, [right, left]
-            (base_cmd.v0, base_cmd.psi0_dot), (base_cmd.v0_dot, base_cmd.psi0_ddot),
-            (float(wheel_v[1]), float(wheel_v[0])))
+        wheel_rl = (float(wheel_v[1]), float(wheel_v[0]))
         if cfg.base_share == 'paper':
+            thetadd_ref = self.wheel_controller.reference_acceleration(   # eq. 27, [r, l]
+                (base_cmd.v0, base_cmd.psi0_dot), (base_cmd.v0_dot, base_cmd.psi0_ddot),
+                wheel_rl)
             yaw = float(obs.base_pose[2])
             tau_w = dd.B_n(self.base) @ thetadd_ref                     # eqs. 25-27
             tau_b = dd.J_d(self.base, yaw) @ tau_w                      # eq. 33
             tau_null_base = np.zeros(NU)
             tau_null_base[:2] = dd.S_b(yaw).T @ tau_b
-            return nud_task + M_inv @ task.NT @ tau_null_base, task.N
-        alpha_base = self._J_k @ thetadd_ref                    # [v0dot, psi0ddot] ref
+            return nud_task + M_inv @ task.NT @ tau_null_base, task.N, base_cmd
         # The base task's Jacobian is [I_2 0]: seen through the task's null space it is the
         # first two rows of N, and its velocity the first two entries.
         base_task = task_dynamics(task.N[:2], M_inv, cfg.max_condition)
-        if base_cmd.cancel_zmp_shift:
-            # what the ZMP would do with the base not accelerating, cancelled by the base
-            R, r0 = zmp_shift_rows(self.model.model, self.model.data, q, rd.qdot, rd.S,
-                                   rd.Sdot_nu, self.model.total_mass, self.model.gravity)
-            still = nud_task - base_task.Jtilde @ nud_task[:2]
-            a_cancel = cancelling_base_acceleration(R, r0, still, base_task.Jtilde)
-            # low-passed (time constant 20 ms): the cancelling acceleration moves the
-            # base, which moves the task's own acceleration; unfiltered the two chatter.
-            if self._a_cancel is None:
-                self._a_cancel = a_cancel
-            self._a_cancel = self._a_cancel + (a_cancel - self._a_cancel) * 0.05
-            alpha_base = alpha_base + self._a_cancel
+        if base_cmd.zmp_shaping:
+            base_cmd = self._shaped_base_command(obs, base_cmd, base_task, nud_task, q, rd, dt)
+        else:
+            self._v_shaped = None
+        thetadd_ref = self.wheel_controller.reference_acceleration(   # eq. 27, [right, left]
+            (base_cmd.v0, base_cmd.psi0_dot), (base_cmd.v0_dot, base_cmd.psi0_ddot), wheel_rl)
+        alpha_base = self._J_k @ thetadd_ref                    # [v0dot, psi0ddot] ref
         nud_base = nud_task + base_task.Jtilde @ (alpha_base - nud_task[:2])
-        return nud_base, task.N @ base_task.N
+        return nud_base, task.N @ base_task.N, base_cmd
+
+    def _shaped_base_command(self, obs: Observation, base_cmd: BaseCommand,
+                             base_task: TaskDynamics, nud_task: np.ndarray, q: np.ndarray,
+                             rd: 'ReducedDynamics', dt: float) -> BaseCommand:
+        """Base accelerations that put the predicted ZMP at the target.
+
+        The ZMP in base_link is ``COM + R nud + r0`` (core/zmp_feedforward.py), affine in the
+        base's accelerations once the task's are fixed: the base gets the accelerations that
+        put it at ``zmp_target + c (v - v_cmd)``. Held exactly at the target the reach of the
+        arm would oscillate (the COM moves with it: a spring, the dynamic shift: a mass); the
+        velocity term damps that at the cost of a few millimetres. The model's error (a
+        payload the nominal model lacks) is the low-passed difference between the observer's
+        ZMP of the last interval and this method's prediction for it. The velocity reference
+        integrates the accelerations, so eq. 27's loop follows it and does not fight them."""
+        cfg = self.config
+        R, r0 = zmp_shift_rows(self.model.model, self.model.data, q, rd.qdot, rd.S,
+                               rd.Sdot_nu, self.model.total_mass, self.model.gravity)
+        yaw = float(q[2])
+        c, s = math.cos(yaw), math.sin(yaw)
+        com = self.model.data.com[0]
+        dx, dy = float(com[0] - q[0]), float(com[1] - q[1])
+        com_base = np.array([c * dx + s * dy, -s * dx + c * dy])
+        measured = np.array(obs.base_velocity, float)
+        still = nud_task - base_task.Jtilde @ nud_task[:2]
+        G = R @ base_task.Jtilde                       # base accelerations -> ZMP
+        free = com_base + R @ still + r0               # the ZMP with the base not accelerating
+        zmp_measured = (None if base_cmd.zmp_measured is None
+                        else np.asarray(base_cmd.zmp_measured, float)[:2])
+        if zmp_measured is not None and not np.all(np.isfinite(zmp_measured)):
+            zmp_measured = None       # the observer's ZMP is undefined off the ground: skip it
+        velocity_cmd = np.array([base_cmd.v0, base_cmd.psi0_dot], float)
+        if not np.all(np.isfinite(velocity_cmd)):
+            velocity_cmd = measured   # eqs. 28-29 of a non-finite ZMP: no damping term
+        if self._v_shaped is None:                     # shaping begins: from where things are
+            self._v_shaped = measured.copy()
+            self._zmp_predicted = None
+            start = free if zmp_measured is None else zmp_measured
+            self._zmp_offset = start - free
+            self._zmp_goal = start.copy()
+        elif zmp_measured is not None and self._zmp_predicted is not None:
+            innovation = zmp_measured - self._zmp_predicted
+            k = min(1.0, dt / cfg.zmp_offset_filter) if cfg.zmp_offset_filter > 0 else 1.0
+            self._zmp_offset += (innovation - self._zmp_offset) * k
+        # A ZMP far from the target (a payload the model lacks, learnt by the observer) is
+        # moved there gradually and never asked to be more than a window away from the static
+        # ZMP: a static error can only be removed by moving the base under the COM; asked of
+        # the dynamic shift, it would be a sustained acceleration (and the reach of the arm
+        # an undamped spring: in the tip-over scenario the base ran off at 1.2 m/s).
+        final = np.asarray(base_cmd.zmp_target, float)[:2]
+        k = min(1.0, dt / cfg.zmp_target_approach) if cfg.zmp_target_approach > 0 else 1.0
+        self._zmp_goal += (final - self._zmp_goal) * k
+        static = com_base + self._zmp_offset
+        w = cfg.zmp_target_window
+        self._zmp_goal = np.minimum(np.maximum(self._zmp_goal, static - w), static + w)
+        target = self._zmp_goal + np.array([
+            cfg.zmp_damping * (measured[0] - velocity_cmd[0]),
+            cfg.zmp_yaw_damping * (measured[1] - velocity_cmd[1])])
+        a = np.linalg.solve(G, target - self._zmp_offset - free)
+        bound = np.array([cfg.zmp_max_acceleration, cfg.zmp_max_angular_acceleration])
+        a = np.clip(a, -bound, bound)
+        if not np.all(np.isfinite(a)):
+            self._v_shaped = None     # start afresh next tick
+            raise FloatingPointError(f'ZMP shaping: base acceleration {a} is not finite')
+        self._zmp_predicted = free + G @ a
+        v_ref = self._v_shaped.copy()
+        self._v_shaped = self._v_shaped + a * dt
+        return BaseCommand(v0=float(v_ref[0]), psi0_dot=float(v_ref[1]), v0_dot=float(a[0]),
+                           psi0_ddot=float(a[1]), zmp_shaping=True,
+                           zmp_target=base_cmd.zmp_target)
 
     def _observe_manipulability(self, q: np.ndarray, ref: Reference, R_ref: np.ndarray,
                                 dt: float) -> None:

@@ -9,17 +9,12 @@ With the centroidal momentum ``h_G = [p; L_G]`` (pinocchio's ccrba / dccrba, COM
 Dropping ``p'_z`` from the denominator (|p'_z| << m g) makes the shift from the COM's ground
 projection linear in the reduced accelerations ``nud``: ``shift = R nud + r0`` (base_link axes).
 
-Why a feed-forward: the paper's stability controller (eqs. 28-31) acts on the base *velocity*,
-and the ZMP it feeds back is one sample old while it moves with the base's acceleration: its
-gains are bounded (``K_v k (k_ps - k_ds) < 1``), so it cannot cancel the ZMP shift of a
-0.1 s acceleration pulse of the tool. The shift that the tool task and the velocities cause is
-known from the nominal model at this tick, so the base can be given, in the task's null space,
-the acceleration that cancels it; the velocity loop of eqs. 27-29 stays on top, slow.
-
-Status: experimental, off by default (``stabilizing_base_command(cancel_zmp_shift=False)``).
-The rows are exact to the linearisation (test/core/test_zmp_feedforward.py), but in closed loop
-on the paper run the cancelling base acceleration made the base chatter and the observer's ZMP
-estimate lose the true centre of pressure by 0.1-0.2 m, even low-passed at 20 ms.
+Why: the paper's stability controller (eqs. 28-31) acts on the base *velocity*, and the ZMP it
+feeds back is one sample old while it moves with the base's acceleration: its gains are bounded
+(``K_v k (k_ps - k_ds) < 1``), so it cannot hold the ZMP through a 0.1 s acceleration pulse of
+the tool (54 mm at the paper's 1 m/s^2). With these rows the controller gives the base, in the
+task's null space, the accelerations that put the predicted ZMP where it must be
+(``WholeBodyController._shaped_base_command``, on by default: ``zmp_shaping``).
 """
 from __future__ import annotations
 
@@ -48,11 +43,3 @@ def zmp_shift_rows(model: pin.Model, data: pin.Data, q: np.ndarray, qdot: np.nda
     c, s = math.cos(yaw), math.sin(yaw)
     to_base = np.array([[c, s], [-s, c]])
     return to_base @ rows, to_base @ bias
-
-
-def cancelling_base_acceleration(R: np.ndarray, r0: np.ndarray, nud_without_base: np.ndarray,
-                                 base_response: np.ndarray) -> np.ndarray:
-    """The base acceleration [v0dot, psi0ddot] whose response ``base_response @ a`` (nu, 2)
-    cancels the ZMP shift of ``nud_without_base``: solves ``R (nud + B a) + r0 = 0``."""
-    G = R @ base_response                        # (2, 2): base accelerations -> ZMP shift
-    return np.linalg.solve(G, -(R @ nud_without_base + r0))

@@ -38,11 +38,11 @@ class StabilityBinding:
             specs.append(ParameterSpec(name, default, description, self._checker(name)))
         values = declare_parameters(node, specs, on_change=None)
         self._values = dict(values)
-        self.cancel_zmp_shift = bool(declare_parameters(node, [ParameterSpec(
-            'cancel_zmp_shift', False, 'experimental: replace eq. 30 by the base acceleration '
-            'that cancels the ZMP shift of the tool task (core/zmp_feedforward.py)',
+        self.zmp_shaping = bool(declare_parameters(node, [ParameterSpec(
+            'zmp_shaping', True, 'true: the base accelerations that hold the predicted ZMP at '
+            'zmp_des (core/controller.py); false: eqs. 28-30 as published',
             lambda v: None if isinstance(v, bool) else 'must be a boolean', read_only=True)]
-        )['cancel_zmp_shift'])
+        )['zmp_shaping'])
         self.controller = StabilityController(self._gains(self._values), self.polygon)
         self._last_stamp = None
 
@@ -86,4 +86,4 @@ class StabilityBinding:
                                                         1e-9)
         self._last_stamp = stamp_ns
         return stabilizing_base_command(self.controller, zmp_base, com_base, reference, yaw,
-                                        dt if dt is not None else 1e-3, self.cancel_zmp_shift)
+                                        dt if dt is not None else 1e-3, self.zmp_shaping)

@@ -96,7 +96,7 @@ class ClosedLoop:
                  controller: ControllerConfig = ControllerConfig(),
                  stability: StabilityGains | None = None, stability_enabled: bool = True,
                  observer: ZmpObserverParams = ZmpObserverParams(), base_xy_yaw=(0.0, 0.0, 0.0),
-                 cancel_zmp_shift: bool = False):
+                 zmp_shaping: bool = True):
         self.model = RobotModel.from_urdf()
         errors = ModelErrors.default() if model_errors is None else model_errors
         self.world = World(apply_model_errors(self.model.urdf_text, errors), plant)
@@ -107,7 +107,7 @@ class ClosedLoop:
         self.stability = (StabilityController(stability, self.polygon)
                           if stability is not None and stability_enabled else None)
         self.dt = plant.dt
-        self.cancel_zmp_shift = cancel_zmp_shift
+        self.zmp_shaping = zmp_shaping
         self._applied = None
         self.estimate = None
 
@@ -137,7 +137,7 @@ class ClosedLoop:
             if self.stability is not None and reference is not None:
                 base_cmd = stabilizing_base_command(self.stability, est.zmp_selected_base,
                                                     est.com_base, reference, obs.base_pose[2],
-                                                    self.dt, self.cancel_zmp_shift)
+                                                    self.dt, self.zmp_shaping)
             cmd = self.controller.step(obs, reference, base_cmd, self.dt)
             if sample is not None:
                 log.t.append(state.t)
