@@ -27,6 +27,7 @@ class GraphOptions:
     gui: bool = False
     stability: bool = True             # False: --no-stability (base = feed-forward only)
     dob: bool = True                   # False: --no-dob (/zmp is the classic ZMP, eqs. 9-10)
+    zmp_shaping: bool = True           # False: --no-shaping (eqs. 28-30 as published)
     duration: float | None = None      # [s sim time] the plant stops (brakes) after it
     record: str | None = None          # bag folder to record to; None: no recorder
     record_all: bool = False
@@ -53,7 +54,8 @@ def node_specs(options: GraphOptions) -> list[NodeSpec]:
                           **({} if options.dob else {'zmp_form': 'classic'})}),
         ('trajectory_generator', {'use_sim_time': True}),
         ('controller', {'use_sim_time': True, 'mode': mode, 'use_reference': True,
-                        'use_zmp': True, 'stability_enabled': options.stability}),
+                        'use_zmp': True, 'stability_enabled': options.stability,
+                        'zmp_shaping': options.zmp_shaping}),
     ]
     if options.record:
         recorder = {'use_sim_time': True, 'output': str(options.record),

@@ -129,8 +129,15 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument('--no-dob', action='store_true',
                     help='the stability controller is fed the classic ZMP (eqs. 9-10) instead '
                          'of the DOB-corrected one')
+    ap.add_argument('--no-shaping', action='store_true',
+                    help="the paper's eqs. 28-30 as published: the base follows eq. 30's "
+                         'feed-forward acceleration instead of the accelerations that hold the '
+                         'ZMP at ZMP_des (docs/zmp.md, "ZMP shaping")')
     ap.add_argument('--realtime', action='store_true',
                     help='the plant steps on the wall clock (default: lockstep, deterministic)')
+    ap.add_argument('--composed', action='store_true',
+                    help='every node in one process with one executor (same topics, same '
+                         'results, faster; zmp_mm_control/nodes/composed.py)')
     ap.add_argument('--gui', action='store_true', help='PyBullet GUI (needs a display)')
     ap.add_argument('--no-analysis', action='store_true', help='record only')
     return ap
@@ -154,7 +161,8 @@ def main(argv=None) -> int:
         print('scripts/demo: --duration must be > 0 [s]', file=sys.stderr)
         return 2
     stamp = datetime.now().strftime('%Y-%m-%d_%H-%M-%S')
-    tags = ''.join(t for t, on in (('_nostab', args.no_stability), ('_nodob', args.no_dob)) if on)
+    tags = ''.join(t for t, on in (('_nostab', args.no_stability), ('_nodob', args.no_dob),
+                                   ('_noshaping', args.no_shaping)) if on)
     out = Path(args.output) if args.output else Path('output') / f'{stamp}_{scenario.stem}{tags}'
     bag = out / 'bag'
     if bag.exists():
@@ -170,11 +178,13 @@ def main(argv=None) -> int:
     tty = sys.stdout.isatty()
     options = GraphOptions(scenario=str(scenario), realtime=args.realtime, gui=args.gui,
                            stability=not args.no_stability, dob=not args.no_dob,
+                           zmp_shaping=not args.no_shaping,
                            record=str(bag), composed=args.composed)
     failure, total, goal_end = None, args.duration, None
     with DomainLease() as lease:
         print(f'demo: scenario {scenario.stem}, stability {"off" if args.no_stability else "on"}'
               f', ZMP {"classic" if args.no_dob else "DOB-corrected"}, '
+              f'base {"eqs. 28-30" if args.no_shaping else "ZMP shaping"}, '
               f'{"realtime" if args.realtime else "lockstep"}'
               f'{", composed in one process" if args.composed else ""}; '
               f'ROS_DOMAIN_ID={lease.domain_id}; output {out}', flush=True)

@@ -42,6 +42,9 @@ def parser() -> argparse.ArgumentParser:
                          'feed-forward only')
     ap.add_argument('--no-dob', action='store_true',
                     help='the stability controller is fed the classic ZMP (eqs. 9-10)')
+    ap.add_argument('--no-shaping', action='store_true',
+                    help="the paper's eqs. 28-30 as published instead of the ZMP shaping "
+                         '(docs/zmp.md)')
     ap.add_argument('--record', default=None, metavar='DIR',
                     help='record every topic to a rosbag2 MCAP bag in DIR (must not exist)')
     ap.add_argument('--realtime', action='store_true',
@@ -126,7 +129,7 @@ def main(argv=None) -> int:
     try:
         options = GraphOptions(scenario=args.scenario, realtime=args.realtime, gui=args.gui,
                                stability=not args.no_stability, dob=not args.no_dob,
-                               duration=args.duration, record=args.record,
+                               zmp_shaping=not args.no_shaping, duration=args.duration, record=args.record,
                                composed=args.composed)
         specs = node_specs(options)
         if options.composed:
