@@ -207,10 +207,10 @@ def drop_qos_event_handlers(node: Node) -> int:
     (incompatible QoS / type warnings): the SingleThreadedExecutor rebuilds its wait set from
     every waitable on every wait, two per endpoint, which was the largest single cost of the
     lockstep loop (docs/speed.md). Returns how many were removed. Only EventHandlers are
-    touched; other waitables stay. The composed process calls it unless ZMP_QOS_EVENTS=1
-    (keep rclpy's incompatible-QoS warnings, e.g. to debug a QoS mismatch); ``run_node`` (one
-    node a process) only when ZMP_QOS_EVENTS=0: it shifts message timing enough to expose an
-    arrival-order race in test_plant_node (docs/speed.md)."""
+    touched; other waitables stay. The composed process and ``run_node`` (one node a process)
+    call it unless ZMP_QOS_EVENTS=1 (keep rclpy's incompatible-QoS warnings, e.g. to debug a
+    QoS mismatch). (It once exposed an arrival-order race in test_plant_node, fixed since:
+    the test waits for /odom as well as /joint_states.)"""
     from rclpy.event_handler import EventHandler
     removed = [w for w in node.waitables if isinstance(w, EventHandler)]
     for waitable in removed:
@@ -262,7 +262,7 @@ def run_node(make_node: Callable[[], Node], executor_factory=None, args=None) ->
     code = 0
     try:
         node = make_node()
-        if os.environ.get('ZMP_QOS_EVENTS', '1') == '0':     # opt-in for one node a process
+        if os.environ.get('ZMP_QOS_EVENTS', '0') != '1':     # ZMP_QOS_EVENTS=1 keeps them
             drop_qos_event_handlers(node)
         timing = attach_timing(node)
         executor = (executor_factory or default_executor)()
