@@ -38,7 +38,8 @@ controller:
                                  # (paper run: ZMP_x at the 1 m/s^2 peaks 54 -> 4.8 mm);
                                  # false: eqs. 28-30 as published (the paper's controller)
     zmp_damping: 0.01            # [s] zmp_shaping: ZMP target moves by this times (v0 - v0_cmd)
-    zmp_yaw_damping: 0.02        # [m s/rad] ... and by this times (psi0dot - psi0dot_cmd)
+    zmp_yaw_damping: 0.02        # [m s/rad] ... and by this times the yaw rate's fast part
+    zmp_yaw_washout: 0.5         # [s] the yaw rate less its low-pass of this time constant
     zmp_offset_filter: 0.02      # [s] low-pass of the observer's ZMP minus the predicted one
     zmp_target_approach: 1.0     # [s] the target approaches zmp_des from where the ZMP was
     zmp_target_window: 0.02      # [m] ... and stays this close to the static ZMP (COM + model error)

@@ -78,7 +78,8 @@ class ControllerConfig:
     # ZMP shaping (BaseCommand.zmp_shaping, _shaped_base_command): the base accelerations
     # that hold the predicted ZMP at zmp_target, with these damping and model-error terms.
     zmp_damping: float = 0.01          # [s] ZMP target moves by this times (v0 - v0_cmd)
-    zmp_yaw_damping: float = 0.02      # [m s/rad] ... and by this times (psi0dot - cmd)
+    zmp_yaw_damping: float = 0.02      # [m s/rad] ... and by this times psi0dot's fast part
+    zmp_yaw_washout: float = 0.5       # [s] psi0dot less its low-pass of this time constant
     zmp_offset_filter: float = 0.02    # [s] low-pass of the observer's minus the predicted ZMP
     zmp_target_approach: float = 1.0   # [s] time constant of the target's approach to
                                        # zmp_target from where the ZMP was when shaping began
@@ -223,6 +224,7 @@ class WholeBodyController:
         self._zmp_predicted: np.ndarray | None = None
         self._zmp_offset = np.zeros(2)
         self._zmp_goal: np.ndarray | None = None
+        self._yaw_rate_slow = 0.0
         self._q_star_velocity = np.zeros(7)
         self._q_star_prev: np.ndarray | None = None
 
@@ -464,6 +466,7 @@ class WholeBodyController:
             start = free if zmp_measured is None else zmp_measured
             self._zmp_offset = start - free
             self._zmp_goal = start.copy()
+            self._yaw_rate_slow = float(measured[1])
         elif zmp_measured is not None and self._zmp_predicted is not None:
             innovation = zmp_measured - self._zmp_predicted
             k = min(1.0, dt / cfg.zmp_offset_filter) if cfg.zmp_offset_filter > 0 else 1.0
@@ -479,9 +482,13 @@ class WholeBodyController:
         static = com_base + self._zmp_offset
         w = cfg.zmp_target_window
         self._zmp_goal = np.minimum(np.maximum(self._zmp_goal, static - w), static + w)
+        # The heading's damping acts on the yaw rate's fast part only: the rate a lateral
+        # motion needs is not eq. 29's (which lags it), and a bias here moves the ZMP sideways
+        k = min(1.0, dt / cfg.zmp_yaw_washout) if cfg.zmp_yaw_washout > 0 else 1.0
+        self._yaw_rate_slow += (float(measured[1]) - self._yaw_rate_slow) * k
         target = self._zmp_goal + np.array([
             cfg.zmp_damping * (measured[0] - velocity_cmd[0]),
-            cfg.zmp_yaw_damping * (measured[1] - velocity_cmd[1])])
+            cfg.zmp_yaw_damping * (measured[1] - self._yaw_rate_slow)])
         a = np.linalg.solve(G, target - self._zmp_offset - free)
         bound = np.array([cfg.zmp_max_acceleration, cfg.zmp_max_angular_acceleration])
         a = np.clip(a, -bound, bound)
