@@ -122,14 +122,16 @@ def test_recorder_sigkill_mid_goal_bag_readable_to_the_flush_bound_rest_unaffect
     t, p = ee_track(probe, since_ns=t_end)
     target = np.array([start.translation.x, start.translation.y, start.translation.z]) + offset
     error = float(np.linalg.norm(p[-1] - target))
-    max_tilt = assert_not_tipped(probe)
+    max_tilt = max(float(s['tilt']) for s in plant_statuses(probe))
+    tipped = [s for s in plant_statuses(probe) if s['tipped'] == 'true']
     print(f'after the kill: plant stepped to {s_stamps[-1] * 1e-9:.3f} s; {len(after)} commands, '
           f'largest gap between command stamps {gaps_ms.max():.1f} ms; braked '
           f'in {len(braked)} of {len(statuses)} statuses since the release, plant log brakes '
           f'{log_brakes}; controller statuses with stale inputs after the kill {len(stale)}; '
           f'goal {goal_id} '
           f'succeeded at {t_end * 1e-9:.3f} s, final tool error {error * 1e3:.2f} mm; max tilt '
-          f'{max_tilt:.5f} rad')
+          f"{max_tilt:.5f} rad; tipped at {tipped[0]['sim_time'] if tipped else 'never'}")
+    assert_not_tipped(probe)
     assert s_stamps[-1] >= t_end + 300_000_000 - 2 * DT_NS
     assert len(after) > 0 and gaps_ms.max() < 20.0
     assert not braked and not log_brakes, (braked[:1], log_brakes)
