@@ -428,6 +428,7 @@ def run_soak(sim_seconds: float, composed: bool = True, distance: float = 0.2,
                             if s['state'] == 'rejected':
                                 result.goals_other.append((gid, 'rejected', s.get('reason')))
                                 goal = None
+                                next_goal_sim = t + hold
                                 break
                             goal_id = gid
                             result.goals_accepted += 1
@@ -448,7 +449,8 @@ def run_soak(sim_seconds: float, composed: bool = True, distance: float = 0.2,
                         if finished_at is not None and now - finished_at > 5.0:
                             result.goals_other.append((goal_id, 'unfinished at the end', ''))
                             break
-                elif (finished_at is None and t >= next_goal_sim
+                elif (finished_at is None and t >= next_goal_sim and not result.tipped
+                      and len(result.goals_other) < 5
                       and t + goal_est + 0.5 < result.sim_seconds
                       and soak.goal_pub.get_subscription_count() > 0):
                     msg = _goal(soak, direction * distance)
