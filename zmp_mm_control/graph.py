@@ -52,12 +52,8 @@ def node_specs(options: GraphOptions) -> list[NodeSpec]:
         ('plant', plant),
         ('zmp_observer', {'use_sim_time': True,
                           **({} if options.dob else {'zmp_form': 'classic'})}),
-        # The generator and the controller take every time from message stamps (the generator
-        # ticks on the /clock messages of its own subscription) and never read their node
-        # clock: without use_sim_time they have no second /clock subscription (a transport
-        # and a take every tick in each of their processes).
-        ('trajectory_generator', {'use_sim_time': False}),
-        ('controller', {'use_sim_time': False, 'mode': mode, 'use_reference': True,
+        ('trajectory_generator', {'use_sim_time': True}),
+        ('controller', {'use_sim_time': True, 'mode': mode, 'use_reference': True,
                         'use_zmp': True, 'stability_enabled': options.stability,
                         'zmp_shaping': options.zmp_shaping}),
     ]
