@@ -4,7 +4,7 @@
 zmp_observer:
   ros__parameters:
     use_sim_time: true              # lockstep: stamps come from the plant's states
-    dob_cutoff: 100.0               # [rad/s] joint disturbance observer cut-off, > 0
+    dob_cutoff: 400.0               # [rad/s] joint disturbance observer cut-off, > 0 (100 lags the payload in 0.1 s pulses)
     friction:                       # the arm joints' friction as identified (plant: 0.3 moving)
       coulomb: 0.3                  # [N m] removed from the applied torque of a moving joint, >= 0
       velocity_threshold: 0.001     # [rad/s] slower = at rest: static friction unknown, taken as 0

@@ -56,7 +56,9 @@ ZMP_FORMS = ('paper', 'exact', 'classic')   # classic: no DOB correction (ablati
 @dataclass(frozen=True)
 class ZmpObserverParams:
     """Observer settings; units in brackets. ``validate()`` names the culprit."""
-    dob_cutoff: float = 100.0                  # [rad/s] joint DOB low-pass cut-off
+    dob_cutoff: float = 400.0                  # [rad/s] joint DOB low-pass cut-off (100: the
+                                               # payload's shift in a 0.1 s pulse lagged, the
+                                               # shaped ZMP missed the CoP by ~3 mm)
     coulomb_friction: float = 0.3              # [N m] identified arm-joint friction, moving
     friction_velocity_threshold: float = 1e-3  # [rad/s] below it a joint is at rest
     acceleration_cutoff: float = 0.0          # [rad/s] low-pass on the differenced v; 0 = none

@@ -1,0 +1,70 @@
+"""Goals end to end through the whole graph (plant, observer, generator, controller as separate
+processes, lockstep): a bad goal sent mid-run is rejected with a reason and the executing goal
+goes on undisturbed; a goal sent mid-run preempts it, the tool turns onto the new goal without a
+jump and ends where the new goal says, measured on the plant's ground truth."""
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'faults'))
+from fault_helpers import (assert_not_tipped, ee_track, goal_msg, hold_reference,  # noqa: E402
+                           send_goal, sim_now, start_run, status_values, subscribe_all,
+                           wait_sim, wait_status)
+from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
+
+
+def _verdicts(probe, since: int) -> list[dict]:
+    return [status_values(m) for m in probe.messages['/trajectory_status'][since:]]
+
+
+def test_bad_goal_then_preemption_mid_run(graph, probe):
+    start_run(graph, realtime=False)
+    subscribe_all(probe)
+    start = hold_reference(probe)
+    p0 = np.array([start.translation.x, start.translation.y, start.translation.z])
+    first = send_goal(probe, start, (1.2, 0.0, 0.0))
+    t_first = sim_now(probe)
+    wait_sim(probe, graph, t_first + 1_000_000_000, timeout=300)
+
+    # a bad goal: a NaN position; rejected with a reason naming it, the first goal goes on
+    pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
+    seen = len(probe.messages['/trajectory_status'])
+    bad = goal_msg(start, (0.1, 0.0, 0.0))
+    bad.points[0].transforms[0].translation.y = math.nan
+    pub.publish(bad)
+    assert probe.spin_until(lambda: any(v.get('state') == 'rejected'
+                                        for v in _verdicts(probe, seen)), 60)
+    rejected = next(v for v in _verdicts(probe, seen) if v.get('state') == 'rejected')
+    print(f"\nbad goal: {rejected.get('code')}: {rejected.get('reason')}")
+    assert rejected.get('reason'), rejected
+    assert 'finite' in rejected.get('reason', '').lower() or 'nan' in \
+        rejected.get('reason', '').lower(), rejected
+    latest = _verdicts(probe, seen)[-1]
+    assert latest.get('goal_id') == first or latest.get('state') == 'rejected', latest
+
+    # a preempting goal: 0.15 m to the side of where the tool is now
+    wait_sim(probe, graph, sim_now(probe) + 300_000_000, timeout=300)
+    assert _verdicts(probe, 0)[-1].get("state") in ("executing", "rejected"), "first goal ended"
+    here = probe.messages['/reference'][-1].points[0].transforms[0]
+    t_pre = sim_now(probe)
+    second = send_goal(probe, start, (here.translation.x - p0[0], 0.15, 0.0))
+    assert second != first
+    target = p0 + np.array([here.translation.x - p0[0], 0.15, 0.0])
+    wait_status(probe, '/trajectory_status',
+                lambda s: s.get('goal_id') == second and s.get('state') == 'succeeded', 600)
+    wait_sim(probe, graph, sim_now(probe) + 1_000_000_000, timeout=300)
+
+    t, p = ee_track(probe, since_ns=t_first)
+    end_error = np.linalg.norm(p[-1] - target)
+    v = np.diff(p, axis=0) / np.diff(t)[:, None]
+    around = (t[1:] > t_pre * 1e-9 - 0.2) & (t[1:] < t_pre * 1e-9 + 1.0)
+    dv = np.abs(np.diff(v[around], axis=0)).max() / 1e-3       # [m/s^2] over 1 ms
+    tilt = assert_not_tipped(probe)
+    print(f'preemption: final tool error {end_error * 1e3:.2f} mm; largest tool acceleration '
+          f'within 1 s of the preemption {dv:.2f} m/s^2; max tilt {tilt:.4f} rad')
+    assert end_error < 1e-3
+    assert dv < 3.0          # the generator blends: no velocity step (a step would be ~100)
+    first_states = [v.get('state') for v in _verdicts(probe, 0) if v.get('goal_id') == first]
+    assert 'preempted' in first_states or 'canceled' in first_states, first_states
