@@ -37,7 +37,8 @@ controller:
     zmp_shaping: true            # true: base accelerations that hold the predicted ZMP at zmp_des
                                  # (paper run: ZMP_x at the 1 m/s^2 peaks 54 -> 4.8 mm);
                                  # false: eqs. 28-30 as published (the paper's controller)
-    zmp_damping: 0.01            # [s] zmp_shaping: ZMP target moves by this times (v0 - v0_cmd)
+    zmp_damping: 0.05            # [s] zmp_shaping: ZMP target moves by this times (v0 - v0_cmd)
+    zmp_damping_filter: 0.2      # [s] low-pass of (v0 - v0_cmd) in that term (damps the reach oscillation)
     zmp_yaw_damping: 0.02        # [m s/rad] ... and by this times the yaw rate's fast part
     zmp_yaw_washout: 0.5         # [s] the yaw rate less its low-pass of this time constant
     zmp_offset_filter: 0.02      # [s] low-pass of the observer's ZMP minus the predicted one

@@ -66,6 +66,7 @@ class Injected:
     margin_drop: float = 0.05                     # [m] margin - drop * |a|/max|a|
     stability_names: tuple = ('margin', 'least_stable_edge', 'force_angle')
     tipped_at: float | None = None                # [s] plant says tipped from then on
+    cop_lost_at: float | None = None              # [s] no ground contact: the CoP is NaN
     zmp_des_x: float = 0.2                        # [m]
 
 
@@ -168,6 +169,8 @@ def write_run(path: Path, injected: Injected = Injected(), duration: float = 4.0
             put('/odom', ks, odom)
             cop = PointStamped(header=_header(ks, 'odom'))
             cop.point.x, cop.point.y, cop.point.z = map(float, cop_odom[i])
+            if injected.cop_lost_at is not None and t[i] >= injected.cop_lost_at:
+                cop.point.x = cop.point.y = cop.point.z = math.nan
             put('/ground_truth/cop', ks, cop)
             js = JointState(header=_header(ks, ''),
                             name=[f'arm_joint_{j}' for j in range(1, 8)] +

@@ -135,3 +135,15 @@ def test_figures_are_written_as_png_and_missing_data_is_skipped_with_a_reason(tm
         assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 5_000
     assert sorted(p.name for p in (tmp_path / 'out').iterdir()) == sorted(
         f'{n}.png' for n in paths)
+
+
+def test_a_run_that_fell_over_still_gets_every_figure(tmp_path):
+    """A tipped robot loses ground contact: the CoP is NaN from then on. fig13 once set its
+    axis limits from a NaN spread and the whole analysis (and scripts/demo) died."""
+    write_run(tmp_path / 'fell', duration=3.0, injected=Injected(tipped_at=2.0, cop_lost_at=2.0))
+    items = [('fell', derive(load_run(tmp_path / 'fell')))]
+    figures, skipped = make_figures(items)
+    assert not skipped, skipped
+    assert 'fig13_zmp_path' in figures
+    ax_b = figures['fig13_zmp_path'].axes[1]
+    assert np.all(np.isfinite(ax_b.get_xlim()))

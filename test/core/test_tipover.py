@@ -63,9 +63,9 @@ def test_with_stability_control_the_robot_stays_upright(scenario):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    'not met: the 2.75 m/s^2 forward dash and hard stop with the 7.5 kg payload tips the robot '
-    'with ZMP shaping (at 6.80 s) as with the paper\'s eqs. 28-30 (6.74 s). See '
-    'docs/scenarios.md, "tipover_dash".'))
+    'not met: the 2.75 m/s^2 forward dash and hard stop with the 7.5 kg payload: with ZMP '
+    'shaping the robot no longer tips, but the true CoP touches the rear edge (-0.46 mm at '
+    '8.52 s); eqs. 28-30 tip at 6.74 s. See docs/scenarios.md, "tipover_dash".'))
 def test_with_stability_control_the_dash_stays_upright(dash):
     _check_upright(*_run(dash, stability=True))
 

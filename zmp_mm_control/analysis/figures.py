@@ -321,7 +321,8 @@ def fig13_zmp_path(items: Items) -> Figure:
     spread = []
     for i, label, d, s, name, style, colour in rows:
         xy = s.position[:, :2]
-        spread.append(np.abs(xy - (zx, zy)).max() if len(xy) else 0.0)
+        finite = xy[np.all(np.isfinite(xy), axis=1)]     # a falling robot has no ZMP
+        spread.append(float(np.abs(finite - (zx, zy)).max()) if len(finite) else 0.0)
         for ax in (ax_a, ax_b):
             ax.plot(xy[:, 0], xy[:, 1], color=colour, linestyle=style, linewidth=1.0,
                     label=_name(items, i, f'ZMP path {name}'))
@@ -451,6 +452,8 @@ def make_figures(items: Items) -> tuple[dict[str, Figure], dict[str, str]]:
             figures[name] = fn(items)
         except Unavailable as exc:
             skipped[name] = str(exc)
+        except Exception as exc:      # one bad figure must not cost the others and the report
+            skipped[name] = f'failed: {type(exc).__name__}: {exc}'
     return figures, skipped
 
 

@@ -77,7 +77,11 @@ class ControllerConfig:
     brake_wheel_damping: float = 20.0  # [N m s/rad] wheel damping in the safe brake
     # ZMP shaping (BaseCommand.zmp_shaping, _shaped_base_command): the base accelerations
     # that hold the predicted ZMP at zmp_target, with these damping and model-error terms.
-    zmp_damping: float = 0.01          # [s] ZMP target moves by this times (v0 - v0_cmd)
+    zmp_damping: float = 0.05          # [s] ZMP target moves by this times (v0 - v0_cmd)
+    zmp_damping_filter: float = 0.2    # [s] low-pass of (v0 - v0_cmd) in that term: the
+                                       # damping acts on the reach oscillation (~0.5 Hz), less
+                                       # on the 0.1 s pulses (0.01 s unfiltered: peaks 4.1 mm,
+                                       # but goals back and forth pumped it until it tipped)
     zmp_yaw_damping: float = 0.02      # [m s/rad] ... and by this times psi0dot's fast part
     zmp_yaw_washout: float = 0.5       # [s] psi0dot less its low-pass of this time constant
     zmp_offset_filter: float = 0.02    # [s] low-pass of the observer's minus the predicted ZMP
@@ -225,6 +229,7 @@ class WholeBodyController:
         self._zmp_offset = np.zeros(2)
         self._zmp_goal: np.ndarray | None = None
         self._yaw_rate_slow = 0.0
+        self._reach_rate = 0.0
         self._q_star_velocity = np.zeros(7)
         self._q_star_prev: np.ndarray | None = None
 
@@ -467,6 +472,7 @@ class WholeBodyController:
             self._zmp_offset = start - free
             self._zmp_goal = start.copy()
             self._yaw_rate_slow = float(measured[1])
+            self._reach_rate = float(measured[0] - velocity_cmd[0])
         elif zmp_measured is not None and self._zmp_predicted is not None:
             innovation = zmp_measured - self._zmp_predicted
             k = min(1.0, dt / cfg.zmp_offset_filter) if cfg.zmp_offset_filter > 0 else 1.0
@@ -486,8 +492,10 @@ class WholeBodyController:
         # motion needs is not eq. 29's (which lags it), and a bias here moves the ZMP sideways
         k = min(1.0, dt / cfg.zmp_yaw_washout) if cfg.zmp_yaw_washout > 0 else 1.0
         self._yaw_rate_slow += (float(measured[1]) - self._yaw_rate_slow) * k
+        k = min(1.0, dt / cfg.zmp_damping_filter) if cfg.zmp_damping_filter > 0 else 1.0
+        self._reach_rate += (float(measured[0] - velocity_cmd[0]) - self._reach_rate) * k
         target = self._zmp_goal + np.array([
-            cfg.zmp_damping * (measured[0] - velocity_cmd[0]),
+            cfg.zmp_damping * self._reach_rate,
             cfg.zmp_yaw_damping * (measured[1] - self._yaw_rate_slow)])
         a = np.linalg.solve(G, target - self._zmp_offset - free)
         bound = np.array([cfg.zmp_max_acceleration, cfg.zmp_max_angular_acceleration])
