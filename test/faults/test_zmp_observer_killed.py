@@ -11,16 +11,20 @@ BASE_STOP_DECELERATION = 0.5   # [m/s^2] the controller's default base_stop_dece
 
 def test_zmp_observer_sigkill_brakes_the_base_and_holds(graph, probe):
     _, _, t_goal = start_moving(graph, probe, (0.3, 0.0, 0.0))
-    wait_sim(probe, graph, t_goal + 300_000_000, timeout=120)
+    # With ZMP shaping the base first backs off (about -0.2 m/s at 0.3 s) to hold the ZMP while
+    # the tool accelerates, then drives forward (about +0.45 m/s at 0.8 s): kill it there
+    wait_sim(probe, graph, t_goal + 800_000_000, timeout=240)
     assert kill(graph.nodes['zmp_observer']) == -9
     t_kill = sim_now(probe)
-    wait_sim(probe, graph, t_kill + 900_000_000, timeout=120)
+    wait_sim(probe, graph, t_kill + 1_600_000_000, timeout=240)   # a 0.5 m/s^2 stop: ~1 s
     t_zmp = max(ns(m) for m in probe.messages['/zmp'])
     base = sorted(((ns(m), m.twist.linear.x, m.twist.angular.z, m.twist.linear.y)
                    for m in probe.messages['/controller/base_command']))
     before = [v for s, v, _, _ in base if t_zmp - 50_000_000 < s <= t_zmp]
     stop = [(s, v, a) for s, v, _, a in base if s > t_zmp]
-    ramp = [s for s, v, a in stop if a < 0 or v == 0.0]
+    # the stop ramp commands exactly -base_stop_deceleration (the shaping's own accelerations
+    # before it are negative at times too)
+    ramp = [s for s, v, a in stop if abs(a) == BASE_STOP_DECELERATION or v == 0.0]
     latency = ramp[0] - t_zmp
     vs = np.array([(s * 1e-9, v) for s, v, _ in stop if s >= ramp[0]])
     decel = float(np.max(-np.diff(vs[:, 1]) / np.diff(vs[:, 0])))
