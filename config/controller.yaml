@@ -10,8 +10,8 @@ controller:
     watchdog_timeout: 0.02       # [s sim time] realtime: older inputs are stale -> brake
     status_period: 0.1           # [s sim time] /controller/status period
     task: pose                   # pose (6-dof) | position (3-dof) end-effector task
-    kp_position: 1600.0          # [1/s^2] K_Pr, eq. 20
-    kd_position: 80.0            # [1/s] K_Dr, eq. 20 (critically damped: 2 sqrt(K_Pr))
+    kp_position: 2500.0          # [1/s^2] K_Pr, eq. 20 (1600: tool velocity error 0.0102 m/s with zmp_shaping)
+    kd_position: 100.0           # [1/s] K_Dr, eq. 20 (critically damped: 2 sqrt(K_Pr))
     kp_orientation: 400.0        # [1/s^2]
     kd_orientation: 40.0         # [1/s]
     base_share: consistent       # consistent (null-space inertia) | paper (B_n, eq. 26)

@@ -19,7 +19,8 @@ def test_script_help(name):
 
 
 @pytest.mark.parametrize('module, argv, expected', [
-    ('demo', [], {'scenario', 'output', 'duration', 'no_stability', 'no_dob', 'no_shaping',
+    ('demo', [], {'scenario', 'output', 'duration', 'settle', 'no_stability', 'no_dob',
+                  'no_shaping',
                   'realtime', 'gui', 'composed', 'no_analysis'}),
     ('start', [], {'scenario', 'no_stability', 'no_dob', 'no_shaping', 'record', 'realtime',
                    'gui', 'duration', 'composed'}),

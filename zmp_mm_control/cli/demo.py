@@ -123,6 +123,11 @@ def parser() -> argparse.ArgumentParser:
                          'output/<date>_<scenario>)')
     ap.add_argument('--duration', type=float, default=None, metavar='S',
                     help='stop after this much sim time [s] (default: the goal plus 1 s)')
+    ap.add_argument('--settle', type=float, default=2.0, metavar='S',
+                    help='the robot holds this long [s sim time] before the goal is sent: the '
+                         'DOBs converge and the ZMP reaches ZMP_des from where the start pose '
+                         'puts it (default: 2.0; a goal at 0.6 s met the first 1 m/s^2 peak '
+                         'with the ZMP still 9 mm off)')
     ap.add_argument('--no-stability', action='store_true',
                     help="stability controller off: the base follows the reference's "
                          'feed-forward only (eqs. 28-30 without the ZMP terms)')
@@ -159,6 +164,9 @@ def main(argv=None) -> int:
         return 2
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         print('scripts/demo: --duration must be > 0 [s]', file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.settle) and args.settle >= 0):
+        print('scripts/demo: --settle must be >= 0 [s]', file=sys.stderr)
         return 2
     stamp = datetime.now().strftime('%Y-%m-%d_%H-%M-%S')
     tags = ''.join(t for t, on in (('_nostab', args.no_stability), ('_nodob', args.no_dob),
@@ -204,7 +212,8 @@ def main(argv=None) -> int:
                     node = graph.dead()[0]
                     failure = (f'{node.name} exited with status {node.popen.returncode}; its '
                                f'log:\n{node.log_text()[-2000:]}')
-                elif sender is None and watcher.references > 200:
+                elif (sender is None and watcher.references > 200 and watcher.sim_ns is not None
+                      and watcher.sim_ns >= args.settle * 1e9):
                     sender = subprocess.Popen(
                         [sys.executable, '-m', 'zmp_mm_control.cli.send_goal', str(scenario)],
                         env=ros_environment(lease.domain_id), stdout=subprocess.PIPE,

@@ -57,8 +57,9 @@ NU = 9   # reduced coordinates [v0, psi0_dot, q1..q7]
 class ControllerConfig:
     """Gains and limits; units in brackets. ``validate()`` names the culprit."""
     task: str = 'pose'                 # 'pose' (6) or 'position' (3)
-    kp_position: float = 1600.0        # [1/s^2] K_Pr
-    kd_position: float = 80.0          # [1/s] K_Dr
+    kp_position: float = 2500.0        # [1/s^2] K_Pr (1600: the tool velocity error reached
+                                       # 0.0099-0.0102 m/s under the ZMP-shaping base; 2500: 0.008-0.009)
+    kd_position: float = 100.0         # [1/s] K_Dr (2 sqrt(K_Pr): critically damped)
     kp_orientation: float = 400.0      # [1/s^2]
     kd_orientation: float = 40.0       # [1/s]
     base_share: str = 'consistent'     # 'consistent' or 'paper' (B_n, eq. 26)
