@@ -47,7 +47,9 @@ def test_controller_sigkill_brakes_within_the_watchdog_and_restart_is_smooth(gra
           f'rad/s, arm {arm[k0]:.4f} rad/s; 100 ms after the brake: base {v1:.3f} m/s, wheels '
           f'{wheel[k1]:.4f} rad/s, arm {arm[k1]:.4f} rad/s; max tilt {max_tilt:.5f} rad')
     assert WATCHDOG_NS <= latency <= WATCHDOG_NS + 2 * DT_NS
-    assert v0 > 0.02 and wheel[k0] > 0.1              # it was moving
+    # it was moving: the wheels (with ZMP shaping the base first backs off while the tool
+    # accelerates, so its speed at the kill may be near zero while it reverses)
+    assert wheel[k0] > 0.1
     assert wheel[k1] < 0.1 * wheel[k0]                # the brake locks the wheels
     assert arm[k1] < 0.05                             # and holds the arm
     assert st['tipped'] == 'false'

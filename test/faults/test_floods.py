@@ -193,7 +193,9 @@ def test_goal_flood_every_goal_gets_a_verdict_and_the_last_accepted_runs(graph, 
     start_run(graph, realtime=False)
     subscribe_all(probe, status_depth=10000)
     start = hold_reference(probe)
-    first = send_goal(probe, start, (0.15, 0.0, 0.0))
+    # long enough (about 2.4 s) that the flood reaches it while it executes: a 0.15 m goal
+    # (0.85 s) once ended before the flood's first valid goal came
+    first = send_goal(probe, start, (0.5, 0.0, 0.0))
     wait_sim(probe, graph, sim_now(probe) + 200_000_000, timeout=120)
 
     rng = np.random.default_rng(8)

@@ -235,9 +235,7 @@ class ZmpObserverNode(Node):
         if t_ns == self._last_ns and what == 'joint' and self._last_outputs is not None:
             # The lockstep plant re-publishes a state it is still waiting on (a late joiner
             # may have missed our answer): answer again, the same, without a second update.
-            outputs = self._last_outputs
-            for i in range(0, len(outputs), 2):
-                outputs[i].publish(outputs[i + 1])
+            self._publish_answer(*self._last_outputs)
             return
         if t_ns == self._last_ns:
             return
@@ -343,20 +341,8 @@ class ZmpObserverNode(Node):
         # and /markers only when someone listens (a publisher without readers delivers to
         # nobody: skipping it changes nothing but the cost). The messages are reused: what
         # was published stays as it was until the next state (the re-send cache).
-        outputs = [self.pub_zmp, _fill_point(self._zmp_msg, sec, nanosec,
-                                             est.zmp_selected_base)]
-        if self.pub_classic.get_subscription_count():
-            outputs += [self.pub_classic, _fill_point(self._classic_msg, sec, nanosec,
-                                                      est.zmp_classic_base)]
-        outputs += [self.pub_com, _fill_point(self._com_msg, sec, nanosec, est.com_base)]
-        if self.pub_stability.get_subscription_count():
-            msg = self._stability_out
-            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-            msg.position = [float(x) for x in self.stability_values(est)]
-            outputs += [self.pub_stability, msg]
-        for i in range(0, len(outputs), 2):
-            outputs[i].publish(outputs[i + 1])
-        self._last_outputs = outputs
+        self._last_outputs = (sec, nanosec, est)
+        self._publish_answer(sec, nanosec, est)
         if self._marker_period_ns is not None and (
                 self._last_marker_ns is None
                 or t_ns - self._last_marker_ns >= self._marker_period_ns) and \
@@ -364,6 +350,20 @@ class ZmpObserverNode(Node):
             self._last_marker_ns = t_ns
             self.pub_markers.publish(self.markers_msg(ns_to_stamp(t_ns), est))
         return est
+
+    def _publish_answer(self, sec: int, nanosec: int, est) -> None:
+        """The answer to one state; a re-sent answer asks again who listens (a recorder that
+        joined after the first answer gets /zmp/classic and /stability too)."""
+        self.pub_zmp.publish(_fill_point(self._zmp_msg, sec, nanosec, est.zmp_selected_base))
+        if self.pub_classic.get_subscription_count():
+            self.pub_classic.publish(_fill_point(self._classic_msg, sec, nanosec,
+                                                 est.zmp_classic_base))
+        self.pub_com.publish(_fill_point(self._com_msg, sec, nanosec, est.com_base))
+        if self.pub_stability.get_subscription_count():
+            msg = self._stability_out
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+            msg.position = [float(x) for x in self.stability_values(est)]
+            self.pub_stability.publish(msg)
 
     @staticmethod
     def _point(stamp, p) -> PointStamped:
