@@ -12,6 +12,8 @@ plant:
     watchdog_timeout: 0.02    # [s sim time] realtime: brake when the newest command is older
     realtime_factor: 1.0      # [-] realtime: sim time per wall time aimed at, > 0
     status_period: 0.1        # [s wall time] period of /plant/status, > 0
+    start_after_subscribers: ''  # [-] lockstep: hold the first state until these nodes
+                              #     (comma-separated names) subscribe to /joint_states
     duration: 0.0             # [s sim time] stop (braked, final status) here; 0 = forever
     gravity: 9.81             # [m/s^2]
     static_friction: 0.5      # [N m] arm joints, below stiction_velocity

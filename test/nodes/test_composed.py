@@ -24,7 +24,10 @@ def run_and_collect(graph, probe, composed: bool) -> dict:
     topic = '/joint_states'
     probe.spin_for(1.0)           # what a previous run still had in flight
     probe.messages[topic] = []
-    start_graph(graph, GraphOptions(scenario='paper', duration=DURATION, composed=composed))
+    # the plant holds its first state until the probe subscribes: both runs seen from t = 0
+    start_graph(graph, GraphOptions(scenario='paper', duration=DURATION, composed=composed,
+                                    extra={'plant': {'start_after_subscribers':
+                                                     probe.node.get_name()}}))
     done = probe.spin_until(lambda: any(stamp_to_ns(m.header.stamp) >= END_NS
                                         for m in probe.messages[topic][-3:]), 240)
     logs = {n.name: n.log_text()[-3000:] for n in graph.nodes.values()}
@@ -47,10 +50,12 @@ def test_composed_and_separate_processes_give_identical_joint_states(graph, prob
     probe.subscribe('/joint_states', JointState, depth=5000)
     separate = run_and_collect(graph, probe, composed=False)
     composed = run_and_collect(graph, probe, composed=True)
-    # The probe joins a run when discovery lets it (a composed graph starts stepping at once):
-    # compare every stamp both runs delivered, at least the last fifth of the run.
+    # The start gate makes the probe see both runs from the first state: every stamp.
     common = sorted(set(separate) & set(composed))
-    assert len(common) >= 0.2 * END_NS / 1e6, (len(separate), len(composed), len(common))
+    steps = END_NS // 1_000_000 + 1
+    assert len(separate) == len(composed) == len(common) == steps, \
+        (len(separate), len(composed), len(common))
+    assert common[0] == 0
     assert common[-1] == END_NS
     for ns in common:
         a, b = separate[ns], composed[ns]

@@ -145,6 +145,32 @@ def test_lockstep_waits_then_steps_once_per_command(graph, probe):
     assert graph.dead() == []
 
 
+def test_lockstep_start_gate_holds_the_first_state_until_the_named_node_subscribes(graph,
+                                                                                   probe):
+    """start_after_subscribers: no state (so no command, no step) before the named node has
+    subscribed to /joint_states; then the run starts at t = 0 like any other."""
+    awaited = 'late_viewer, ' + probe.node.get_name()
+    graph.start('plant', params={'start_after_subscribers': awaited})
+    c = Controller(probe, topics=('joint_states',))
+    assert probe.spin_until(lambda: probe.messages['/plant/status'], UP_TIMEOUT)
+    probe.spin_for(1.0)
+    assert c.status()['steps'] == '0'
+    assert c.m['/plant/status'][-1].status[0].message == 'waiting for subscribers: late_viewer'
+    assert c.m['/joint_states'] == [] and c.m['/clock'] == []
+    c.send(0)                           # a command before any state: refused as stale
+    assert c.wait_status(lambda s: s['stale_commands'] == '1')['steps'] == '0'
+
+    viewer = rclpy.create_node('late_viewer', context=probe.context)
+    try:
+        viewer.create_subscription(JointState, '/joint_states', lambda m: None, 10)
+        assert probe.spin_until(lambda: c.m['/joint_states'], UP_TIMEOUT), 'gate never opened'
+        assert stamp_to_ns(c.m['/joint_states'][0].header.stamp) == 0
+        for k in range(1, 4):
+            assert stamp_to_ns(c.step().header.stamp) == k * DT_NS
+    finally:
+        viewer.destroy_node()
+
+
 def test_bad_commands_are_dropped_counted_and_named(graph, probe):
     graph.start('plant')
     c = Controller(probe, topics=())

@@ -47,6 +47,7 @@ from ._common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, Paramet
 
 NODE_NAME = 'plant'
 N_JOINTS = len(JOINT_NAMES)
+GATE_PERIOD = 0.02          # [s wall] start gate: look for the awaited subscribers this often
 REPUBLISH_PERIOD = 0.5      # [s wall] lockstep: re-publish the waiting state this often
 MAX_CATCH_UP = 20           # [steps] realtime: most steps taken in one timer callback
 LOG_THROTTLE = 1.0          # [s wall] at most one rejection / stale log line this often
@@ -116,6 +117,11 @@ def parameter_specs() -> list[ParameterSpec]:
         ParameterSpec('realtime_factor', 1.0,
                       'realtime: sim time per wall time the plant aims at [-]', positive),
         ParameterSpec('status_period', 0.1, 'period of /plant/status [s wall time]', positive,
+                      read_only=True),
+        ParameterSpec('start_after_subscribers', '',
+                      'lockstep: hold the first state back until these nodes (comma-separated '
+                      "names) subscribe to /joint_states, so that a viewer or a test probe "
+                      "sees the run from t = 0; '' = start at once [-]", _is_str,
                       read_only=True),
         ParameterSpec('duration', 0.0,
                       'stop stepping (braked, final status) at this sim time; 0 = forever '
@@ -334,13 +340,19 @@ class PlantNode(Node):
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p['status_period'], self.publish_status, clock=self._wall)
         self._step_timer = None
+        self._awaited = [n.strip() for n in p['start_after_subscribers'].split(',')
+                         if n.strip()] if self.lockstep else []
         if self.lockstep:
             self._last_published_steps = -1
             self.create_timer(REPUBLISH_PERIOD, self._republish, clock=self._wall)
         else:
             self._start_step_timer()
-        self.publish_state()
-        self._last_published_steps = self._steps
+        self._missing = list(self._awaited)
+        if self._awaited:
+            self._gate_timer = self.create_timer(GATE_PERIOD, self._open_gate, clock=self._wall)
+        else:
+            self.publish_state()
+            self._last_published_steps = self._steps
         log.info(f'plant up: mode {self.mode}, dt {config.dt * 1e3:g} ms, model errors '
                  f"{self.model_errors_label}, scenario {p['scenario'] or 'none'}, "
                  f"duration {p['duration'] or 'forever'}"
@@ -483,6 +495,9 @@ class PlantNode(Node):
             st.level, st.message = DiagnosticStatus.OK, 'finished: duration reached'
         elif self.braking:
             st.level, st.message = DiagnosticStatus.WARN, f'braking: {self.braking_reason}'
+        elif self._awaited:
+            st.level, st.message = (DiagnosticStatus.OK, 'waiting for subscribers: '
+                                    + ', '.join(self._missing))
         elif self.lockstep and self.accepted == 0:
             st.level, st.message = DiagnosticStatus.OK, 'waiting for the first command'
         else:
@@ -553,6 +568,9 @@ class PlantNode(Node):
         if self.finished:
             return
         if self.lockstep:
+            if self._awaited:
+                self._stale('the start gate is closed (no state published yet)')
+                return
             if ns != self._t_ns:
                 self._stale(f'stamp {ns} ns is not the current sim time {self._t_ns} ns')
                 return
@@ -570,8 +588,24 @@ class PlantNode(Node):
         self._cmd[:] = effort
         self._cmd_ns = ns
 
+    def _open_gate(self) -> None:
+        """lockstep start gate: publish the first state once every awaited node subscribes."""
+        present = {i.node_name for i in self.get_subscriptions_info_by_topic(
+            self.pub_joints.topic_name)}
+        self._missing = [n for n in self._awaited if n not in present]
+        if self._missing:
+            return
+        self.destroy_timer(self._gate_timer)
+        self.get_logger().info(f"start gate open: {', '.join(self._awaited)} subscribed to "
+                               f'{self.pub_joints.topic_name}')
+        self._awaited = []
+        self.publish_state()
+        self._last_published_steps = self._steps
+
     def _republish(self) -> None:
         """lockstep: while waiting for the command of t_k, say t_k again (same stamp)."""
+        if self._awaited:
+            return      # the start gate is still closed
         if self._steps == self._last_published_steps:
             self.publish_state()
         self._last_published_steps = self._steps
