@@ -49,4 +49,5 @@ controller:
     # Realtime fault handling (nodes/controller.py)
     stop_deceleration: 1.0       # [m/s^2] stale /reference: the tool stops at this deceleration
     stop_angular_deceleration: 2.0   # [rad/s^2] ... and its rotation at this one
+    stop_ramp_time: 0.1          # [s] ... reached and left over this (jerk <= 10 m/s^3); 0 = step
     base_stop_deceleration: 0.5  # [m/s^2] stale /zmp: the base stops at this deceleration

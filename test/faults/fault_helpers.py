@@ -188,6 +188,13 @@ def plant_statuses(probe) -> list[dict]:
     return [status_values(m) for m in probe.messages['/plant/status']]
 
 
+def watchdog_brakes(graph) -> list[str]:
+    """The plant's log lines of watchdog brakes (a command older than its watchdog_timeout):
+    in realtime a stall of the controller longer than that, whatever the cause."""
+    return [line for line in graph.nodes['plant'].log_text().splitlines()
+            if 'braking at t =' in line and 'older than the watchdog' in line]
+
+
 def assert_not_tipped(probe, tilt_limit: float = 0.1):
     statuses = plant_statuses(probe)
     assert statuses, 'no /plant/status'

@@ -3,30 +3,36 @@
 import numpy as np
 import pytest
 
-from fault_helpers import (assert_not_tipped, ee_track, kill, ns, sim_now, start_moving,
-                           status_values, unexpected_dead, wait_sim)
+from fault_helpers import (DT_NS, RT_FACTOR, assert_not_tipped, ee_track, kill, ns, sim_now,
+                           start_moving, status_values, unexpected_dead, wait_sim,
+                           watchdog_brakes)
 
 STOP_DECELERATION = 1.0     # [m/s^2] the controller's default stop_deceleration
+STOP_RAMP = 0.1             # [s] the controller's default stop_ramp_time
 WATCHDOG = 0.02             # [s sim time] the controller's default watchdog_timeout
 
 
-def smoothed_derivative(t, x, window: int):
-    """Central differences over `window` samples: (t_mid, dx/dt)."""
-    return (t[window:] + t[:-window]) / 2, (x[window:] - x[:-window]) / (
-        (t[window:] - t[:-window])[:, None])
+def smoothed_derivative(t, x, window: int, dt: float = DT_NS * 1e-9):
+    """Central differences over `window` samples: (t_mid, dx/dt), only where the window holds
+    every tick (a message the probe missed would stretch it: a difference over a gap is not
+    the robot's derivative)."""
+    span = t[window:] - t[:-window]
+    whole = np.abs(span - window * dt) < 1e-6
+    return ((t[window:] + t[:-window]) / 2)[whole], ((x[window:] - x[:-window]) /
+                                                      span[:, None])[whole]
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    'open (issue 8), since ZMP shaping: the tool\'s peak deceleration on ground truth during '
-    'the smooth stop measured 1.45-1.66 m/s^2 in several runs against the bound 1.5 (setting '
-    '1.0); before the shaping 1.11-1.14. The shaped base\'s accelerations leak into the tool '
-    'during the stop; the bound is kept, the behaviour must come back under it.'))
 def test_generator_sigkill_stops_the_tool_smoothly_and_holds(graph, probe):
     _, _, t_goal = start_moving(graph, probe, (0.3, 0.0, 0.0))
     wait_sim(probe, graph, t_goal + 400_000_000, timeout=120)    # cruising
     assert kill(graph.nodes['trajectory_generator']) == -9
     t_kill = sim_now(probe)
     wait_sim(probe, graph, t_kill + 1_200_000_000, timeout=180)   # stop (~0.3 s) + settle
+    brakes = watchdog_brakes(graph)
+    if brakes:   # not the controller's stop: the plant's watchdog took over (a stall)
+        pytest.skip(f'the controller stalled for more than the plant\'s watchdog (20 ms of sim '
+                    f'time, {0.02 / RT_FACTOR:.1f} s of wall time here) and the plant braked: '
+                    f'the stop is not measurable in this run: {brakes}')
     refs = probe.messages['/reference']
     t_ref = max(ns(m) for m in refs)
     last = max(refs, key=ns).points[0].velocities[0].linear
@@ -40,26 +46,36 @@ def test_generator_sigkill_stops_the_tool_smoothly_and_holds(graph, probe):
     speed = np.linalg.norm(v, axis=1)
     after = ta > t_ref * 1e-9
     a_max = float(np.linalg.norm(a[after], axis=1).max())
-    v_end = float(speed[tv > tv[-1] - 0.05].max())
+    # holds: from 0.1 s after the stop's end, the tool stays put (the shaped base may still
+    # be settling, the tool must not follow it); net speed over the last 100 ms
+    t_stop_end = t_ref * 1e-9 + WATCHDOG + v_ref / STOP_DECELERATION + STOP_RAMP
+    hold = t > t_stop_end + 0.1
+    wobble = float(np.linalg.norm(p[hold] - p[-1], axis=1).max())
+    k = np.searchsorted(t, t[-1] - 0.1)
+    v_end = float(np.linalg.norm(p[-1] - p[k]) / (t[-1] - t[k]))
     before = speed[(tv > t_ref * 1e-9 - 0.05) & (tv < t_ref * 1e-9)]
     statuses = [status_values(m) for m in probe.messages['/controller/status']
                 if ns(m) > t_ref]
     stopping = [s for s in statuses if 'stale inputs: ref' in s.get('reason', '')]
+    missing = int(round((t[-1] - t[0]) / (DT_NS * 1e-9))) + 1 - len(t)
+    print(f'{missing} ground-truth samples the probe missed (no derivative across them)')
     print(f'last reference {t_ref * 1e-9:.3f} s at {v_ref:.3f} m/s; tool {before.mean():.3f} m/s '
           f'before; peak tool deceleration after the loss {a_max:.3f} m/s^2 (stop_deceleration '
-          f'{STOP_DECELERATION} m/s^2); tool speed at the end {v_end * 1e3:.3f} mm/s; last '
+          f'{STOP_DECELERATION} m/s^2); holding within {wobble * 1e3:.3f} mm over '
+          f'{t[-1] - t_stop_end - 0.1:.2f} s, {v_end * 1e3:.3f} mm/s at the end; last '
           f"status: {statuses[-1]['mode']}, {statuses[-1]['reason']!r}")
     assert v_ref > 0.1 and before.mean() > 0.1          # it was moving when the generator died
     assert a_max < 1.5 * STOP_DECELERATION              # bounded: no jump, no hard brake
-    assert v_end < 2e-3                                 # stopped
+    assert hold.sum() > 300 and wobble < 0.5e-3 and v_end < 2e-3   # stopped and holds
     assert stopping and statuses[-1]['mode'] == 'hold', statuses[-1]
     assert statuses[-1]['stopping'] == 'stopped' and 'ref' in statuses[-1]['stale_inputs']
-    # stopped where the profile says: carried on for the watchdog (20 ms), then v^2 / (2 a)
+    # stopped where the profile says: carried on for the watchdog (20 ms), then
+    # v^2 / (2 a) + v T_ramp / 2 (the deceleration ramps in and out over T_ramp)
     p_ref = max(refs, key=ns).points[0].transforms[0].translation
     overshoot = float(np.linalg.norm(p[-1] - [p_ref.x, p_ref.y, p_ref.z]))
-    expected = v_ref * WATCHDOG + v_ref ** 2 / 2 / STOP_DECELERATION
-    print(f'stopped {overshoot * 1e3:.1f} mm past the last reference (v T_w + v^2/2a = '
-          f'{expected * 1e3:.1f} mm)')
+    expected = v_ref * WATCHDOG + v_ref ** 2 / 2 / STOP_DECELERATION + v_ref * STOP_RAMP / 2
+    print(f'stopped {overshoot * 1e3:.1f} mm past the last reference (v T_w + v^2/2a + '
+          f'v T_ramp/2 = {expected * 1e3:.1f} mm)')
     assert abs(overshoot - expected) < 3e-3
     plant = status_values(probe.messages['/plant/status'][-1])
     assert plant['braking'] == 'false'                  # the controller, not the watchdog

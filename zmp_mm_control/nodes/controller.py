@@ -13,8 +13,9 @@ Inputs: ``/joint_states`` + ``/odom`` (always), ``/reference`` (``use_reference`
   whatever arrives after that for the same stamp publishes nothing; an input older than
   ``watchdog_timeout`` (sim time) is stale. A stale state (or no reference ever) brakes. A
   stale reference (the trajectory generator died or lags) is a smooth stop: the tool continues
-  from the last reference with its velocity ramped to zero at ``stop_deceleration`` [m/s^2]
-  (``stop_angular_deceleration`` [rad/s^2] for the rotation), then holds that pose
+  from the last reference with its velocity brought to zero at ``stop_deceleration`` [m/s^2]
+  (``stop_angular_deceleration`` [rad/s^2] for the rotation), reached and left over
+  ``stop_ramp_time`` [s] (bounded jerk, core/stop_profile.py), then holds that pose
   (docs/faults.md). A stale ZMP brakes the base (the controller never steers the base on old
   ZMP data) and holds the tool.
 """
@@ -27,7 +28,6 @@ from collections import OrderedDict
 from dataclasses import fields
 
 import numpy as np
-import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
@@ -39,9 +39,10 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ..core.controller import (BaseCommand, Command, ControllerConfig, Observation, Reference,
                                WholeBodyController)
 from ..core.model import JOINT_NAMES, RobotModel, yaw_from_quaternion
+from ..core.stop_profile import StopProfile, extrapolate
 from . import cdr
 from ._common import (STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
-                      one_of, positive, run_node, stamp_to_ns)
+                      non_negative, one_of, positive, run_node, stamp_to_ns)
 
 NODE_NAME = 'controller'
 _CDR_ERRORS = (cdr.CdrError, struct.error, ValueError)
@@ -101,6 +102,9 @@ class ControllerNode(Node):
                           positive),
             ParameterSpec('stop_deceleration', 1.0, '[m/s^2] realtime: deceleration of the '
                           'tool to a stop when /reference goes stale', positive),
+            ParameterSpec('stop_ramp_time', 0.1, '[s] realtime: the tool\'s stop '
+                          'deceleration ramps in and out over this (jerk at most '
+                          'stop_deceleration / stop_ramp_time); 0 = a step', non_negative),
             ParameterSpec('base_stop_deceleration', 0.5, '[m/s^2] realtime: deceleration of '
                           'the base to a stop when /zmp goes stale', positive),
             ParameterSpec('stop_angular_deceleration', 2.0, '[rad/s^2] realtime: angular '
@@ -121,6 +125,7 @@ class ControllerNode(Node):
         self._last_command: Command | None = None
         self._stale = ''
         self._latest = {}
+        self._used: dict = {}     # realtime: kind -> (stamp, value) of the last tick's inputs
         self._stop: StopProfile | None = None   # realtime: smooth stop on a stale reference
         self._base_stop_from = None   # (stamp [ns], v0 [m/s], psi0_dot [rad/s]) on a stale ZMP
         self._zmp_hold = None         # the tool pose held while the ZMP is stale
@@ -398,20 +403,44 @@ class ControllerNode(Node):
 
     def _answer_realtime(self, stamp: int) -> None:
         limit = int(self.values['watchdog_timeout'] * 1e9)
+        # The joints and the odometry of one instant: the newest state whose odometry (same
+        # stamp, published with it) is here. Paired with an older odometry, the tool seen from
+        # a base that moved on is millimetres off: kp times that is a jolt (after a stall, the
+        # states and odometries of the backlog arrive as two runs).
+        odoms = self._pending['odom']
+        if 'odom' in self._latest and stamp not in odoms:
+            answered = self._answered[0] if self._answered is not None else -1
+            paired = [s for s in self._pending['state'] if s in odoms and s > answered]
+            if not paired or stamp - paired[-1] > limit:
+                return    # its odometry is on its way (its arrival answers)
+            stamp = paired[-1]
         inputs, stale = {}, []
         for kind in self._required():
-            latest = self._latest.get(kind)
-            if latest is None or stamp - latest[0] > limit:
+            chosen = self._input_at(kind, stamp)
+            if chosen is None or stamp - chosen[0] > limit:
                 stale.append(kind)
                 inputs[kind] = None
             else:
-                inputs[kind] = latest[1]
+                inputs[kind] = chosen[1]
+                self._used[kind] = chosen
         ref = inputs.get('ref')
-        if ref is not None and self._latest['ref'][0] < stamp:
+        if ref is not None and self._used['ref'][0] < stamp:
             # the newest reference lags the state (realtime): carried to the state's stamp
-            inputs['ref'] = extrapolate(ref, (stamp - self._latest['ref'][0]) * 1e-9)
+            inputs['ref'] = extrapolate(ref, (stamp - self._used['ref'][0]) * 1e-9)
         self._drop_through(stamp)
         self._tick(stamp, inputs, stale=','.join(stale))
+
+    def _input_at(self, kind: str, stamp: int):
+        """realtime: (stamp, value) of the newest input of `kind` stamped at or before
+        `stamp`, never one from the state's future: a controller that lags the plant (a stall,
+        a backlog) gets references, ZMPs and odometries newer than the state it answers, and
+        a reference 20 ms ahead is 5 mm ahead at 0.25 m/s, a jolt of kp times that."""
+        best = self._used.get(kind)
+        latest = self._latest.get(kind)      # an input may come after its own tick's answer
+        for s, value in (*self._pending[kind].items(), latest or (stamp + 1, None)):
+            if s <= stamp and (best is None or s > best[0]):
+                best = (s, value)
+        return best
 
     def _drop_through(self, stamp: int) -> None:
         for pending in self._pending.values():
@@ -487,7 +516,8 @@ class ControllerNode(Node):
             t_stale = latest[0] + int(self.values['watchdog_timeout'] * 1e9)
             self._stop = StopProfile(t_stale, extrapolate(latest[1], (t_stale - latest[0]) * 1e-9),
                                      float(self.values['stop_deceleration']),
-                                     float(self.values['stop_angular_deceleration']))
+                                     float(self.values['stop_angular_deceleration']),
+                                     float(self.values['stop_ramp_time']))
             self.get_logger().warning(
                 f'/reference stale at t = {stamp * 1e-9:.3f} s (last {latest[0] * 1e-9:.3f} s): '
                 f'stopping the tool in {self._stop.duration:.3f} s, then holding')
@@ -568,61 +598,6 @@ class ControllerNode(Node):
         arr.header.stamp = header_stamp
         arr.status = [status]
         self.pub_status.publish(arr)
-
-
-def extrapolate(ref: Reference, tau: float) -> Reference:
-    """`ref` carried `tau` [s] ahead at its constant acceleration (a lagging reference)."""
-    rotvec = (ref.angular_velocity + 0.5 * ref.angular_acceleration * tau) * tau   # [rad] odom
-    q = pin.Quaternion(pin.exp3(rotvec) @ _rotation(ref.quaternion))
-    return Reference(
-        position=ref.position + (ref.linear_velocity + 0.5 * ref.linear_acceleration * tau) * tau,
-        quaternion=np.array(q.coeffs()),
-        linear_velocity=ref.linear_velocity + ref.linear_acceleration * tau,
-        angular_velocity=ref.angular_velocity + ref.angular_acceleration * tau,
-        linear_acceleration=ref.linear_acceleration.copy(),
-        angular_acceleration=ref.angular_acceleration.copy())
-
-
-class StopProfile:
-    """The tool brought to rest from a reference, velocity ramped down linearly.
-
-    From the reference r0 at stamp t0 (position p0, velocity v0, angular velocity w0): over
-    ``T = max(|v0| / a_lin, |w0| / a_ang)`` the velocity is ``v0 (1 - tau / T)``, so the linear
-    deceleration is ``|v0| / T <= a_lin`` [m/s^2] (the angular one ``|w0| / T <= a_ang``), and
-    the pose is the integral; from ``t0 + T`` on: at rest at the final pose.
-    """
-
-    def __init__(self, t0_ns: int, ref: Reference, deceleration: float,
-                 angular_deceleration: float):
-        self.t0_ns = t0_ns
-        self.ref = ref
-        self.deceleration = deceleration                       # [m/s^2]
-        self.speed = float(np.linalg.norm(ref.linear_velocity))   # [m/s]
-        spin = float(np.linalg.norm(ref.angular_velocity))      # [rad/s]
-        self.duration = max(self.speed / deceleration, spin / angular_deceleration)   # [s]
-        self.end_ns = t0_ns + int(round(self.duration * 1e9))
-
-    def sample(self, stamp_ns: int) -> Reference:
-        r, T = self.ref, self.duration
-        tau = min(max((stamp_ns - self.t0_ns) * 1e-9, 0.0), T)     # [s]
-        if T <= 0.0:
-            return Reference(position=r.position.copy(), quaternion=r.quaternion.copy())
-        scale = 1.0 - tau / T                       # velocity factor
-        travelled = tau - tau * tau / (2.0 * T)     # [s] integral of the factor
-        position = r.position + r.linear_velocity * travelled
-        rotvec = r.angular_velocity * travelled      # [rad] in odom
-        q = pin.Quaternion(pin.exp3(rotvec) @ _rotation(r.quaternion))
-        moving = stamp_ns < self.end_ns
-        return Reference(
-            position=position, quaternion=np.array(q.coeffs()),
-            linear_velocity=r.linear_velocity * scale,
-            angular_velocity=r.angular_velocity * scale,
-            linear_acceleration=(-r.linear_velocity / T) if moving else np.zeros(3),
-            angular_acceleration=(-r.angular_velocity / T) if moving else np.zeros(3))
-
-
-def _rotation(quaternion) -> np.ndarray:
-    return pin.Quaternion(np.asarray(quaternion, float)).normalized().toRotationMatrix()
 
 
 def _vec(v) -> np.ndarray:
