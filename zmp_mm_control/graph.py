@@ -63,6 +63,8 @@ def node_specs(options: GraphOptions) -> list[NodeSpec]:
         if not options.record_all:
             recorder['exclude_regex'] = RECORD_EXCLUDE
         table.insert(0, ('recorder', recorder))
+        if mode == 'lockstep':     # the bag holds the run from its first state
+            plant['start_after_subscribers'] = 'recorder'
     specs = []
     for name, params in table:
         params = {**params, **options.extra.get(name, {})}

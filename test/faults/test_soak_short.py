@@ -15,7 +15,6 @@ WARMUP = 5.0            # [s sim] imports, first allocations, DDS discovery, the
 # shows is allocator and DDS-history noise (< 1 MB measured). Generous so that a noisy machine
 # never fails it, tight enough to catch a per-tick leak of a message's size.
 MAX_GROWTH_MB = 20.0
-MAX_STARTUP_STATES = 1000   # the first second at most may precede the recorder's subscription
 
 
 def test_short_soak_loses_nothing_bounded_memory_every_goal_succeeds(tmp_path):
@@ -30,8 +29,9 @@ def test_short_soak_loses_nothing_bounded_memory_every_goal_succeeds(tmp_path):
     # the recorder: every state from its first one to the plant's last, once each in order
     assert b.last_ns == r.steps * soak.DT_NS
     assert b.missing == 0 and b.gaps == 0 and b.out_of_order == 0, b
-    assert b.distinct == r.steps + 1 - b.startup
-    assert b.startup < MAX_STARTUP_STATES, b.startup
+    # from t = 0: the plant holds its first state until the recorder subscribes (graph.py)
+    assert b.startup == 0 and b.first_ns == 0, b
+    assert b.distinct == r.steps + 1
     for name, m in r.memory().items():
         assert m['growth'] < MAX_GROWTH_MB, (name, m)
     assert not r.tipped and not r.braked, (r.tipped, r.braked)
