@@ -266,8 +266,9 @@ def test_realtime_brakes_without_commands_and_recovers(graph, probe):
         return c.status()
     st = answer_until(lambda s: s['braking'] == 'false', 15.0)
     assert int(st['commands_accepted']) > 0 and st['commands_rejected'] == '0'
-    # The robot runs on those commands (zero torque): joint efforts are the commanded zeros.
-    assert list(c.m['/joint_states'][-1].effort) == [0.0] * 9
+    # The robot runs on those commands (zero torque): joint efforts are the commanded zeros
+    # (the probe may still be reading states published before the release: answer until then).
+    answer_until(lambda s: list(c.m['/joint_states'][-1].effort) == [0.0] * 9, 5.0)
 
     # Commands stop: after the watchdog (sim time) the robot is braked again, and says why.
     st = c.wait_status(lambda s: s['braking'] == 'true', 15.0)
