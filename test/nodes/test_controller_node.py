@@ -229,6 +229,36 @@ def test_realtime_answers_each_state_once(ros_domain):
         rclpy.try_shutdown(context=context)
 
 
+def test_realtime_pairs_each_state_with_its_own_odometry(ros_domain):
+    """realtime: a state whose odometry is late is answered when that odometry comes, not with
+    the previous one (the tool seen from where the base was: a jolt after a stall). Both
+    controllers get reference, ZMP and COM first; controller 1 then the odometry and the state
+    (the state completes the tick), controller 0 the state and then its odometry: the same
+    commands, each answered once."""
+    import rclpy
+    from rclpy.context import Context
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    try:
+        f = _Feed(context, ['realtime', 'realtime'])
+        late, direct = f.controllers
+        for _ in range(30):
+            items = dict(f.inputs())
+            others = [(k, items[k]) for k in ('_on_reference', '_on_zmp', '_on_com')]
+            f.feed(direct, others + [('_on_odom', items['_on_odom']),
+                                     ('_on_state', items['_on_state'])])
+            n = len(f.sent[0])
+            f.feed(late, others + [('_on_state', items['_on_state'])])
+            assert len(f.sent[0]) == n, 'answered before its odometry came'
+            f.feed(late, [('_on_odom', items['_on_odom'])])
+            assert len(f.sent[0]) == n + 1
+            f.plant._on_command(_cmd(f.sent[1][-1]))
+        assert f.sent[0] == f.sent[1]
+        f.close()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def _cmd(sent):
     from zmp_mm_control.core.model import JOINT_NAMES
     from zmp_mm_control.nodes._common import ns_to_stamp

@@ -436,8 +436,10 @@ class ControllerNode(Node):
         a backlog) gets references, ZMPs and odometries newer than the state it answers, and
         a reference 20 ms ahead is 5 mm ahead at 0.25 m/s, a jolt of kp times that."""
         best = self._used.get(kind)
-        latest = self._latest.get(kind)      # an input may come after its own tick's answer
-        for s, value in (*self._pending[kind].items(), latest or (stamp + 1, None)):
+        candidates = list(self._pending[kind].items())
+        if kind in self._latest:       # an input may come after its own tick's answer
+            candidates.append(self._latest[kind])
+        for s, value in candidates:
             if s <= stamp and (best is None or s > best[0]):
                 best = (s, value)
         return best
