@@ -16,9 +16,10 @@ from geometry_msgs.msg import Quaternion
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from fault_helpers import (assert_not_tipped, ee_track, goal_msg, hold_reference, ns,
+from fault_helpers import (assert_not_tipped, goal_msg, hold_reference,
                            plant_statuses, send_goal, sim_now, start_run, status_values,
-                           subscribe_all, unexpected_dead, wait_sim, wait_status)
+                           subscribe_all, tool_after_the_end, unexpected_dead, wait_sim,
+                           wait_status)
 from zmp_mm_control.core.goal_validation import goal_digest
 from zmp_mm_control.core.model import JOINT_NAMES
 from zmp_mm_control.nodes._common import ns_to_stamp
@@ -39,19 +40,6 @@ def _final(probe, goal_id):
         if s['goal_id'] == goal_id and s['state'] in ('succeeded', 'aborted', 'preempted'):
             return s
     return None
-
-
-def _tool_after_the_end(probe, final: dict, after_ns: int = 300_000_000,
-                        timeout: float = 60.0) -> np.ndarray:
-    """The ground-truth tool position [m] `after_ns` of sim time after the goal's own end
-    (its status: start_time + duration), not after the moment the probe read the verdict: a
-    probe that lags its /clock would measure before the goal ended."""
-    t_end = int(round((float(final['start_time']) + float(final['duration'])) * 1e9))
-    when = t_end + after_ns
-    assert probe.spin_until(lambda: any(ns(m) >= when for m in
-                                        probe.messages['/ground_truth/ee_pose'][-5:]), timeout)
-    t, p = ee_track(probe, since_ns=when)
-    return p[0]
 
 
 def _bad_commands(stamp_ns: int) -> list[JointState]:
@@ -108,7 +96,7 @@ def _goal_and_error(probe, graph, start, offset, during) -> tuple[str, dict, flo
     assert probe.spin_until(lambda: _final(probe, goal_id) is not None, 180), \
         _statuses(probe)[-3:]
     final = _final(probe, goal_id)
-    p = _tool_after_the_end(probe, final)
+    p = tool_after_the_end(probe, final)
     target = np.array([start.translation.x, start.translation.y, start.translation.z]) + offset
     return goal_id, final, float(np.linalg.norm(p - target))
 
@@ -236,7 +224,7 @@ def test_goal_flood_every_goal_gets_a_verdict_and_the_last_accepted_runs(graph, 
     rejected = [got[d] for d in digests if got[d]['state'] == 'rejected']
     last = max(accepted, key=lambda s: int(s['goal_id']))
     assert probe.spin_until(lambda: _final(probe, last['goal_id']) is not None, 120)
-    p_end = _tool_after_the_end(probe, _final(probe, last['goal_id']))
+    p_end = tool_after_the_end(probe, _final(probe, last['goal_id']))
 
     finals = {s['goal_id']: s['state'] for s in _statuses(probe)
               if s['state'] in ('succeeded', 'aborted', 'preempted')}

@@ -15,9 +15,10 @@ import struct
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 
-from fault_helpers import (DT_NS, arrays, assert_not_tipped, ee_track, hold_reference, kill, ns,
+from fault_helpers import (DT_NS, arrays, assert_not_tipped, hold_reference, kill, ns,
                            plant_statuses, send_goal, sim_now, start_run, status_values,
-                           subscribe_all, unexpected_dead, wait_sim, wait_status)
+                           subscribe_all, tool_after_the_end, unexpected_dead, wait_sim,
+                           wait_status)
 from zmp_mm_control.bag.reader import BagReader
 from zmp_mm_control.bag.repair import repair_bag
 
@@ -78,8 +79,9 @@ def test_recorder_sigkill_mid_goal_bag_readable_to_the_flush_bound_rest_unaffect
     final = wait_status(probe, '/trajectory_status',
                         lambda s: s['goal_id'] == goal_id and s['state'] != 'executing', 240)
     assert final['state'] == 'succeeded', final
-    t_end = sim_now(probe)
+    t_end = int(round((float(final['start_time']) + float(final['duration'])) * 1e9))
     wait_sim(probe, graph, t_end + 300_000_000, timeout=60)
+    p_end = tool_after_the_end(probe, final)
 
     # (a) the bag as the kill left it
     assert not (bag / 'metadata.yaml').exists()
@@ -119,9 +121,8 @@ def test_recorder_sigkill_mid_goal_bag_readable_to_the_flush_bound_rest_unaffect
     log_brakes = [t for t in plant_log_brakes(graph) if t * 1e9 <= t_last]
     stale = [s for s in (status_values(m) for m in probe.messages['/controller/status']
                          if ns(m) > t_kill) if s.get('stale_inputs', 'none') != 'none']
-    t, p = ee_track(probe, since_ns=t_end)
     target = np.array([start.translation.x, start.translation.y, start.translation.z]) + offset
-    error = float(np.linalg.norm(p[-1] - target))
+    error = float(np.linalg.norm(p_end - target))
     max_tilt = max(float(s['tilt']) for s in plant_statuses(probe))
     tipped = [s for s in plant_statuses(probe) if s['tipped'] == 'true']
     print(f'after the kill: plant stepped to {s_stamps[-1] * 1e-9:.3f} s; {len(after)} commands, '
