@@ -184,13 +184,17 @@ def ee_track(probe, since_ns: int = 0):
     return np.array(stamps) * 1e-9, np.array([by[s] for s in stamps])
 
 
+def goal_end_ns(final: dict) -> int:
+    """[ns] sim time a goal ended, from its final /trajectory_status: start_time + duration."""
+    return int(round((float(final['start_time']) + float(final['duration'])) * 1e9))
+
+
 def tool_after_the_end(probe, final: dict, after_ns: int = 300_000_000,
                         timeout: float = 60.0) -> np.ndarray:
     """The ground-truth tool position [m] `after_ns` of sim time after the goal's own end
     (its status: start_time + duration), not after the moment the probe read the verdict: a
     probe that lags its /clock would measure before the goal ended."""
-    t_end = int(round((float(final['start_time']) + float(final['duration'])) * 1e9))
-    when = t_end + after_ns
+    when = goal_end_ns(final) + after_ns
     assert probe.spin_until(lambda: any(ns(m) >= when for m in
                                         probe.messages['/ground_truth/ee_pose'][-5:]), timeout)
     t, p = ee_track(probe, since_ns=when)

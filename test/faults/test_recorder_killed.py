@@ -15,10 +15,10 @@ import struct
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 
-from fault_helpers import (DT_NS, arrays, assert_not_tipped, hold_reference, kill, ns,
-                           plant_statuses, send_goal, sim_now, start_run, status_values,
-                           subscribe_all, tool_after_the_end, unexpected_dead, wait_sim,
-                           wait_status)
+from fault_helpers import (DT_NS, arrays, assert_not_tipped, goal_end_ns, hold_reference,
+                           kill, ns, plant_statuses, send_goal, sim_now, start_run,
+                           status_values, subscribe_all, tool_after_the_end, unexpected_dead,
+                           wait_sim, wait_status)
 from zmp_mm_control.bag.reader import BagReader
 from zmp_mm_control.bag.repair import repair_bag
 
@@ -79,7 +79,7 @@ def test_recorder_sigkill_mid_goal_bag_readable_to_the_flush_bound_rest_unaffect
     final = wait_status(probe, '/trajectory_status',
                         lambda s: s['goal_id'] == goal_id and s['state'] != 'executing', 240)
     assert final['state'] == 'succeeded', final
-    t_end = int(round((float(final['start_time']) + float(final['duration'])) * 1e9))
+    t_end = goal_end_ns(final)
     wait_sim(probe, graph, t_end + 300_000_000, timeout=60)
     p_end = tool_after_the_end(probe, final)
 

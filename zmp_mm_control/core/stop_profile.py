@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from .controller import Reference
+from .controller import _rotation as rotation   # (x, y, z, w), normalised first
 
 
 def extrapolate(ref: Reference, tau: float) -> Reference:
@@ -100,7 +101,3 @@ class StopProfile:
             linear_acceleration=-r.linear_velocity * rate,
             angular_acceleration=-r.angular_velocity * rate)
 
-
-def rotation(quaternion) -> np.ndarray:
-    """The rotation matrix of an (x, y, z, w) quaternion, normalised first."""
-    return pin.Quaternion(np.asarray(quaternion, float)).normalized().toRotationMatrix()

@@ -347,8 +347,8 @@ class PlantNode(Node):
             self.create_timer(REPUBLISH_PERIOD, self._republish, clock=self._wall)
         else:
             self._start_step_timer()
-        self._missing = list(self._awaited)
-        if self._awaited:
+        self._missing = list(self._awaited)   # the start gate is open when this is empty
+        if self._missing:
             self._gate_timer = self.create_timer(GATE_PERIOD, self._open_gate, clock=self._wall)
         else:
             self.publish_state()
@@ -495,7 +495,7 @@ class PlantNode(Node):
             st.level, st.message = DiagnosticStatus.OK, 'finished: duration reached'
         elif self.braking:
             st.level, st.message = DiagnosticStatus.WARN, f'braking: {self.braking_reason}'
-        elif self._awaited:
+        elif self._missing:
             st.level, st.message = (DiagnosticStatus.OK, 'waiting for subscribers: '
                                     + ', '.join(self._missing))
         elif self.lockstep and self.accepted == 0:
@@ -568,7 +568,7 @@ class PlantNode(Node):
         if self.finished:
             return
         if self.lockstep:
-            if self._awaited:
+            if self._missing:
                 self._stale('the start gate is closed (no state published yet)')
                 return
             if ns != self._t_ns:
@@ -598,13 +598,12 @@ class PlantNode(Node):
         self.destroy_timer(self._gate_timer)
         self.get_logger().info(f"start gate open: {', '.join(self._awaited)} subscribed to "
                                f'{self.pub_joints.topic_name}')
-        self._awaited = []
         self.publish_state()
         self._last_published_steps = self._steps
 
     def _republish(self) -> None:
         """lockstep: while waiting for the command of t_k, say t_k again (same stamp)."""
-        if self._awaited:
+        if self._missing:
             return      # the start gate is still closed
         if self._steps == self._last_published_steps:
             self.publish_state()
