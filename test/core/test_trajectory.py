@@ -167,6 +167,26 @@ def test_timed_plans_are_honoured_or_refused(lim, wps):
 @SETTINGS
 @given(lim=limits(), first=waypoint_sets(), second=waypoint_sets(),
        frac=st.floats(0.02, 0.98))
+def test_scalar_sample_equals_the_vectorised_one(lim, first, second, frac):
+    """sample(t) (Python floats, the 1 kHz path) is sample_many([t]) (numpy) at every time,
+    before the start, across every breakpoint and after the end; also on a preempted plan,
+    whose braking components start it moving and rotating."""
+    a = plan(START, first, lim)
+    b = plan(a.sample(a.duration * frac), second, lim)
+    for traj in (a, b):
+        ts = np.concatenate([[-0.1], np.linspace(0.0, traj.duration + 0.1, 97),
+                             traj.breakpoints(), traj.breakpoints() + 1e-7])
+        many = traj.sample_many(ts)
+        for k, t in enumerate(ts):
+            one = traj.sample(t)
+            for name, value in many.items():
+                assert np.allclose(getattr(one, name), value[k], rtol=0, atol=1e-12), \
+                    (name, t, getattr(one, name), value[k])
+
+
+@SETTINGS
+@given(lim=limits(), first=waypoint_sets(), second=waypoint_sets(),
+       frac=st.floats(0.02, 0.98))
 def test_preemption_is_continuous_and_keeps_limits(lim, first, second, frac):
     check_preemption(lim, first, second, frac)
 

@@ -45,6 +45,7 @@ Everything is plain numpy; times are float seconds from the plan's start.
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 
@@ -177,6 +178,42 @@ def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + w * t + np.cross(u, t)
 
 
+def _axpy(a: float, x: tuple, y: tuple) -> tuple:
+    """a x + y for 3-tuples."""
+    return (a * x[0] + y[0], a * x[1] + y[1], a * x[2] + y[2])
+
+
+def _cross3(a: tuple, b: tuple) -> tuple:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _quat_multiply4(a: tuple, b: tuple) -> tuple:
+    """``quat_multiply`` for one pair of [x, y, z, w] tuples."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz)
+
+
+def _quat_from_rotvec3(x: float, y: float, z: float) -> tuple:
+    """``quat_from_rotvec`` of one rotation vector [rad]."""
+    angle = math.sqrt(x * x + y * y + z * z)
+    half = 0.5 * angle
+    k = math.sin(half) / angle if angle > 1e-8 else 0.5 - angle**2 / 48.0
+    return (x * k, y * k, z * k, math.cos(half))
+
+
+def _rotate3(q: tuple, v: tuple) -> tuple:
+    """``rotate`` of one 3-tuple by one unit quaternion tuple."""
+    u, w = q[:3], q[3]
+    t = _cross3(u, v)
+    t = (2.0 * t[0], 2.0 * t[1], 2.0 * t[2])
+    ut = _cross3(u, t)
+    return (v[0] + w * t[0] + ut[0], v[1] + w * t[1] + ut[1], v[2] + w * t[2] + ut[2])
+
+
 # ---------------------------------------------------------------------------------------------
 # 1-D profiles with piecewise-constant jerk
 # ---------------------------------------------------------------------------------------------
@@ -212,6 +249,21 @@ class JerkProfile:
         v = self.v[i] + self.a[i] * dt + j * dt**2 / 2
         a = self.a[i] + j * dt
         return x, v, a
+
+    def evaluate_scalar(self, t: float) -> tuple[float, float, float]:
+        """``evaluate`` for one time t [s], in Python floats (numpy's per-call overhead would be
+        most of the cost of a 1 kHz sample)."""
+        if not hasattr(self, '_rows'):
+            self._rows = (self.t.tolist(), self.x.tolist(), self.v.tolist(), self.a.tolist(),
+                          self.j.tolist())
+        ts, xs, vs, accs, js = self._rows
+        t = min(max(float(t), 0.0), self.duration)
+        i = min(max(bisect.bisect_right(ts, t) - 1, 0), len(self.pieces))
+        dt = t - ts[i]
+        j, a = js[i], accs[i]
+        x = xs[i] + vs[i] * dt + a * dt**2 / 2 + j * dt**3 / 6
+        v = vs[i] + a * dt + j * dt**2 / 2
+        return x, v, a + j * dt
 
     @property
     def x_end(self) -> float:
@@ -338,6 +390,13 @@ class _Component:
     angular: np.ndarray
     final: float            # x at the end (exact: 1.0 for a segment)
 
+    def __post_init__(self):
+        # the scalar sample's copies: None when the component does not move / rotate
+        lin = np.asarray(self.linear, float)
+        ang = np.asarray(self.angular, float)
+        self.linear_tuple = tuple(lin.tolist()) if np.any(lin) else None
+        self.angular_tuple = tuple(ang.tolist()) if np.any(ang) else None
+
     @property
     def end(self) -> float:
         return self.start + self.profile.duration
@@ -349,6 +408,13 @@ class _Component:
         v = np.where(tau >= self.profile.duration, 0.0, v)
         a = np.where(tau >= self.profile.duration, 0.0, a)
         return x, v, a
+
+    def evaluate_scalar(self, t: float) -> tuple[float, float, float]:
+        """``evaluate`` for one time t [s], in Python floats."""
+        tau = t - self.start
+        if tau >= self.profile.duration:
+            return self.final, 0.0, 0.0
+        return self.profile.evaluate_scalar(tau)
 
     def breakpoints(self) -> np.ndarray:
         return self.start + self.profile.t
@@ -386,14 +452,49 @@ class Trajectory:
         # the first index whose component has not ended at time t is non-decreasing in t only
         # if the ends are sorted; keep a running maximum so "all before k complete" holds
         self._ends_cummax = np.maximum.accumulate(self._ends) if len(comps) else self._ends
+        # the scalar sample's copies of the same, as Python floats
+        self._ends_cummax_list = self._ends_cummax.tolist()
+        self._starts_list = self._starts.tolist()
+        self._prefix_p_tuples = [tuple(p.tolist()) for p in self._prefix_p]
+        self._prefix_q_tuples = [tuple(np.asarray(q, float).tolist()) for q in self._prefix_q]
         self.duration = float(max(self._ends.max(initial=0.0), 0.0))
 
     # -- sampling ----------------------------------------------------------------------------
     def sample(self, t: float) -> ReferenceSample:
         """The reference at t [s] from the start (clamped: before 0 the start, after the end
-        the final pose at rest)."""
-        p, q, v, w, a, al = self._evaluate(np.array([float(t)]))
-        return ReferenceSample(p[0], q[0], v[0], w[0], a[0], al[0])
+        the final pose at rest).
+
+        The same sums as ``_evaluate`` for one time, in Python floats on 3- and 4-tuples: the
+        generator samples at 1 kHz, and numpy's per-call overhead on (1, 3) arrays made a
+        sample cost ~200 us (``sample_many`` stays vectorised; the tests hold the two equal).
+        Before 0 it is the start state, motion included: a preempted plan starts moving (the
+        one-sample path of ``_evaluate`` skipped the braking there and returned it at rest)."""
+        t = max(float(t), 0.0)
+        first = bisect.bisect_right(self._ends_cummax_list, t)
+        last = bisect.bisect_right(self._starts_list, t)
+        p = self._prefix_p_tuples[first]
+        v = acc = w = al = (0.0, 0.0, 0.0)
+        rel = (0.0, 0.0, 0.0, 1.0)
+        for c in self.components[first:max(first, last)]:
+            x, xd, xdd = c.evaluate_scalar(t)
+            lin, ang = c.linear_tuple, c.angular_tuple
+            if lin is not None:
+                p = _axpy(x, lin, p)
+                v = _axpy(xd, lin, v)
+                acc = _axpy(xdd, lin, acc)
+            if ang is not None:
+                e = _quat_from_rotvec3(x * ang[0], x * ang[1], x * ang[2])
+                wi = (xd * ang[0], xd * ang[1], xd * ang[2])
+                ew = _rotate3(e, w)
+                wxe = _cross3(wi, ew)
+                rotated_al = _rotate3(e, al)
+                al = tuple(xdd * ang[k] + wxe[k] + rotated_al[k] for k in range(3))
+                w = (wi[0] + ew[0], wi[1] + ew[1], wi[2] + ew[2])
+                rel = _quat_multiply4(e, rel)
+        q = _quat_multiply4(rel, self._prefix_q_tuples[first])
+        norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        return ReferenceSample(np.array(p), np.array(q) / norm, np.array(v), np.array(w),
+                               np.array(acc), np.array(al))
 
     def sample_many(self, ts) -> dict:
         """Vectorised sampling: arrays with a leading axis over ts."""
