@@ -225,10 +225,11 @@ class WholeBodyController:
         self._hold: Reference | None = None
         self._last_effort: np.ndarray | None = None
         self._ticks = 0
-        self._v_shaped: np.ndarray | None = None
-        self._zmp_predicted: np.ndarray | None = None
-        self._zmp_offset = np.zeros(2)
-        self._zmp_goal: np.ndarray | None = None
+        # ZMP shaping's state, (x, y) float pairs (base_link [m], or [m/s, rad/s] for v)
+        self._v_shaped: tuple | None = None
+        self._zmp_predicted: tuple | None = None
+        self._zmp_offset = (0.0, 0.0)
+        self._zmp_goal: tuple | None = None
         self._yaw_rate_slow = 0.0
         self._reach_rate = 0.0
         self._q_star_velocity = np.zeros(7)
@@ -243,7 +244,7 @@ class WholeBodyController:
         self._ticks = 0
         self._v_shaped = None
         self._zmp_predicted = None
-        self._zmp_offset[:] = 0.0
+        self._zmp_offset = (0.0, 0.0)
         self._zmp_goal = None
         self._q_star_prev = None
         self._q_star_velocity[:] = 0.0
@@ -450,66 +451,80 @@ class WholeBodyController:
         cfg = self.config
         R, r0 = zmp_shift_rows(self.model.model, self.model.data, q, rd.qdot, rd.S,
                                rd.Sdot_nu, self.model.total_mass, self.model.gravity)
+        # Everything below is on 2-vectors: plain floats, numpy's per-call overhead would be
+        # most of the cost (x: the forward / reach component, y: the lateral / heading one).
         yaw = float(q[2])
         c, s = math.cos(yaw), math.sin(yaw)
         com = self.model.data.com[0]
         dx, dy = float(com[0] - q[0]), float(com[1] - q[1])
-        com_base = np.array([c * dx + s * dy, -s * dx + c * dy])
-        measured = np.array(obs.base_velocity, float)
-        still = nud_task - base_task.Jtilde @ nud_task[:2]
-        G = R @ base_task.Jtilde                       # base accelerations -> ZMP
-        free = com_base + R @ still + r0               # the ZMP with the base not accelerating
-        zmp_measured = (None if base_cmd.zmp_measured is None
-                        else np.asarray(base_cmd.zmp_measured, float)[:2])
-        if zmp_measured is not None and not np.all(np.isfinite(zmp_measured)):
-            zmp_measured = None       # the observer's ZMP is undefined off the ground: skip it
-        velocity_cmd = np.array([base_cmd.v0, base_cmd.psi0_dot], float)
-        if not np.all(np.isfinite(velocity_cmd)):
-            velocity_cmd = measured   # eqs. 28-29 of a non-finite ZMP: no damping term
+        com_x, com_y = c * dx + s * dy, -s * dx + c * dy
+        v_x, v_y = float(obs.base_velocity[0]), float(obs.base_velocity[1])    # measured
+        Jt = base_task.Jtilde
+        G = R @ Jt                                     # base accelerations -> ZMP
+        free_x, free_y = (R @ (nud_task - Jt @ nud_task[:2]) + r0).tolist()
+        free_x += com_x                                # the ZMP with the base not accelerating
+        free_y += com_y
+        zmp_measured = base_cmd.zmp_measured
+        if zmp_measured is not None:
+            zmp_measured = (float(zmp_measured[0]), float(zmp_measured[1]))
+            if not (math.isfinite(zmp_measured[0]) and math.isfinite(zmp_measured[1])):
+                zmp_measured = None   # the observer's ZMP is undefined off the ground: skip it
+        cmd_x, cmd_y = float(base_cmd.v0), float(base_cmd.psi0_dot)
+        if not (math.isfinite(cmd_x) and math.isfinite(cmd_y)):
+            cmd_x, cmd_y = v_x, v_y   # eqs. 28-29 of a non-finite ZMP: no damping term
         if self._v_shaped is None:                     # shaping begins: from where things are
-            self._v_shaped = measured.copy()
+            self._v_shaped = (v_x, v_y)
             self._zmp_predicted = None
-            start = free if zmp_measured is None else zmp_measured
-            self._zmp_offset = start - free
-            self._zmp_goal = start.copy()
-            self._yaw_rate_slow = float(measured[1])
-            self._reach_rate = float(measured[0] - velocity_cmd[0])
+            start = (free_x, free_y) if zmp_measured is None else zmp_measured
+            self._zmp_offset = (start[0] - free_x, start[1] - free_y)
+            self._zmp_goal = start
+            self._yaw_rate_slow = v_y
+            self._reach_rate = v_x - cmd_x
         elif zmp_measured is not None and self._zmp_predicted is not None:
-            innovation = zmp_measured - self._zmp_predicted
             k = min(1.0, dt / cfg.zmp_offset_filter) if cfg.zmp_offset_filter > 0 else 1.0
-            self._zmp_offset += (innovation - self._zmp_offset) * k
+            off_x, off_y = self._zmp_offset
+            pred_x, pred_y = self._zmp_predicted
+            self._zmp_offset = (off_x + (zmp_measured[0] - pred_x - off_x) * k,
+                                off_y + (zmp_measured[1] - pred_y - off_y) * k)
         # A ZMP far from the target (a payload the model lacks, learnt by the observer) is
         # moved there gradually and never asked to be more than a window away from the static
         # ZMP: a static error can only be removed by moving the base under the COM; asked of
         # the dynamic shift, it would be a sustained acceleration (and the reach of the arm
         # an undamped spring: in the tip-over scenario the base ran off at 1.2 m/s).
-        final = np.asarray(base_cmd.zmp_target, float)[:2]
+        final_x, final_y = float(base_cmd.zmp_target[0]), float(base_cmd.zmp_target[1])
         k = min(1.0, dt / cfg.zmp_target_approach) if cfg.zmp_target_approach > 0 else 1.0
-        self._zmp_goal += (final - self._zmp_goal) * k
-        static = com_base + self._zmp_offset
+        goal_x, goal_y = self._zmp_goal
+        goal_x += (final_x - goal_x) * k
+        goal_y += (final_y - goal_y) * k
+        off_x, off_y = self._zmp_offset
         w = cfg.zmp_target_window
-        self._zmp_goal = np.minimum(np.maximum(self._zmp_goal, static - w), static + w)
+        static_x, static_y = com_x + off_x, com_y + off_y
+        goal_x = min(max(goal_x, static_x - w), static_x + w)
+        goal_y = min(max(goal_y, static_y - w), static_y + w)
+        self._zmp_goal = (goal_x, goal_y)
         # The heading's damping acts on the yaw rate's fast part only: the rate a lateral
         # motion needs is not eq. 29's (which lags it), and a bias here moves the ZMP sideways
         k = min(1.0, dt / cfg.zmp_yaw_washout) if cfg.zmp_yaw_washout > 0 else 1.0
-        self._yaw_rate_slow += (float(measured[1]) - self._yaw_rate_slow) * k
+        self._yaw_rate_slow += (v_y - self._yaw_rate_slow) * k
         k = min(1.0, dt / cfg.zmp_damping_filter) if cfg.zmp_damping_filter > 0 else 1.0
-        self._reach_rate += (float(measured[0] - velocity_cmd[0]) - self._reach_rate) * k
-        target = self._zmp_goal + np.array([
-            cfg.zmp_damping * self._reach_rate,
-            cfg.zmp_yaw_damping * (measured[1] - self._yaw_rate_slow)])
-        a = np.linalg.solve(G, target - self._zmp_offset - free)
-        bound = np.array([cfg.zmp_max_acceleration, cfg.zmp_max_angular_acceleration])
-        a = np.clip(a, -bound, bound)
-        if not np.all(np.isfinite(a)):
+        self._reach_rate += (v_x - cmd_x - self._reach_rate) * k
+        b_x = goal_x + cfg.zmp_damping * self._reach_rate - off_x - free_x
+        b_y = goal_y + cfg.zmp_yaw_damping * (v_y - self._yaw_rate_slow) - off_y - free_y
+        (g00, g01), (g10, g11) = G.tolist()
+        det = g00 * g11 - g01 * g10                    # G a = b by Cramer's rule
+        a_x = (g11 * b_x - g01 * b_y) / det if det != 0 else math.nan
+        a_y = (g00 * b_y - g10 * b_x) / det if det != 0 else math.nan
+        bound_x, bound_y = cfg.zmp_max_acceleration, cfg.zmp_max_angular_acceleration
+        a_x = min(max(a_x, -bound_x), bound_x)
+        a_y = min(max(a_y, -bound_y), bound_y)
+        if not (math.isfinite(a_x) and math.isfinite(a_y)):
             self._v_shaped = None     # start afresh next tick
-            raise FloatingPointError(f'ZMP shaping: base acceleration {a} is not finite')
-        self._zmp_predicted = free + G @ a
-        v_ref = self._v_shaped.copy()
-        self._v_shaped = self._v_shaped + a * dt
-        return BaseCommand(v0=float(v_ref[0]), psi0_dot=float(v_ref[1]), v0_dot=float(a[0]),
-                           psi0_ddot=float(a[1]), zmp_shaping=True,
-                           zmp_target=base_cmd.zmp_target)
+            raise FloatingPointError(f'ZMP shaping: base acceleration {[a_x, a_y]} is not finite')
+        self._zmp_predicted = (free_x + g00 * a_x + g01 * a_y, free_y + g10 * a_x + g11 * a_y)
+        v_ref_x, v_ref_y = self._v_shaped
+        self._v_shaped = (v_ref_x + a_x * dt, v_ref_y + a_y * dt)
+        return BaseCommand(v0=v_ref_x, psi0_dot=v_ref_y, v0_dot=a_x, psi0_ddot=a_y,
+                           zmp_shaping=True, zmp_target=base_cmd.zmp_target)
 
     def _observe_manipulability(self, q: np.ndarray, ref: Reference, R_ref: np.ndarray,
                                 dt: float) -> None:
