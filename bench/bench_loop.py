@@ -20,7 +20,9 @@ run's processes and its ratio to the floor's (the figure to read when other jobs
 machine: it does not count time spent waiting for a core), per-node step times (median,
 p99 over ticks of the node's whole callback time for a tick, from ``ZMP_TIMING_DIR``
 instrumentation: ``nodes/_common.CallbackTiming``) and the CPU share of each process (utime +
-stime from /proc/<pid>/stat over the same wall interval, in % of one core). ``--profile DIR``
+stime from /proc/<pid>/stat over the same wall interval, in % of one core), and the wall time of
+one ``publish()`` of each per-tick topic (median, mean; the same instrumentation: across
+processes Fast DDS delivers inside the call, so this is what a hop costs). ``--profile DIR``
 also writes a cProfile of every node process (``ZMP_PROFILE``) and prints the top entries
 (profiling slows everything: do not read RTFs from a profiled run).
 
@@ -150,14 +152,19 @@ def run_graph(composed: bool, duration: float, work: Path, profile: Path | None,
         os.environ.pop('ZMP_PROFILE', None)
     wall = last[0] - first[0]
     sim = last[1] - first[1]
-    steps = {}
+    steps, publishes = {}, {}
     for path in sorted(timing_dir.glob('*.npz')):
         data = np.load(path)
         us = data['us']
         if len(us):
             steps[path.stem] = (float(np.median(us)), float(np.percentile(us, 99)), len(us))
+        for topic, n, med, mean in zip(data['publish_topics'], data['publish_count'],
+                                       data['publish_median_us'], data['publish_mean_us']):
+            if n >= steps.get(path.stem, (0, 0, 0))[2] // 2:      # the per-tick topics
+                publishes[(path.stem, str(topic))] = (float(med), float(mean), int(n))
     return {'name': name, 'wall': wall, 'sim': sim, 'rtf': sim / wall,
-            'cpu': {n: (cpu1[n] - cpu0[n]) / wall for n in pids}, 'steps': steps}
+            'cpu': {n: (cpu1[n] - cpu0[n]) / wall for n in pids}, 'steps': steps,
+            'publishes': publishes}
 
 
 def print_profiles(profile: Path, top: int = 25) -> None:
@@ -227,6 +234,16 @@ def main(argv=None) -> int:
     for w, r in results.items():
         for node, (med, p99, n) in r['steps'].items():
             print(f'| {w} | {node} | {med:.0f} | {p99:.0f} | {n} |')
+    print('\nwall time of one publish() of the per-tick topics [us] (Fast DDS delivers to '
+          'the readers inside it)')
+    print('| run | node | topic | median | mean |')
+    print('|---|---|---|---|---|')
+    for w, r in results.items():
+        for (node, topic), (med, mean, _) in r.get('publishes', {}).items():
+            print(f'| {w} | {node} | {topic} | {med:.0f} | {mean:.0f} |')
+        if r.get('publishes'):
+            total = sum(mean for med, mean, _ in r['publishes'].values())
+            print(f'| {w} | all | per tick, summed | | {total:.0f} |')
     print('\nCPU share over the run [% of one core]')
     print('| run | process | CPU |')
     print('|---|---|---|')

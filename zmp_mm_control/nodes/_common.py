@@ -132,7 +132,8 @@ class CallbackTiming:
     tick of the message's stamp (``header.stamp``, or ``clock`` for /clock): in lockstep every
     callback a node runs for tick t_k carries stamp t_k, so a bucket is that node's whole work
     for the tick, in this process or in a composed one. ``dump()`` writes
-    ``<dir>/<node>.npz`` (stamps [ns], per-tick callback time [us], per-callback counts).
+    ``<dir>/<node>.npz`` (stamps [ns], per-tick callback time [us], per-callback counts, and
+    per published topic the count and median / mean wall time of ``publish`` [us]).
     """
 
     def __init__(self, node: Node, directory: str):
@@ -142,8 +143,24 @@ class CallbackTiming:
         self.directory = directory
         self.ticks: dict[int, float] = {}
         self.calls = 0
+        self.publish_us: dict[str, list] = {}
         for sub in list(node.subscriptions):
             sub.callback = self._wrap(sub.callback)
+        for pub in list(node.publishers):
+            pub.publish = self._wrap_publish(pub.topic_name, pub.publish)
+
+    def _wrap_publish(self, topic: str, publish):
+        """publish() with its wall time kept per topic: across processes Fast DDS delivers
+        inside the call, and on two cores the woken reader preempts the publisher there."""
+        perf, times = self._perf, self.publish_us.setdefault(topic, [])
+
+        def timed_publish(msg):
+            t0 = perf()
+            try:
+                return publish(msg)
+            finally:
+                times.append((perf() - t0) * 1e6)
+        return timed_publish
 
     def _wrap(self, callback):
         from .cdr import stamp_ns
@@ -174,9 +191,14 @@ class CallbackTiming:
         import numpy as np
         os.makedirs(self.directory, exist_ok=True)
         keys = sorted(k for k in self.ticks if k >= 0)
+        topics = sorted(t for t, v in self.publish_us.items() if v)
         np.savez(os.path.join(self.directory, f'{self.node.get_name()}.npz'),
                  stamps=np.array(keys, dtype=np.int64),
-                 us=np.array([self.ticks[k] for k in keys]), calls=np.array(self.calls))
+                 us=np.array([self.ticks[k] for k in keys]), calls=np.array(self.calls),
+                 publish_topics=np.array(topics, dtype=str),
+                 publish_count=np.array([len(self.publish_us[t]) for t in topics]),
+                 publish_median_us=np.array([np.median(self.publish_us[t]) for t in topics]),
+                 publish_mean_us=np.array([np.mean(self.publish_us[t]) for t in topics]))
 
 
 def attach_timing(node: Node) -> CallbackTiming | None:
