@@ -50,7 +50,9 @@ ZMP by about 0.5 mm. ``wheel_momentum_rate`` adds it from the measured wheel rat
 
 Frames: ``to_base_frame(point_odom, q)`` maps an odom point to ``base_link`` (origin on the
 ground in the middle of the wheel axle, x forward) with the base pose ``q[:3] = (x0, y0, psi0)``;
-z is unchanged (the ground is z = 0 in both).
+z is unchanged (the ground is z = 0 in both). ``PlanarPose`` does the same for many points at one
+pose (one cos/sin), on Python floats: the observer runs at 1 kHz on 3-vectors, where numpy's
+per-call overhead (~1 us) would cost more than the arithmetic.
 """
 from __future__ import annotations
 
@@ -84,14 +86,19 @@ class ZmpSums:
         kdot = np.asarray(kdot, float)
         rate = self.momentum_rate.copy()
         rate[3:] += kdot
-        return ZmpSums(self.num_x - kdot[1], self.num_y + kdot[0], self.den, self.com, rate)
+        kx, ky, _ = kdot.tolist()   # Python floats: numpy scalar arithmetic is ~10x slower
+        return ZmpSums(self.num_x - ky, self.num_y + kx, self.den, self.com, rate)
 
 
 def _sums_from_centroidal(mass: float, g: float, com: np.ndarray, dh: np.ndarray) -> ZmpSums:
-    """Eqs. 9-10 from the centroidal momentum rate dh = [m cdd; kdot_G] (odom axes)."""
-    den = float(dh[2] + mass * g)
-    num_x = float(com[0] * den - com[2] * dh[0] - dh[4])
-    num_y = float(com[1] * den - com[2] * dh[1] + dh[3])
+    """Eqs. 9-10 from the centroidal momentum rate dh = [m cdd; kdot_G] (odom axes).
+
+    com and dh are copied (they may be views into a pinocchio Data)."""
+    cx, cy, cz = np.asarray(com, float).tolist()    # the scalar arithmetic in Python floats
+    fx, fy, fz, kx, ky, _ = np.asarray(dh, float).tolist()
+    den = fz + mass * g
+    num_x = cx * den - cz * fx - ky
+    num_y = cy * den - cz * fy + kx
     return ZmpSums(num_x, num_y, den, np.array(com, float), np.array(dh, float))
 
 
@@ -113,8 +120,8 @@ class ZmpCalculator:
     def sums_centroidal(self, q, v, a) -> ZmpSums:
         """From pinocchio's centroidal momentum rate (ccrba/dccrba); one call, O(n)."""
         pin.computeCentroidalMomentumTimeVariation(self.model, self.data, q, v, a)
-        dh = np.concatenate([self.data.dhg.linear, self.data.dhg.angular])
-        return _sums_from_centroidal(self.mass, self.g, self.data.com[0], dh)
+        # dhg.vector is [linear; angular], a view into data (copied by _sums_from_centroidal)
+        return _sums_from_centroidal(self.mass, self.g, self.data.com[0], self.data.dhg.vector)
 
     def sums_multibody(self, q, v, a) -> ZmpSums:
         """Eqs. 9-10 literally: per body mass, COM, COM acceleration and kdot_i (full inertia)."""
@@ -176,10 +183,11 @@ def wheel_momentum_rate(wheel_inertia: float, psi_prev: float, wheel_rates_prev,
 
     Each wheel spins about the base y axis: L = I_W (thetad_l + thetad_r) (-sin psi, cos psi, 0).
     """
-    def momentum(psi_, rates):
+    def momentum(psi_, rates):   # (x, y) components; z is 0
         s = wheel_inertia * (float(rates[0]) + float(rates[1]))
-        return np.array([-s * math.sin(psi_), s * math.cos(psi_), 0.0])
-    return (momentum(psi, wheel_rates) - momentum(psi_prev, wheel_rates_prev)) / dt
+        return -s * math.sin(psi_), s * math.cos(psi_)
+    (x1, y1), (x0, y0) = momentum(psi, wheel_rates), momentum(psi_prev, wheel_rates_prev)
+    return np.array([x1 - x0, y1 - y0, 0.0]) / dt
 
 
 class AccelerationEstimator:
@@ -219,20 +227,57 @@ class AccelerationEstimator:
 
 def to_base_frame(point_odom: np.ndarray, q: np.ndarray) -> np.ndarray:
     """An odom point [m] in base_link, the base at q[:3] = (x0 [m], y0 [m], psi0 [rad])."""
-    c, s = math.cos(q[2]), math.sin(q[2])
-    dx, dy = point_odom[0] - q[0], point_odom[1] - q[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, point_odom[2]])
+    return PlanarPose(q[0], q[1], q[2]).point_to_base(point_odom)
 
 
 def vector_to_base_frame(vec_odom: np.ndarray, psi: float) -> np.ndarray:
     """A free vector (force, moment) from odom axes to base_link axes."""
     c, s = math.cos(psi), math.sin(psi)
-    return np.array([c * vec_odom[0] + s * vec_odom[1], -s * vec_odom[0] + c * vec_odom[1],
-                     vec_odom[2]])
+    x, y, z = xyz_floats(vec_odom)
+    return np.array([c * x + s * y, -s * x + c * y, z])
 
 
 def to_odom_frame(point_base: np.ndarray, q: np.ndarray) -> np.ndarray:
     """A base_link point [m] in odom, the base at q[:3]."""
-    c, s = math.cos(q[2]), math.sin(q[2])
-    return np.array([q[0] + c * point_base[0] - s * point_base[1],
-                     q[1] + s * point_base[0] + c * point_base[1], point_base[2]])
+    return PlanarPose(q[0], q[1], q[2]).point_to_odom(point_base)
+
+
+def xyz_floats(v) -> tuple[float, float, float]:
+    """The first 3 components of an array or sequence as Python floats, for cheap scalar math
+    (indexing a numpy array and computing with numpy scalars costs ~100 ns an operation)."""
+    if isinstance(v, np.ndarray) and v.shape == (3,) and v.dtype == np.float64:
+        return v.tolist()
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+class PlanarPose:
+    """The base pose (x0 [m], y0 [m], psi0 [rad]) in odom with its cos/sin, for converting
+    many points and vectors between odom and base_link (z unchanged) at one pose.
+
+    The ``*_xy`` methods take and return plain floats (x, y); the others (3,) arrays."""
+    __slots__ = ('x', 'y', 'c', 's')
+
+    def __init__(self, x0: float, y0: float, psi0: float):
+        self.x, self.y = float(x0), float(y0)
+        self.c, self.s = math.cos(psi0), math.sin(psi0)
+
+    def point_to_base_xy(self, x: float, y: float) -> tuple[float, float]:
+        c, s = self.c, self.s
+        dx, dy = x - self.x, y - self.y
+        return c * dx + s * dy, -s * dx + c * dy
+
+    def vector_to_base_xy(self, x: float, y: float) -> tuple[float, float]:
+        c, s = self.c, self.s
+        return c * x + s * y, -s * x + c * y
+
+    def point_to_odom_xy(self, x: float, y: float) -> tuple[float, float]:
+        c, s = self.c, self.s
+        return self.x + c * x - s * y, self.y + s * x + c * y
+
+    def point_to_base(self, point_odom) -> np.ndarray:
+        x, y, z = xyz_floats(point_odom)
+        return np.array([*self.point_to_base_xy(x, y), z])
+
+    def point_to_odom(self, point_base) -> np.ndarray:
+        x, y, z = xyz_floats(point_base)
+        return np.array([*self.point_to_odom_xy(x, y), z])

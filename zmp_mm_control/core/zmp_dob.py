@@ -46,8 +46,9 @@ import numpy as np
 import pinocchio as pin
 
 from .dob import JointDisturbanceObserver
+from .finite import all_finite
 from .model import ARM, NQ, RobotModel
-from .zmp import (AccelerationEstimator, ZmpCalculator, ZmpSums, to_base_frame, to_odom_frame,
+from .zmp import (AccelerationEstimator, PlanarPose, ZmpCalculator, ZmpSums, xyz_floats,
                   vector_to_base_frame, wheel_momentum_rate)
 
 ZMP_FORMS = ('paper', 'exact', 'classic')   # classic: no DOB correction (ablation)
@@ -144,27 +145,38 @@ def corrected_zmp(sums: ZmpSums, wrench: np.ndarray, p: np.ndarray, base_pose=No
     additive form is evaluated in base_link (``base_pose`` = (x0, y0, psi0); None: in odom),
     the frame the paper's controller uses the ZMP in.
     """
-    f, m = wrench[:3], wrench[3:]
-    den = sums.den - f[2]
+    if base_pose is not None:
+        x0, y0, psi0 = np.asarray(base_pose, float)[:3].tolist()
+        base_pose = PlanarPose(x0, y0, psi0)
+    return _corrected_zmp(sums, np.asarray(wrench, float).tolist(), xyz_floats(p), base_pose)
+
+
+def _corrected_zmp(sums: ZmpSums, wrench: list, p, pose: PlanarPose | None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """``corrected_zmp`` on Python floats (wrench: 6 floats, p: 3 floats), the base pose as a
+    PlanarPose (None: the additive form in odom). The arithmetic of 3-vectors is written out:
+    numpy's per-call overhead is ~1 us an operation on arrays this small."""
+    fx, fy, fz, mx, my, _ = wrench
+    px, py, pz = p
+    den = sums.den - fz
     if not (sums.den > 0 and den > 0):
         nan = np.array([math.nan, math.nan, 0.0])
         return nan, nan.copy()
-    dn_x = p[2] * f[0] - p[0] * f[2] + m[1]
-    dn_y = p[2] * f[1] - p[1] * f[2] - m[0]
+    dn_x = pz * fx - px * fz + my
+    dn_y = pz * fy - py * fz - mx
     exact = np.array([(sums.num_x + dn_x) / den, (sums.num_y + dn_y) / den, 0.0])
-    classic = np.array([sums.num_x / sums.den, sums.num_y / sums.den, 0.0])
-    if base_pose is None:
-        paper = np.array([classic[0] + dn_x / den, classic[1] + dn_y / den, 0.0])
+    classic_x, classic_y = sums.num_x / sums.den, sums.num_y / sums.den
+    if pose is None:
+        paper = np.array([classic_x + dn_x / den, classic_y + dn_y / den, 0.0])
         return paper, exact
-    pose = np.asarray(base_pose, float)
-    p_b = to_base_frame(p, pose)
-    f_b = vector_to_base_frame(f, pose[2])
-    m_b = vector_to_base_frame(m, pose[2])
-    classic_b = to_base_frame(classic, pose)
-    paper_b = np.array([classic_b[0] + (p_b[2] * f_b[0] - p_b[0] * f_b[2] + m_b[1]) / den,
-                        classic_b[1] + (p_b[2] * f_b[1] - p_b[1] * f_b[2] - m_b[0]) / den,
-                        0.0])
-    return to_odom_frame(paper_b, pose), exact
+    # the same in base_link (z and the vertical components are the same in both frames)
+    p_bx, p_by = pose.point_to_base_xy(px, py)
+    f_bx, f_by = pose.vector_to_base_xy(fx, fy)
+    m_bx, m_by = pose.vector_to_base_xy(mx, my)
+    classic_bx, classic_by = pose.point_to_base_xy(classic_x, classic_y)
+    paper_bx = classic_bx + (pz * f_bx - p_bx * fz + m_by) / den
+    paper_by = classic_by + (pz * f_by - p_by * fz - m_bx) / den
+    return np.array([*pose.point_to_odom_xy(paper_bx, paper_by), 0.0]), exact
 
 
 class ZmpObserver:
@@ -185,6 +197,9 @@ class ZmpObserver:
         self.accel = AccelerationEstimator(NQ, params.acceleration_cutoff)
         self._prev = None          # (q, v, wheel_rates) of the previous sample
         self._samples = 0
+        self._weight = np.array([0.0, 0.0, self.mass * self.g])   # [N] (read only)
+        self._strictly_lower = np.tri(NQ, k=-1, dtype=bool)       # mask below the diagonal
+        self._damping = None       # (wrench_damping, lambda^2 I), see _damping_matrix
 
     def reset(self) -> None:
         self.dob.reset()
@@ -206,8 +221,18 @@ class ZmpObserver:
     def friction(self, qd_arm: np.ndarray) -> np.ndarray:
         """Identified arm-joint friction [N m] (the sign of d in A qdd + h + d = tau)."""
         p = self.params
-        moving = np.abs(qd_arm) >= p.friction_velocity_threshold
-        return np.where(moving, p.coulomb_friction * np.sign(qd_arm), 0.0)
+        c, threshold = p.coulomb_friction, p.friction_velocity_threshold
+        # per joint in Python floats: 7 elements, numpy's per-call overhead would dominate
+        # (copysign(c, qd) = c sign(qd) for a moving joint, whose qd is not 0)
+        return np.array([math.copysign(c, qd) if abs(qd) >= threshold else 0.0
+                         for qd in np.asarray(qd_arm, float).tolist()])
+
+    def _damping_matrix(self) -> np.ndarray:
+        """lambda^2 I (6 x 6) of the damped pseudo-inverse, cached for the current params."""
+        lam = self.params.wrench_damping
+        if self._damping is None or self._damping[0] != lam:
+            self._damping = (lam, lam ** 2 * np.eye(6))
+        return self._damping[1]
 
     def update(self, q, v, tau_arm, dt: float, wheel_rates=None) -> ZmpEstimate:
         """Advance to the sample (q, v) reached after `tau_arm` [N m] (7) acted for `dt` [s].
@@ -222,11 +247,10 @@ class ZmpObserver:
         if q.shape != (NQ,) or v.shape != (NQ,) or tau_arm.shape != (7,):
             raise ValueError(f'q, v must be ({NQ},) and tau_arm (7,), got {q.shape}, '
                              f'{v.shape}, {tau_arm.shape}')
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))
-                and np.all(np.isfinite(tau_arm))):
+        if not (all_finite(q) and all_finite(v) and all_finite(tau_arm)):
             raise ValueError('non-finite q, v or tau_arm')
         wheels = None if wheel_rates is None else np.asarray(wheel_rates, float)
-        if wheels is not None and (wheels.shape != (2,) or not np.all(np.isfinite(wheels))):
+        if wheels is not None and (wheels.shape != (2,) or not all_finite(wheels)):
             raise ValueError(f'wheel_rates must be 2 finite rates, got {wheel_rates!r}')
         if self._prev is not None:
             if not (math.isfinite(dt) and dt > 0):
@@ -238,7 +262,7 @@ class ZmpObserver:
 
         # eqs. 11-14 at this sample: the arm rows of the nominal momentum balance
         M = pin.crba(model, data, q)
-        M = np.triu(M) + np.triu(M, 1).T
+        M = np.where(self._strictly_lower, M.T, M)   # crba fills the upper triangle
         C = pin.computeCoriolisMatrix(model, data, q, v)
         gvec = pin.computeGeneralizedGravity(model, data, q)
         h_momentum = (gvec - C.T @ v)[ARM]
@@ -267,20 +291,21 @@ class ZmpObserver:
         J = pin.computeFrameJacobian(model, data, q0, self.ee_frame_id,
                                      pin.LOCAL_WORLD_ALIGNED)[:, ARM]
         tool = data.oMf[self.ee_frame_id].translation.copy()
-        lam2 = p.wrench_damping ** 2
-        wrench = -np.linalg.solve(J @ J.T + lam2 * np.eye(6), J @ d)
+        JJt = J @ J.T
+        JJt += self._damping_matrix()
+        wrench = -np.linalg.solve(JJt, J @ d)
 
-        # eqs. 16-19
-        zmp_paper, zmp_exact = corrected_zmp(sums, wrench, tool, q0[:3])
+        # eqs. 16-19; the base_link conversions share one pose (and its cos/sin)
+        x0, y0, psi0 = q0[:3].tolist()
+        pose = PlanarPose(x0, y0, psi0)
+        zmp_paper, zmp_exact = _corrected_zmp(sums, wrench.tolist(), tool.tolist(), pose)
         zmp_classic = sums.zmp
         com = sums.com
-        weight = np.array([0.0, 0.0, self.mass * self.g])
-        ground_classic = sums.momentum_rate[:3] + weight
-        pose = q0[:3].copy()
+        ground_classic = sums.momentum_rate[:3] + self._weight
         return ZmpEstimate(
             zmp=zmp_paper, zmp_exact=zmp_exact, zmp_classic=zmp_classic, com=com.copy(),
-            zmp_base=to_base_frame(zmp_paper, q0), zmp_exact_base=to_base_frame(zmp_exact, q0),
-            zmp_classic_base=to_base_frame(zmp_classic, q0), com_base=to_base_frame(com, q0),
+            zmp_base=pose.point_to_base(zmp_paper), zmp_exact_base=pose.point_to_base(zmp_exact),
+            zmp_classic_base=pose.point_to_base(zmp_classic), com_base=pose.point_to_base(com),
             wrench=wrench, tool_position=tool, disturbance=d, ground_force=ground_classic
-            - wrench[:3], ground_force_classic=ground_classic, base_pose=pose, form=p.zmp_form,
-            dynamic=dynamic, sums=sums)
+            - wrench[:3], ground_force_classic=ground_classic, base_pose=np.array([x0, y0, psi0]),
+            form=p.zmp_form, dynamic=dynamic, sums=sums)

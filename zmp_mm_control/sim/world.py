@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
+from ..core.finite import all_finite
 from ..core.model import ARM_JOINTS, JOINT_NAMES, WHEEL_JOINTS
 
 N_JOINTS = len(JOINT_NAMES)
@@ -88,7 +89,7 @@ class PlantState:
 
     @property
     def base_yaw(self) -> float:
-        x, y, z, w = self.base_orientation
+        x, y, z, w = _floats(self.base_orientation)
         return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
@@ -204,7 +205,9 @@ class World:
     # --- stepping ---------------------------------------------------------------------
     def saturate(self, effort: np.ndarray) -> np.ndarray:
         """Efforts clipped to the URDF limits [N m]."""
-        return np.clip(effort, -self.effort_limit, self.effort_limit)
+        # = np.clip(effort, -limit, limit), without np.clip's ~1 us of Python-level overhead
+        limit = self.effort_limit
+        return np.minimum(np.maximum(effort, -limit), limit)
 
     def step(self, effort: np.ndarray | None = None, brake: bool = False) -> PlantState:
         """Apply `effort` [N m] (9, JOINT_NAMES order; saturated) for one dt, or brake."""
@@ -214,7 +217,7 @@ class World:
             self._braking = True
         else:
             effort = np.asarray(effort, float)
-            if effort.shape != (N_JOINTS,) or not np.all(np.isfinite(effort)):
+            if effort.shape != (N_JOINTS,) or not all_finite(effort):
                 raise ValueError(f'effort must be {N_JOINTS} finite torques, got {effort}')
             self._apply_friction()
             self._applied = self.saturate(effort)
@@ -229,10 +232,10 @@ class World:
     def _apply_friction(self) -> None:
         cfg = self.config
         c = self.client
-        velocities = [s[1] for s in p.getJointStates(self.robot, self.arm_indices,
-                                                     physicsClientId=c)]
-        arm = [cfg.static_friction if abs(v) < cfg.stiction_velocity else cfg.dynamic_friction
-               for v in velocities]
+        static, dynamic, stiction = (cfg.static_friction, cfg.dynamic_friction,
+                                     cfg.stiction_velocity)
+        arm = [static if abs(s[1]) < stiction else dynamic
+               for s in p.getJointStates(self.robot, self.arm_indices, physicsClientId=c)]
         wheels = [cfg.rolling_resistance * self._normal[name] * self.wheel_radius
                   for name in WHEEL_LINKS]
         p.setJointMotorControlArray(self.robot, self.indices, p.VELOCITY_CONTROL,
@@ -247,18 +250,22 @@ class World:
                                     physicsClientId=self.client)
 
     def _read_contacts(self) -> None:
+        """Normal force per support link [N] and the centre of pressure (odom [m], nan: no
+        contact) from the contact points of the last step."""
         normal = {name: 0.0 for name in self._normal}
         force_sum = 0.0
-        moment = np.zeros(3)
+        mx = my = mz = 0.0          # sum fn * position [N m], in Python floats (few contacts)
         for cp in p.getContactPoints(self.robot, self.plane, physicsClientId=self.client):
             fn = cp[9]
             name = self.support_links.get(cp[3])
             if name is not None:
                 normal[name] += fn
             force_sum += fn
-            moment += fn * np.asarray(cp[6])
+            x, y, z = cp[6]          # contact position on the robot, odom [m]
+            mx, my, mz = mx + fn * x, my + fn * y, mz + fn * z
         self._normal = normal
-        self._cop = moment / force_sum if force_sum > 1e-9 else np.full(3, np.nan)
+        self._cop = (np.array([mx / force_sum, my / force_sum, mz / force_sum])
+                     if force_sum > 1e-9 else np.full(3, np.nan))
         for name in WHEEL_LINKS:
             self._off_ground[name] = self._off_ground[name] + 1 if normal[name] <= 0 else 0
 
@@ -275,19 +282,19 @@ class World:
         com_pos, com_orn = p.getBasePositionAndOrientation(self.robot, physicsClientId=c)
         base_pos, base_orn = p.multiplyTransforms(com_pos, com_orn, *self._base_from_com)
         v_com, omega = p.getBaseVelocity(self.robot, physicsClientId=c)
-        omega = np.asarray(omega)
-        v_base = np.asarray(v_com) + np.cross(omega, np.asarray(base_pos) - np.asarray(com_pos))
+        v_base = _point_velocity(v_com, omega, base_pos, com_pos)
         ee = p.getLinkState(self.robot, self.ee_index, computeForwardKinematics=1,
                             physicsClientId=c)
-        rot = np.array(p.getMatrixFromQuaternion(base_orn)).reshape(3, 3)
-        tilt = float(math.acos(max(-1.0, min(1.0, rot[2, 2]))))
+        # R[2, 2] of the row-major 3 x 3 rotation: the cosine of the base's tilt
+        cos_tilt = p.getMatrixFromQuaternion(base_orn)[8]
+        tilt = float(math.acos(max(-1.0, min(1.0, cos_tilt))))
         lift_steps = int(round(self.config.lift_time / self.config.dt))
-        lifted = any(n >= lift_steps for n in self._off_ground.values())
+        lifted = max(self._off_ground.values()) >= lift_steps   # a wheel off for lift_time
         if tilt > self.config.tilt_limit or lifted:
             self._tipped = True   # latched: a tipped robot stays reported as tipped
         return PlantState(t=self.t, position=position, velocity=velocity, effort=applied,
                           base_position=np.asarray(base_pos), base_orientation=np.asarray(base_orn),
-                          base_linear_velocity=v_base, base_angular_velocity=omega,
+                          base_linear_velocity=v_base, base_angular_velocity=np.array(omega),
                           ee_position=np.asarray(ee[4]), ee_orientation=np.asarray(ee[5]),
                           cop=self._cop.copy(), normal_forces=dict(self._normal), tilt=tilt,
                           tipped=self._tipped, braking=self._braking)
@@ -295,11 +302,27 @@ class World:
     def model_configuration(self, state: PlantState | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The core model's (q, v): [x0, y0, psi0, q1..q7] and rates, from the ground truth."""
         s = self.state() if state is None else state
-        yaw = s.base_yaw
-        q = np.concatenate([[s.base_position[0], s.base_position[1], yaw], s.position[:7]])
-        v = np.concatenate([[s.base_linear_velocity[0], s.base_linear_velocity[1],
-                             s.base_angular_velocity[2]], s.velocity[:7]])
+        # built from Python floats: np.concatenate of scalars and slices costs ~3x more
+        x0, y0, _ = _floats(s.base_position)
+        vx, vy, _ = _floats(s.base_linear_velocity)
+        q = np.array([x0, y0, s.base_yaw, *_floats(s.position)[:7]])
+        v = np.array([vx, vy, _floats(s.base_angular_velocity)[2], *_floats(s.velocity)[:7]])
         return q, v
+
+
+def _floats(values) -> list:
+    """A 1-d array or sequence as a list of Python floats (cheap scalar arithmetic)."""
+    return np.asarray(values, float).tolist()
+
+
+def _point_velocity(v_ref, omega, point, ref) -> np.ndarray:
+    """Velocity [m/s] of a point of a rigid body, ``v_ref + omega x (point - ref)``, from 3-tuples
+    (odom). Written out in floats: np.cross costs ~15 us of overhead on (3,) arrays."""
+    wx, wy, wz = omega
+    rx, ry, rz = point[0] - ref[0], point[1] - ref[1], point[2] - ref[2]
+    return np.array([v_ref[0] + (wy * rz - wz * ry),
+                     v_ref[1] + (wz * rx - wx * rz),
+                     v_ref[2] + (wx * ry - wy * rx)])
 
 
 def _wheel_axle_height(urdf_text: str) -> float:

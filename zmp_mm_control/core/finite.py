@@ -1,0 +1,12 @@
+"""A cheap finiteness check for the small arrays of one control tick."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def all_finite(x: np.ndarray) -> bool:
+    """``np.all(np.isfinite(x))`` for a small 1-d float array, ~10x cheaper: a sum is finite
+    only if every term is (the exact check runs only when it is not, e.g. on an overflow)."""
+    return math.isfinite(sum(x.tolist())) or bool(np.isfinite(x).all())
