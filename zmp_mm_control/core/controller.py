@@ -25,9 +25,12 @@ only along its heading, see ``diffdrive.py``) with ``qdot = S nu``:
 
 Speed (bench/bench_controller.py): pinocchio is a small share of a tick; most of it is numpy's
 per-call overhead on 2- to 10-sized arrays, so the code keeps the number of array operations
-down (one dynamics pass, constants built once, 2-vectors in plain floats, no full update of the
-observer on any one tick). test/core/test_controller_equivalence.py holds the original
-algorithm and checks that the torques agree.
+down (one dynamics pass, constants built once, 2- to 6-vectors in plain floats, small closed
+forms instead of np.linalg where they are exact enough, no full update of the observer on any
+one tick). Matrix products are written ``a.dot(b)``: at these sizes ``a @ b`` costs about twice
+as much per call (matmul's gufunc set-up), for the same BLAS result.
+test/core/test_controller_equivalence.py holds the original algorithm and checks that the
+torques agree.
 
 A tick that cannot be computed (non-finite input, singular task) returns a defined safe command
 (``mode='brake'``: arm gravity-compensated and damped, wheels braked) with the reason; nothing
@@ -38,12 +41,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, fields, replace
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from . import diffdrive as dd
 from .dob import JointDisturbanceObserver
+from .finite import all_finite
 from .manipulability import ManipulabilityConfig, ManipulabilityObserver
 from .model import ARM, NQ, RobotModel
 from .zmp_feedforward import zmp_shift_rows
@@ -180,6 +185,19 @@ class ReducedDynamics:
     oMe: pin.SE3           # tool placement in odom
 
 
+class _Dynamics(NamedTuple):
+    """ReducedDynamics's fields in its order, for the controller's own use."""
+    M: np.ndarray
+    h: np.ndarray
+    J: np.ndarray
+    drift: np.ndarray
+    S: np.ndarray
+    Sdot_nu: np.ndarray
+    qdot: np.ndarray
+    J_full: np.ndarray
+    oMe: pin.SE3
+
+
 def feedforward_base_command(reference: Reference, yaw: float) -> BaseCommand:
     """Eqs. 28-30 with the ZMP terms zero: follow the reference's motion along the heading."""
     heading = np.array([math.cos(yaw), math.sin(yaw)])
@@ -213,15 +231,23 @@ class WholeBodyController:
         self._wheel_spin_inertia = self.base.wheel_inertia * Jkinv.T @ Jkinv
         # Constant per-tick matrices, built once. Wheel vectors at the boundary are in joint
         # order [left, right]; the paper's are [right, left]: the reversal is folded in.
-        self._J_k = dd.J_k(self.base)
-        self._wheel_to_reduced = Jkinv.T[:, ::-1].copy()      # [tau_l, tau_r] -> [f, tau_z]
-        self._reduced_to_wheel = dd.J_k(self.base).T[::-1].copy()   # [f, tau_z] -> [l, r]
+        J_k = dd.J_k(self.base)
+        self._J_k_floats = J_k.tolist()                       # [thetadd_r, _l] -> base accel.
+        # Joint-order efforts [arm, left, right] <-> reduced forces [f, tau_z, arm]: the wheel
+        # maps and the reordering in one 9 x 9 each (one product instead of four operations)
+        self._joint_to_reduced = np.zeros((NU, 9))
+        self._joint_to_reduced[:2, 7:] = Jkinv.T[:, ::-1]     # [tau_l, tau_r] -> [f, tau_z]
+        self._joint_to_reduced[2:, :7] = np.eye(7)
+        self._reduced_to_joint = np.zeros((9, NU))
+        self._reduced_to_joint[7:, :2] = J_k.T[::-1]          # [f, tau_z] -> [tau_l, tau_r]
+        self._reduced_to_joint[:7, 2:] = np.eye(7)
         self._S_template = np.zeros((NQ, NU))    # S(yaw) but for cos/sin of the base block
         self._S_template[3:, 2:] = np.eye(7)
         self._S_template[2, 1] = 1.0
-        self._lower = np.tril_indices(NQ, -1)
+        self._lower = np.tri(NQ, k=-1, dtype=bool)   # the mask below the diagonal
         self._kp = np.array([config.kp_position] * 3 + [config.kp_orientation] * 3)[:self.n_task]
         self._kd = np.array([config.kd_position] * 3 + [config.kd_orientation] * 3)[:self.n_task]
+        self._kp_floats, self._kd_floats = self._kp.tolist(), self._kd.tolist()
         self._hold: Reference | None = None
         self._last_effort: np.ndarray | None = None
         self._ticks = 0
@@ -300,12 +326,16 @@ class WholeBodyController:
         ``M nud + h = tau_r`` with ``qdot = S nu``, ``qdd = S nud + Sdot nu``; J, drift: the
         tool Jacobian on nu and ``J nud + drift`` its (classical) acceleration.
         """
+        return ReducedDynamics(*self._reduced_dynamics(q, nu))
+
+    def _reduced_dynamics(self, q: np.ndarray, nu: np.ndarray) -> '_Dynamics':
+        """reduced_dynamics as a named tuple (cheaper to build than the frozen dataclass)."""
         model, data, frame = self.model.model, self.model.data, self.model.ee_frame_id
         yaw = float(q[2])
         c, s = math.cos(yaw), math.sin(yaw)
         S = self._S_template.copy()
         S[0, 0], S[1, 0] = c, s                    # the base block S_b(yaw)
-        qdot = S @ nu
+        qdot = S.dot(nu)
         v0w0 = float(nu[0]) * float(nu[1])
         Sdot_nu = np.zeros(NQ)
         Sdot_nu[0], Sdot_nu[1] = -s * v0w0, c * v0w0
@@ -318,14 +348,13 @@ class WholeBodyController:
         acc = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
         drift = np.array(acc.vector[:self.n_task])                # Jdot qdot + J Sdot nu
         A = pin.crba(model, data, q, pin.Convention.WORLD)
-        A[self._lower] = A.T[self._lower]        # symmetric whether or not crba fills below
+        np.copyto(A, A.T, where=self._lower)     # symmetric whether or not crba fills below
         J_full = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
         oMe = pin.SE3(data.oMf[frame])
-        M = S.T @ A @ S
+        M = S.T.dot(A).dot(S)
         M[:2, :2] += self._wheel_spin_inertia
-        return ReducedDynamics(M=M, h=S.T @ h_plus, J=(J_full @ S)[:self.n_task],
-                               drift=drift, S=S, Sdot_nu=Sdot_nu, qdot=qdot, J_full=J_full,
-                               oMe=oMe)
+        return _Dynamics(M, S.T.dot(h_plus), J_full[:self.n_task].dot(S), drift, S, Sdot_nu, qdot,
+                         J_full, oMe)
 
     # --- internals -----------------------------------------------------------------
     @staticmethod
@@ -342,18 +371,18 @@ class WholeBodyController:
         cfg = self.config
         q = self._q(obs)
         nu = np.concatenate([obs.base_velocity, obs.arm_velocity])
-        rd = self.reduced_dynamics(q, nu)
+        rd = self._reduced_dynamics(q, nu)
         M, hr, J, drift, J_full, oMe = rd.M, rd.h, rd.J, rd.drift, rd.J_full, rd.oMe
         M_inv = np.linalg.inv(M)
 
         # 2. priority 1: the end-effector, eq. 20 and eqs. 1-4
         R_ref = _rotation(ref.quaternion)
-        ee_twist = J_full @ rd.qdot
+        ee_twist = J_full.dot(rd.qdot)
         alpha = self._task_acceleration(ref, R_ref, oMe, ee_twist)
         task = task_dynamics(J, M_inv, cfg.max_condition)
         mu = task_bias_force(task, M_inv, hr, drift)
-        h_c = task.Lambda @ alpha + mu                                  # eq. 1
-        nud_task = task.Jtilde @ (alpha - drift)                        # what h_c accelerates
+        h_c = task.Lambda.dot(alpha) + mu                               # eq. 1
+        nud_task = task.Jtilde.dot(alpha - drift)                       # what h_c accelerates
 
         # 3. priority 2: the base, in the null space of the task
         nud_base, N2, base_cmd = self._base_acceleration(obs, base_cmd, task, M_inv, nud_task,
@@ -362,30 +391,28 @@ class WholeBodyController:
         # 4. priority 3: the arm toward greatest manipulability, eq. 40
         self._observe_manipulability(q, ref, R_ref, dt)
         a_posture = self._posture_acceleration(obs)
-        nud = nud_base + N2 @ (a_posture - nud_base)
-        tau_null = hr + M @ (nud - nud_task)          # lies in range(N^T): M N = N^T M
-        tau = J.T @ h_c + task.NT @ tau_null          # eq. 3
+        nud = nud_base + N2.dot(a_posture - nud_base)
+        tau_null = hr + M.dot(nud - nud_task)         # lies in range(N^T): M N = N^T M
+        tau = J.T.dot(h_c) + task.NT.dot(tau_null)    # eq. 3
 
         # 5. disturbance observer on every coordinate
         if cfg.dob_enabled and obs.applied_effort is not None:
             applied = np.asarray(obs.applied_effort, float)
-            tau_applied = np.concatenate([self._wheel_to_reduced @ applied[7:], applied[:7]])
+            tau_applied = self._joint_to_reduced.dot(applied)
             dhat = self.dob.update(M, hr, tau_applied, nu, dt)
             tau = tau + dhat
         else:
             dhat = np.zeros(NU)
 
         # reduced forces -> actuator torques (joint order: arm, left, right)
-        effort = np.empty(9)
-        effort[:7] = tau[2:]
-        effort[7:] = self._reduced_to_wheel @ tau[:2]
-        if not np.isfinite(effort).all():
+        effort = self._reduced_to_joint.dot(tau)
+        if not all_finite(effort):
             raise FloatingPointError('computed torque is not finite')
         effort, saturated = self._limit(effort, dt)
         self._ticks += 1
+        pose = pin.SE3ToXYZQUAT(oMe)       # [x y z qx qy qz qw], one call for both fields
         return Command(effort=effort, mode=mode, saturated=saturated, base_command=base_cmd,
-                       ee_position=oMe.translation.copy(),
-                       ee_quaternion=pin.Quaternion(oMe.rotation).coeffs().copy(),
+                       ee_position=pose[:3], ee_quaternion=pose[3:],
                        ee_twist=ee_twist, disturbance=dhat.copy(),
                        # w at q from this tick's Jacobian (no second kinematics pass)
                        manipulability=self.manipulability.measure(J_full[:, ARM]))
@@ -398,14 +425,17 @@ class WholeBodyController:
         if self.n_task == 3:
             return (ref.linear_acceleration + self._kd * (ref.linear_velocity - ee_twist[:3])
                     + self._kp * e_pos)
-        error = np.concatenate([e_pos, pin.log3(R_ref @ oMe.rotation.T)])
-        velocity = np.concatenate([ref.linear_velocity, ref.angular_velocity])
-        acceleration = np.concatenate([ref.linear_acceleration, ref.angular_acceleration])
-        return acceleration + self._kd * (velocity - ee_twist) + self._kp * error
+        # The 6 components in floats (the same products and sums as the vector form): joining
+        # the references' 3-vectors into 6-vectors first cost more than the arithmetic.
+        error = e_pos.tolist() + pin.log3(R_ref.dot(oMe.rotation.T)).tolist()
+        velocity = _floats(ref.linear_velocity) + _floats(ref.angular_velocity)
+        acceleration = _floats(ref.linear_acceleration) + _floats(ref.angular_acceleration)
+        return np.array([a + kd * (v - w) + kp * e for a, v, w, e, kp, kd in zip(
+            acceleration, velocity, ee_twist.tolist(), error, self._kp_floats, self._kd_floats)])
 
     def _base_acceleration(self, obs: Observation, base_cmd: BaseCommand, task: TaskDynamics,
                            M_inv: np.ndarray, nud_task: np.ndarray, q: np.ndarray,
-                           rd: 'ReducedDynamics', dt: float
+                           rd: '_Dynamics', dt: float
                            ) -> tuple[np.ndarray, np.ndarray, BaseCommand]:
         """Priority 2 (eqs. 21-27, 33): (nud with the base's share, the null space left, the
         base command the velocity loop followed)."""
@@ -429,15 +459,20 @@ class WholeBodyController:
             base_cmd = self._shaped_base_command(obs, base_cmd, base_task, nud_task, q, rd, dt)
         else:
             self._v_shaped = None
-        thetadd_ref = self.wheel_controller.reference_acceleration(   # eq. 27, [right, left]
+        # eq. 27's wheel accelerations [right, left] -> the base's [v0dot, psi0ddot] reference,
+        # less the task's share: 2-vectors, in floats
+        acc_r, acc_l = self.wheel_controller.reference_acceleration_floats(
             (base_cmd.v0, base_cmd.psi0_dot), (base_cmd.v0_dot, base_cmd.psi0_ddot), wheel_rl)
-        alpha_base = self._J_k @ thetadd_ref                    # [v0dot, psi0ddot] ref
-        nud_base = nud_task + base_task.Jtilde @ (alpha_base - nud_task[:2])
-        return nud_base, task.N @ base_task.N, base_cmd
+        (k00, k01), (k10, k11) = self._J_k_floats
+        task_v0dot, task_psi0ddot = nud_task[:2].tolist()
+        shortfall = np.array((k00 * acc_r + k01 * acc_l - task_v0dot,
+                              k10 * acc_r + k11 * acc_l - task_psi0ddot))
+        nud_base = nud_task + base_task.Jtilde.dot(shortfall)
+        return nud_base, task.N.dot(base_task.N), base_cmd
 
     def _shaped_base_command(self, obs: Observation, base_cmd: BaseCommand,
                              base_task: TaskDynamics, nud_task: np.ndarray, q: np.ndarray,
-                             rd: 'ReducedDynamics', dt: float) -> BaseCommand:
+                             rd: '_Dynamics', dt: float) -> BaseCommand:
         """Base accelerations that put the predicted ZMP at the target.
 
         The ZMP in base_link is ``COM + R nud + r0`` (core/zmp_feedforward.py), affine in the
@@ -459,11 +494,14 @@ class WholeBodyController:
         dx, dy = float(com[0] - q[0]), float(com[1] - q[1])
         com_x, com_y = c * dx + s * dy, -s * dx + c * dy
         v_x, v_y = float(obs.base_velocity[0]), float(obs.base_velocity[1])    # measured
-        Jt = base_task.Jtilde
-        G = R @ Jt                                     # base accelerations -> ZMP
-        free_x, free_y = (R @ (nud_task - Jt @ nud_task[:2]) + r0).tolist()
-        free_x += com_x                                # the ZMP with the base not accelerating
-        free_y += com_y
+        G = R.dot(base_task.Jtilde)                    # base accelerations -> ZMP
+        (g00, g01), (g10, g11) = G.tolist()
+        # the ZMP with the base not accelerating: R (nud_task - Jtilde nud_task[:2]) + r0 + COM
+        task_x, task_y = R.dot(nud_task).tolist()
+        base_x, base_y = nud_task[:2].tolist()
+        r0_x, r0_y = r0.tolist()
+        free_x = task_x - (g00 * base_x + g01 * base_y) + r0_x + com_x
+        free_y = task_y - (g10 * base_x + g11 * base_y) + r0_y + com_y
         zmp_measured = base_cmd.zmp_measured
         if zmp_measured is not None:
             zmp_measured = (float(zmp_measured[0]), float(zmp_measured[1]))
@@ -510,7 +548,6 @@ class WholeBodyController:
         self._reach_rate += (v_x - cmd_x - self._reach_rate) * k
         b_x = goal_x + cfg.zmp_damping * self._reach_rate - off_x - free_x
         b_y = goal_y + cfg.zmp_yaw_damping * (v_y - self._yaw_rate_slow) - off_y - free_y
-        (g00, g01), (g10, g11) = G.tolist()
         det = g00 * g11 - g01 * g10                    # G a = b by Cramer's rule
         a_x = (g11 * b_x - g01 * b_y) / det if det != 0 else math.nan
         a_y = (g00 * b_y - g10 * b_x) / det if det != 0 else math.nan
@@ -567,14 +604,17 @@ class WholeBodyController:
 
     def _limit(self, effort: np.ndarray, dt: float) -> tuple[np.ndarray, bool]:
         """Saturate at the URDF limits, then limit the change since the last command."""
+        # np.minimum / np.maximum: np.clip without its overhead; "did it change" as a list
+        # comparison (one C loop over 9 floats, where (a != b).any() is two numpy calls)
         limit = self.effort_limit
-        clipped = np.minimum(np.maximum(effort, -limit), limit)   # np.clip, without overhead
-        saturated = bool((clipped != effort).any())
+        clipped = np.minimum(np.maximum(effort, -limit), limit)
+        clipped_list = clipped.tolist()
+        saturated = clipped_list != effort.tolist()
         if self._last_effort is not None:
             step = self.config.torque_rate_limit * dt
             last = self._last_effort
             limited = np.minimum(np.maximum(clipped, last - step), last + step)
-            saturated = saturated or bool((limited != clipped).any())
+            saturated = saturated or limited.tolist() != clipped_list
             clipped = limited
         self._last_effort = clipped.copy()
         return clipped, saturated
@@ -583,6 +623,11 @@ class WholeBodyController:
 def _rotation(quaternion) -> np.ndarray:
     """The rotation matrix of a (possibly unnormalised) quaternion x y z w."""
     return pin.Quaternion(np.asarray(quaternion, float)).normalized().toRotationMatrix()
+
+
+def _floats(vector) -> list:
+    """A reference's 3-vector as a list of floats."""
+    return np.asarray(vector, float).tolist()
 
 
 def _wheel_effort_limit(model: RobotModel) -> float:
@@ -601,11 +646,13 @@ _REFERENCE_FIELDS = ('position', 'quaternion', 'linear_velocity', 'angular_veloc
 
 
 def _all_finite(values) -> bool:
-    """One isfinite over all the arrays (the common case); False if they cannot be joined,
-    so that the caller's per-field check names the culprit (or raises as it always did)."""
+    """Whether every entry of these 1-d arrays is finite, in one sum on floats (the common
+    case: a sum is finite only if every term is); False if they are not all 1-d arrays of
+    numbers or a finite sum overflowed, so that the caller's per-field check decides (names the
+    culprit, or raises as it always did)."""
     try:
-        return bool(np.isfinite(np.concatenate(values, dtype=float)).all())
-    except (TypeError, ValueError):
+        return math.isfinite(sum([sum(value.tolist()) for value in values]))
+    except (TypeError, ValueError, AttributeError, OverflowError):
         return False
 
 
@@ -629,5 +676,5 @@ def _check_finite_reference(ref: Reference) -> None:
             value = np.asarray(getattr(ref, name), float)
             if not np.all(np.isfinite(value)):
                 raise ValueError(f'reference {name} is not finite: {value}')
-    if math.hypot(*(float(c) for c in ref.quaternion)) < 1e-6:
+    if math.hypot(*np.asarray(ref.quaternion, float).ravel().tolist()) < 1e-6:
         raise ValueError('reference quaternion is zero')

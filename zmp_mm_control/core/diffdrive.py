@@ -103,7 +103,13 @@ class WheelVelocityController:
     def reference_acceleration(self, base_velocity_cmd: np.ndarray,
                                base_acceleration_cmd: np.ndarray,
                                wheel_velocity: np.ndarray) -> np.ndarray:
-        """Commands on [v0, psi0_dot] and their rates; wheel_velocity [thetad_r, thetad_l].
+        """Commands on [v0, psi0_dot] and their rates; wheel_velocity [thetad_r, thetad_l]."""
+        return np.array(self.reference_acceleration_floats(
+            base_velocity_cmd, base_acceleration_cmd, wheel_velocity))
+
+    def reference_acceleration_floats(self, base_velocity_cmd, base_acceleration_cmd,
+                                      wheel_velocity) -> tuple[float, float]:
+        """reference_acceleration as a (right, left) pair of floats [rad/s^2].
 
         Two-element arithmetic in plain floats (numpy's per-call overhead would be most of the
         cost at this size); the same products and sums as the matrix form of eqs. 23-24.
@@ -115,8 +121,8 @@ class WheelVelocityController:
         thetad_r, thetad_l = a * v + b * w, a * v + -b * w             # eq. 23
         thetadd_r, thetadd_l = a * vd + b * wd, a * vd + -b * wd       # eq. 24
         K = self.K_v
-        return np.array([K * (thetad_r - float(wheel_velocity[0])) + thetadd_r,
-                         K * (thetad_l - float(wheel_velocity[1])) + thetadd_l])
+        return (K * (thetad_r - float(wheel_velocity[0])) + thetadd_r,
+                K * (thetad_l - float(wheel_velocity[1])) + thetadd_l)
 
     def torques(self, base_velocity_cmd: np.ndarray, base_acceleration_cmd: np.ndarray,
                 wheel_velocity: np.ndarray) -> np.ndarray:

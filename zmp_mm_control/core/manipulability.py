@@ -17,6 +17,7 @@ separable joint-limit barrier keeps its finite difference, evaluated for all joi
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,7 +104,9 @@ class ManipulabilityObserver:
     def measure(self, J_arm: np.ndarray) -> float:
         """sqrt(det(J J^T)) of the measure_rows first rows of an arm tool Jacobian (6 x 7)."""
         J = J_arm[:self.config.measure_rows]
-        return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+        G = J.dot(J.T)
+        det = _det_3x3(G) if G.shape[0] == 3 else float(np.linalg.det(G))
+        return math.sqrt(max(det, 0.0))          # (nan stays nan)
 
     def objective(self, q: np.ndarray) -> float:
         """log w plus the joint-limit barrier: what the ascent maximises."""
@@ -136,8 +139,8 @@ class ManipulabilityObserver:
         e_pos = target.translation - current.translation
         if self.config.task_dims == 3:
             return e_pos
-        e_rot = pin.log3(target.rotation @ current.rotation.T)   # odom axes
-        return np.concatenate([e_pos, e_rot])
+        e_rot = pin.log3(target.rotation.dot(current.rotation.T))   # odom axes
+        return np.concatenate((e_pos, e_rot))
 
     def iterate(self, q: np.ndarray, target: pin.SE3, arm: np.ndarray | None = None
                 ) -> np.ndarray:
@@ -197,8 +200,8 @@ class ManipulabilityObserver:
         # the right singular vectors np.linalg.pinv keeps, s > 1e-6 s_max).
         u, s, vt = np.linalg.svd(J_arm[:self.config.task_dims], full_matrices=False)
         kept = s > 1e-6 * s[0]
-        s_inv = np.divide(1.0, s, where=kept, out=np.zeros_like(s))
-        step = vt.T @ (s_inv * (u.T @ self._error(data.oMf[frame], target)))
+        s_inv = np.divide(1.0, s, where=kept, out=np.zeros(s.shape))
+        step = vt.T.dot(s_inv * u.T.dot(self._error(data.oMf[frame], target)))
         return _Linearisation(arm=qs[ARM], J_arm=J_arm, vt=vt, kept=kept, step=step,
                               barrier_gradient=self._barrier_gradient(qs[ARM]))
 
@@ -207,9 +210,9 @@ class ManipulabilityObserver:
         # (the barrier's part was computed with the linearisation: it balances the halves)
         gradient = (_log_manipulability_gradient(lin.J_arm, self.config.measure_rows)
                     + lin.barrier_gradient)
-        null_gradient = gradient - lin.vt.T @ (lin.kept * (lin.vt @ gradient))
+        null_gradient = gradient - lin.vt.T.dot(lin.kept * lin.vt.dot(gradient))
         step = lin.step + self.config.ascent_step * null_gradient
-        return np.clip(lin.arm + step, self._lo, self._hi)
+        return np.minimum(np.maximum(lin.arm + step, self._lo), self._hi)   # np.clip, cheaper
 
     def solve(self, q: np.ndarray, target: pin.SE3, iterations: int = 300,
               starts: int = 8, spread: float = 0.6, seed: int = 0) -> np.ndarray:
@@ -250,19 +253,29 @@ def _log_manipulability_gradient(J_arm: np.ndarray, rows: int) -> np.ndarray:
     w below 1e-12 (a singular arm): the objective is clipped flat there, gradient zero.
     """
     J = J_arm[:rows]
-    G = J @ J.T
-    if not np.linalg.det(G) > 1e-24:
+    G = J.dot(J.T)
+    det = _det_3x3(G) if rows == 3 else np.linalg.det(G)
+    if not det > 1e-24:
         return np.zeros(J_arm.shape[1])
+    # (np.linalg.solve, not G's adjugate: q* feeds eq. 40 through its rate, which amplifies
+    # rounding ~1e4-fold; the adjugate moved the torques by 1e-12 N m for ~1.5 us a tick)
     P = np.linalg.solve(G, J)
     V, Z = J_arm[:3], J_arm[3:]
     n = J_arm.shape[1]
-    skew = (Z.T @ _SKEW).reshape(3 * n, 3)        # stacked [z_i]x
-    Zx_V = (skew @ V).reshape(n, 3, n)            # [i, :, j] = z_i x v_j
+    skew = Z.T.dot(_SKEW).reshape(3 * n, 3)       # stacked [z_i]x
+    Zx_V = skew.dot(V).reshape(n, 3, n)           # [i, :, j] = z_i x v_j
     # grad_i = sum over j, r of mask_ij (z_i x v_j)_r P_rj and (z_j x v_i)_r P_rj, ...
     Pv = P[:3]
     grad = np.einsum('irj,rj,ij->i', Zx_V, Pv, _UPPER)                # i <= j
     grad += np.einsum('jri,rj,ji->i', Zx_V, Pv, _STRICT_UPPER)        # i > j
     if rows == 6:
-        Zx_Z = (skew @ Z).reshape(n, 3, n)        # [i, :, j] = z_i x z_j
+        Zx_Z = skew.dot(Z).reshape(n, 3, n)       # [i, :, j] = z_i x z_j
         grad += np.einsum('irj,rj,ij->i', Zx_Z, P[3:], _STRICT_UPPER)  # i < j
     return grad
+
+
+def _det_3x3(G: np.ndarray) -> float:
+    """det G of a 3 x 3 by cofactors on floats (np.linalg.det's wrapper costs ~2 us a call)."""
+    (a, b, c), (d, e, f), (g, h, i) = G.tolist()
+    return a * (e * i - f * h) + b * (f * g - d * i) + c * (d * h - e * g)
+

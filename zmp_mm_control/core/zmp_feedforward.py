@@ -29,17 +29,21 @@ def zmp_shift_rows(model: pin.Model, data: pin.Data, q: np.ndarray, qdot: np.nda
                    ) -> tuple[np.ndarray, np.ndarray]:
     """(R (2, nu), r0 (2,)): the ZMP's shift from the COM ground projection [m] in base_link
     axes (x forward, y left) is ``R nud + r0`` for reduced accelerations nud."""
-    A_G = pin.ccrba(model, data, q, qdot).copy()
-    H = A_G @ S                                   # h_G' = H nud + h0
-    # h0 = A_G Sdot nu + Adot_G qdot: the momentum rate at nud = 0, in one pass
+    A_G = pin.ccrba(model, data, q, qdot)         # h_G' = A_G S nud + h0
+    # h0 = A_G Sdot nu + Adot_G qdot: the momentum rate at nud = 0, in one pass (it leaves
+    # data.Ag as ccrba left it)
     pin.computeCentroidalMomentumTimeVariation(model, data, q, qdot, Sdot_nu)
-    h0 = np.concatenate([data.dhg.linear, data.dhg.angular])
-    c_z = float(data.com[0][2])
-    mg = mass * gravity
-    # odom-axes shift rows: x: -(c_z p'_x + L'_y) / mg ; y: -(c_z p'_y - L'_x) / mg
-    rows = np.vstack([-(c_z * H[0] + H[4]), -(c_z * H[1] - H[3])]) / mg
-    bias = np.array([-(c_z * h0[0] + h0[4]), -(c_z * h0[1] - h0[3])]) / mg
-    yaw = float(q[2])
-    c, s = math.cos(yaw), math.sin(yaw)
-    to_base = np.array([[c, s], [-s, c]])
-    return to_base @ rows, to_base @ bias
+    W = _momentum_rate_to_shift(float(data.com[0][2]), mass * gravity, float(q[2]))
+    return W.dot(A_G).dot(S), W.dot(data.dhg.vector)
+
+
+def _momentum_rate_to_shift(c_z: float, mg: float, yaw: float) -> np.ndarray:
+    """W (2 x 6): the shift in base_link axes [m] of a centroidal momentum rate [p'; L'_G]
+    (odom axes), COM height c_z [m], weight mg [N], base heading yaw [rad].
+
+    In odom axes the shift is x: -(c_z p'_x + L'_y) / mg, y: -(c_z p'_y - L'_x) / mg; base_link
+    axes rotate that by -yaw. One small matrix built from floats: applying it is one product
+    where the rows, then the rotation, were several array operations each."""
+    c, s = math.cos(yaw) / mg, math.sin(yaw) / mg
+    return np.array([[-c * c_z, -s * c_z, 0.0, s, -c, 0.0],
+                     [s * c_z, -c * c_z, 0.0, c, s, 0.0]])
