@@ -41,6 +41,13 @@ def _wait_recorded(probe, expected: dict, timeout: float) -> bool:
     return probe.spin_until(done, timeout)
 
 
+def _shortfall(probe, expected: dict) -> dict:
+    """{topic: (recorded, published)} of the topics the recorder's last status has short."""
+    status = _latest_status(probe)
+    counts = status_counts(status) if status is not None else {}
+    return {t: (counts.get(t, 0), n) for t, n in expected.items() if counts.get(t, 0) < n}
+
+
 def _bag_counts(bag) -> dict:
     info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     return {t['topic_metadata']['name']: t['message_count']
@@ -49,15 +56,23 @@ def _bag_counts(bag) -> dict:
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_records_every_message_at_1khz_and_closes_on_signal(graph, probe, tmp_path, sig):
-    """9 topics at 1 kHz (publishers RELIABLE depth 100, as the plant): counts are exact."""
+    """9 topics at 1 kHz (publishers RELIABLE depth 1000, as the plant): counts are exact."""
     bag = tmp_path / 'run'
     probe.subscribe('/recorder/status', DiagnosticArray)
     recorder = _start_recorder(graph, bag)
     traffic = graph.start(TRAFFIC, params={'count': 1500, 'rate': 1000.0, 'linger': 60.0})
     published = wait_traffic_done(traffic, 60)
     assert sum(published.values()) == 9 * 1500 + 1
-    assert _wait_recorded(probe, published, 30), (status_counts(_latest_status(probe)),
-                                                  recorder.log_text())
+    if not _wait_recorded(probe, published, 30):
+        short = _shortfall(probe, published)
+        recorder.send(signal.SIGINT)       # close the bag to say which stamps are missing
+        wait_exit(recorder, 15)
+        topic = next(iter(short))
+        got = {stamp_ns(m.header.stamp) // 10**6 for _, _, m in BagReader(bag).messages([topic])}
+        missing = sorted(set(range(1, 1501)) - got)
+        pytest.fail(f'recorded (of published) {short}; {topic} stamps missing [ms]: '
+                    f'{missing[:40]}{" ..." if len(missing) > 40 else ""}\n'
+                    f'{recorder.log_text()[-2000:]}')
     traffic.stop()
     recorder.send(sig)
     assert wait_exit(recorder, 15) == 0, recorder.log_text()

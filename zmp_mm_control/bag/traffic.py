@@ -76,7 +76,8 @@ class Traffic(Node):
         self.declare_parameter('topics', DEFAULT_TOPICS, desc('topics published every tick'))
         self.declare_parameter('clock', True, desc('publish /clock every tick'))
         self.declare_parameter('latched', True, desc('publish a latched /robot_description'))
-        self.declare_parameter('depth', 100, desc('publisher queue depth [messages]'))
+        self.declare_parameter('depth', 1000, desc('publisher queue depth [messages] (1000: '
+                                                          'as the plant, STATE_QOS)'))
         self.declare_parameter('wait_subscribers', 1, desc('subscriptions each publisher waits '
                                                            'for before publishing'))
         self.declare_parameter('wait_timeout', 30.0, desc('[s] give up waiting after this'))

@@ -15,8 +15,10 @@ from rclpy.node import Node
 from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
                        QoSReliabilityPolicy)
 
-# docs/conventions.md, "QoS"
-STATE_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE,
+# docs/conventions.md, "QoS". Depth 1000 = 1 s at 1 kHz: a reliable reader that misses samples
+# (a recorder starved of CPU for a while) gets them re-sent from the writer's history; with 100
+# (0.1 s) a loaded machine lost a few to a few hundred of 1500 in test_recorder.py
+STATE_QOS = QoSProfile(depth=1000, reliability=QoSReliabilityPolicy.RELIABLE,
                        durability=QoSDurabilityPolicy.VOLATILE,
                        history=QoSHistoryPolicy.KEEP_LAST)
 LATCHED_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
