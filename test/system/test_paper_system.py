@@ -48,6 +48,8 @@ def test_the_paper_bounds_hold_on_the_bag(paper):
                    'rad over runs (the goal starts at a slightly different sim time each run), '
                    'in blips of milliseconds; RMS about 0.007 rad. The floor is the shaping\'s '
                    'heading: standing, the base yaws at 0.7 Hz (0.06 rad/s RMS) and the true CoP '
-                   'moves +-3.5 mm sideways (15 mrad at 0.2 m; braked, 0.002 mm). docs/zmp.md')
+                   'moves +-3.5 mm sideways (15 mrad at 0.2 m; braked, 0.002 mm); and arm joints '
+                   'sticking for ms at velocity reversals (the plant\'s static friction: the '
+                   'largest in-process peak, 22 mrad, is joint 3 held 8 ms). docs/zmp.md')
 def test_the_zmp_angle_stays_within_0_02_rad(paper):
     assert paper.metrics['zmp_angle_deviation_max'] < 0.02
