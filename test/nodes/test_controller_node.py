@@ -176,87 +176,79 @@ class _Feed:
             node.destroy_node()
 
 
-def test_a_repeated_state_gets_the_same_answer_and_steps_nothing(ros_domain):
+@pytest.fixture
+def feed_context(ros_domain):
+    """An rclpy context on the test's domain for in-process _Feed nodes, shut down after."""
+    import rclpy
+    from rclpy.context import Context
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_a_repeated_state_gets_the_same_answer_and_steps_nothing(feed_context):
     """lockstep: controller 0 gets every input of some ticks twice (the plant re-publishing
     the state of a lost command, the observer and generator answering it again), controller 1
     once: one core step per stamp, a repeated state answered with the cached command (once,
     not per input), and the same commands from both."""
-    import rclpy
-    from rclpy.context import Context
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_domain)
-    try:
-        f = _Feed(context, ['lockstep', 'lockstep'])
-        twice, direct = f.controllers
-        for k in range(40):
-            items = f.inputs()
-            f.feed(direct, items)
-            f.feed(twice, items)
-            if k % 3 == 1:
-                f.feed(twice, items)            # the whole tick again, same stamp
-                f.feed(twice, items[2:] + items[:2])   # and again, another order
-            assert f.sent[1][-1][0] == f.plant.sim_time_ns
-            f.plant._on_command(_cmd(f.sent[1][-1]))
-        assert f.steps == [[40], [40]]
-        repeats = sum(1 for k in range(40) if k % 3 == 1)
-        assert len(f.sent[1]) == 40 and len(f.sent[0]) == 40 + 2 * repeats
-        first = {}
-        for stamp, effort in f.sent[0]:
-            assert first.setdefault(stamp, effort) == effort      # same answer again
-        assert first == dict(f.sent[1])
-        f.close()
-    finally:
-        rclpy.try_shutdown(context=context)
+    f = _Feed(feed_context, ['lockstep', 'lockstep'])
+    twice, direct = f.controllers
+    for k in range(40):
+        items = f.inputs()
+        f.feed(direct, items)
+        f.feed(twice, items)
+        if k % 3 == 1:
+            f.feed(twice, items)            # the whole tick again, same stamp
+            f.feed(twice, items[2:] + items[:2])   # and again, another order
+        assert f.sent[1][-1][0] == f.plant.sim_time_ns
+        f.plant._on_command(_cmd(f.sent[1][-1]))
+    assert f.steps == [[40], [40]]
+    repeats = sum(1 for k in range(40) if k % 3 == 1)
+    assert len(f.sent[1]) == 40 and len(f.sent[0]) == 40 + 2 * repeats
+    first = {}
+    for stamp, effort in f.sent[0]:
+        assert first.setdefault(stamp, effort) == effort      # same answer again
+    assert first == dict(f.sent[1])
+    f.close()
 
 
-def test_realtime_answers_each_state_once(ros_domain):
+def test_realtime_answers_each_state_once(feed_context):
     """realtime: one command per new state stamp, whatever else arrives for it."""
-    import rclpy
-    from rclpy.context import Context
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_domain)
-    try:
-        f = _Feed(context, ['realtime'])
-        (c,) = f.controllers
-        for _ in range(30):
-            f.feed(c, f.inputs())
-            f.plant._on_command(_cmd(f.sent[0][-1]))   # (a lockstep plant: it steps)
-        stamps = [s for s, _ in f.sent[0]]
-        assert stamps == sorted(set(stamps)) and len(stamps) == 30
-        assert f.steps == [[29]]    # the first answer is a brake: no /reference had come yet
-        f.close()
-    finally:
-        rclpy.try_shutdown(context=context)
+    f = _Feed(feed_context, ['realtime'])
+    (c,) = f.controllers
+    for _ in range(30):
+        f.feed(c, f.inputs())
+        f.plant._on_command(_cmd(f.sent[0][-1]))   # (a lockstep plant: it steps)
+    stamps = [s for s, _ in f.sent[0]]
+    assert stamps == sorted(set(stamps)) and len(stamps) == 30
+    assert f.steps == [[29]]    # the first answer is a brake: no /reference had come yet
+    f.close()
 
 
-def test_realtime_pairs_each_state_with_its_own_odometry(ros_domain):
+def test_realtime_pairs_each_state_with_its_own_odometry(feed_context):
     """realtime: a state whose odometry is late is answered when that odometry comes, not with
     the previous one (the tool seen from where the base was: a jolt after a stall). Both
     controllers get reference, ZMP and COM first; controller 1 then the odometry and the state
     (the state completes the tick), controller 0 the state and then its odometry: the same
     commands, each answered once."""
-    import rclpy
-    from rclpy.context import Context
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_domain)
-    try:
-        f = _Feed(context, ['realtime', 'realtime'])
-        late, direct = f.controllers
-        for _ in range(30):
-            items = dict(f.inputs())
-            others = [(k, items[k]) for k in ('_on_reference', '_on_zmp', '_on_com')]
-            f.feed(direct, others + [('_on_odom', items['_on_odom']),
-                                     ('_on_state', items['_on_state'])])
-            n = len(f.sent[0])
-            f.feed(late, others + [('_on_state', items['_on_state'])])
-            assert len(f.sent[0]) == n, 'answered before its odometry came'
-            f.feed(late, [('_on_odom', items['_on_odom'])])
-            assert len(f.sent[0]) == n + 1
-            f.plant._on_command(_cmd(f.sent[1][-1]))
-        assert f.sent[0] == f.sent[1]
-        f.close()
-    finally:
-        rclpy.try_shutdown(context=context)
+    f = _Feed(feed_context, ['realtime', 'realtime'])
+    late, direct = f.controllers
+    for _ in range(30):
+        items = dict(f.inputs())
+        others = [(k, items[k]) for k in ('_on_reference', '_on_zmp', '_on_com')]
+        f.feed(direct, others + [('_on_odom', items['_on_odom']),
+                                 ('_on_state', items['_on_state'])])
+        n = len(f.sent[0])
+        f.feed(late, others + [('_on_state', items['_on_state'])])
+        assert len(f.sent[0]) == n, 'answered before its odometry came'
+        f.feed(late, [('_on_odom', items['_on_odom'])])
+        assert len(f.sent[0]) == n + 1
+        f.plant._on_command(_cmd(f.sent[1][-1]))
+    assert f.sent[0] == f.sent[1]
+    f.close()
 
 
 def _cmd(sent):
