@@ -22,12 +22,11 @@ from fault_helpers import (assert_not_tipped, goal_msg, hold_reference,
                            wait_status)
 from zmp_mm_control.core.goal_validation import goal_digest
 from zmp_mm_control.core.model import JOINT_NAMES
-from zmp_mm_control.nodes._common import ns_to_stamp
+from zmp_mm_control.nodes._common import STATE_QOS, ns_to_stamp
 from zmp_mm_control.nodes.trajectory_generator import goal_from_msg
 
 N_COMMANDS = 2000
-PACED_BURST = 50             # half the plant's /joint_commands queue
-PLANT_COMMAND_DEPTH = 100    # STATE_QOS depth of the plant's /joint_commands subscription
+PACED_BURST = 50             # commands a paced burst sends before it waits for their count
 N_GOALS = 60                 # the goal burst: 30 valid, 30 invalid
 
 
@@ -142,7 +141,7 @@ def test_command_flood_is_counted_and_dropped_and_the_goals_succeed(graph, probe
     (n_tight, t_tight), (n_paced, t_paced) = figures['tight'], figures['paced']
     print(f'command flood: {N_COMMANDS} malformed commands in one burst at sim '
           f'{t_tight * 1e-9:.3f} s: the plant counted {n_tight} (its /joint_commands queue is '
-          f'{PLANT_COMMAND_DEPTH} deep: DDS dropped the rest before the plant took them); '
+          f'{STATE_QOS.depth} deep); '
           f'{N_COMMANDS} in bursts of {PACED_BURST} at sim {t_paced * 1e-9:.3f} s: counted '
           f'{n_paced}; total rejected {st["commands_rejected"]} (last reason '
           f'{st["last_reject_reason"]!r}), accepted {st["commands_accepted"]} = steps '
@@ -151,7 +150,7 @@ def test_command_flood_is_counted_and_dropped_and_the_goals_succeed(graph, probe
           f'{back[1]["state"]}, tool error {back[2] * 1e3:.2f} mm; braked {len(braked)} '
           f'statuses; max tilt {max_tilt:.5f} rad')
     assert n_paced == N_COMMANDS                         # every one it took: counted, dropped
-    assert 0 < n_tight <= N_COMMANDS
+    assert n_tight == N_COMMANDS        # the 1000-deep queue and reliable repair: all of them
     assert int(st['commands_rejected']) == n_tight + n_paced
     assert accepted_eq_steps                             # only valid commands stepped it
     assert out[1]['state'] == 'succeeded' and back[1]['state'] == 'succeeded'
