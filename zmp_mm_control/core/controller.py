@@ -48,9 +48,10 @@ import pinocchio as pin
 
 from . import diffdrive as dd
 from .dob import JointDisturbanceObserver
-from .finite import all_finite
+from .small_arrays import all_finite, floats
 from .manipulability import ManipulabilityConfig, ManipulabilityObserver
 from .model import ARM, NQ, RobotModel
+from .zmp import PlanarPose
 from .zmp_feedforward import zmp_shift_rows
 from .opspace import SingularTaskError, TaskDynamics, task_bias_force, task_dynamics
 from .robot_parameters import RobotParameters
@@ -428,8 +429,8 @@ class WholeBodyController:
         # The 6 components in floats (the same products and sums as the vector form): joining
         # the references' 3-vectors into 6-vectors first cost more than the arithmetic.
         error = e_pos.tolist() + pin.log3(R_ref.dot(oMe.rotation.T)).tolist()
-        velocity = _floats(ref.linear_velocity) + _floats(ref.angular_velocity)
-        acceleration = _floats(ref.linear_acceleration) + _floats(ref.angular_acceleration)
+        velocity = floats(ref.linear_velocity) + floats(ref.angular_velocity)
+        acceleration = floats(ref.linear_acceleration) + floats(ref.angular_acceleration)
         return np.array([a + kd * (v - w) + kp * e for a, v, w, e, kp, kd in zip(
             acceleration, velocity, ee_twist.tolist(), error, self._kp_floats, self._kd_floats)])
 
@@ -488,11 +489,9 @@ class WholeBodyController:
                                rd.Sdot_nu, self.model.total_mass, self.model.gravity)
         # Everything below is on 2-vectors: plain floats, numpy's per-call overhead would be
         # most of the cost (x: the forward / reach component, y: the lateral / heading one).
-        yaw = float(q[2])
-        c, s = math.cos(yaw), math.sin(yaw)
         com = self.model.data.com[0]
-        dx, dy = float(com[0] - q[0]), float(com[1] - q[1])
-        com_x, com_y = c * dx + s * dy, -s * dx + c * dy
+        com_x, com_y = PlanarPose(q[0], q[1], q[2]).point_to_base_xy(float(com[0]),
+                                                                       float(com[1]))
         v_x, v_y = float(obs.base_velocity[0]), float(obs.base_velocity[1])    # measured
         G = R.dot(base_task.Jtilde)                    # base accelerations -> ZMP
         (g00, g01), (g10, g11) = G.tolist()
@@ -623,11 +622,6 @@ class WholeBodyController:
 def _rotation(quaternion) -> np.ndarray:
     """The rotation matrix of a (possibly unnormalised) quaternion x y z w."""
     return pin.Quaternion(np.asarray(quaternion, float)).normalized().toRotationMatrix()
-
-
-def _floats(vector) -> list:
-    """A reference's 3-vector as a list of floats."""
-    return np.asarray(vector, float).tolist()
 
 
 def _wheel_effort_limit(model: RobotModel) -> float:

@@ -237,6 +237,9 @@ class JerkProfile:
             self.v[i + 1] = v + a * d + j * d * d / 2
             self.a[i + 1] = a + j * d
         self.duration = float(self.t[-1])
+        # the same breakpoints as Python floats, for evaluate_scalar
+        self._rows = (self.t.tolist(), self.x.tolist(), self.v.tolist(), self.a.tolist(),
+                      self.j.tolist())
 
     def evaluate(self, t: np.ndarray):
         """(x, v, a) at times t [s] (array); constant-acceleration extrapolation is not done:
@@ -253,9 +256,6 @@ class JerkProfile:
     def evaluate_scalar(self, t: float) -> tuple[float, float, float]:
         """``evaluate`` for one time t [s], in Python floats (numpy's per-call overhead would be
         most of the cost of a 1 kHz sample)."""
-        if not hasattr(self, '_rows'):
-            self._rows = (self.t.tolist(), self.x.tolist(), self.v.tolist(), self.a.tolist(),
-                          self.j.tolist())
         ts, xs, vs, accs, js = self._rows
         t = min(max(float(t), 0.0), self.duration)
         i = min(max(bisect.bisect_right(ts, t) - 1, 0), len(self.pieces))

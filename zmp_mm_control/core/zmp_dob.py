@@ -46,7 +46,7 @@ import numpy as np
 import pinocchio as pin
 
 from .dob import JointDisturbanceObserver
-from .finite import all_finite
+from .small_arrays import all_finite
 from .model import ARM, NQ, RobotModel
 from .zmp import (AccelerationEstimator, PlanarPose, ZmpCalculator, ZmpSums, xyz_floats,
                   vector_to_base_frame, wheel_momentum_rate)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from ..core.finite import all_finite
+from ..core.small_arrays import all_finite, floats
 from ..core.model import ARM_JOINTS, JOINT_NAMES, WHEEL_JOINTS
 
 N_JOINTS = len(JOINT_NAMES)
@@ -89,7 +89,7 @@ class PlantState:
 
     @property
     def base_yaw(self) -> float:
-        x, y, z, w = _floats(self.base_orientation)
+        x, y, z, w = floats(self.base_orientation)
         return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
@@ -303,16 +303,11 @@ class World:
         """The core model's (q, v): [x0, y0, psi0, q1..q7] and rates, from the ground truth."""
         s = self.state() if state is None else state
         # built from Python floats: np.concatenate of scalars and slices costs ~3x more
-        x0, y0, _ = _floats(s.base_position)
-        vx, vy, _ = _floats(s.base_linear_velocity)
-        q = np.array([x0, y0, s.base_yaw, *_floats(s.position)[:7]])
-        v = np.array([vx, vy, _floats(s.base_angular_velocity)[2], *_floats(s.velocity)[:7]])
+        x0, y0, _ = floats(s.base_position)
+        vx, vy, _ = floats(s.base_linear_velocity)
+        q = np.array([x0, y0, s.base_yaw, *floats(s.position)[:7]])
+        v = np.array([vx, vy, floats(s.base_angular_velocity)[2], *floats(s.velocity)[:7]])
         return q, v
-
-
-def _floats(values) -> list:
-    """A 1-d array or sequence as a list of Python floats (cheap scalar arithmetic)."""
-    return np.asarray(values, float).tolist()
 
 
 def _point_velocity(v_ref, omega, point, ref) -> np.ndarray:
