@@ -150,7 +150,10 @@ def test_command_flood_is_counted_and_dropped_and_the_goals_succeed(graph, probe
           f'{back[1]["state"]}, tool error {back[2] * 1e3:.2f} mm; braked {len(braked)} '
           f'statuses; max tilt {max_tilt:.5f} rad')
     assert n_paced == N_COMMANDS                         # every one it took: counted, dropped
-    assert n_tight == N_COMMANDS        # the 1000-deep queue and reliable repair: all of them
+    # A burst larger than the plant's KEEP_LAST queue: DDS keeps (at least) the newest `depth`
+    # of it for the callback and may overwrite older unread ones, so all 2000 are not promised
+    # (1661 once under CI load); every one that reached the plant is counted, none stepped it.
+    assert STATE_QOS.depth <= n_tight <= N_COMMANDS
     assert int(st['commands_rejected']) == n_tight + n_paced
     assert accepted_eq_steps                             # only valid commands stepped it
     assert out[1]['state'] == 'succeeded' and back[1]['state'] == 'succeeded'
