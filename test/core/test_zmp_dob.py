@@ -15,7 +15,7 @@ import yaml
 from zmp_mm_control.core.model import RobotModel
 from zmp_mm_control.core.zmp import ZmpSums, to_base_frame
 from zmp_mm_control.core.zmp_dob import (ZmpObserver, ZmpObserverParams,
-                                         corrected_zmp)
+                                         corrected_zmp, tool_wrench)
 from zmp_mm_control.paths import config_path, scenario_path
 from zmp_mm_control.sim.model_errors import ModelErrors, apply_model_errors
 from zmp_mm_control.sim.world import PlantConfig, World
@@ -182,6 +182,68 @@ def test_payload_correction_by_hand():
                                atol=1e-12)
 
 
+def _tool_jacobian():
+    import pinocchio as pin
+    q = MODEL.configuration([0.3, -0.2, 0.4], HOME)
+    return pin.computeFrameJacobian(MODEL.model, MODEL.data, q, MODEL.ee_frame_id,
+                                    pin.LOCAL_WORLD_ALIGNED)[:, 3:]
+
+
+def _plain(J, d, lam=1e-3):
+    return -np.linalg.solve(J @ J.T + lam ** 2 * np.eye(6), J @ d)
+
+
+def test_stuck_joints_friction_is_not_read_as_a_tool_wrench():
+    """Eq. 15 with joints 1 and 6 stuck, holding 0.4 N m of friction the DOB cannot tell from
+    a wrench: the plain pseudo-inverse turns it into a tool wrench, the weighted one does not;
+    with every joint moving both are the damped pseudo-inverse."""
+    J = _tool_jacobian()
+    wrench_true = np.array([0.5, -1.0, -14.7, 0.05, -0.1, 0.02])   # on the robot, at the tool
+    d = J.T @ -wrench_true
+    reg = (1e-3 ** 2 + 0.03 ** 2) * np.eye(6)
+    moving = np.ones(7)
+    np.testing.assert_allclose(tool_wrench(J, d, moving, 0.5, 1e-6 * np.eye(6), 0.0,
+                                           np.zeros(6)), _plain(J, d), atol=1e-9)
+    friction = np.zeros(7)
+    friction[[0, 5]] = [0.4, -0.4]
+    stuck = np.where(friction != 0, 0.0, 1.0)
+    plain = _plain(J, d + friction)
+    weighted = tool_wrench(J, d + friction, stuck, 0.5, reg, 0.03, -wrench_true)
+    err_plain = np.abs(plain - wrench_true)
+    err_weighted = np.abs(weighted - wrench_true)
+    print(f'\nstuck friction 0.4 N m on joints 1, 6: tool wrench error, plain pseudo-inverse '
+          f'{np.round(err_plain, 3)}, weighted {np.round(err_weighted, 4)} [N, N m]')
+    assert err_plain.max() > 0.3
+    assert err_weighted.max() < 0.02 * err_plain.max()
+    # what the five moving joints cannot see is held at the previous wrench, not pulled to 0
+    held = tool_wrench(J, d + friction, stuck, 0.5, reg, 0.03, np.zeros(6))
+    assert np.abs(held - wrench_true).max() > 10 * err_weighted.max()
+
+
+def test_a_payload_at_rest_is_seen_through_the_friction_band():
+    """Every joint stuck (a robot standing still), the 1.5 kg payload's torque on the shoulder
+    and elbow far beyond the 0.5 N m band: starting from no wrench at all, the estimate becomes
+    one that leaves every joint's disturbance within the band, and so most of the weight (the
+    band leaves the rest uncertain: the least wrench that friction could make up for)."""
+    J = _tool_jacobian()
+    wrench_true = np.array([0.0, 0.0, -14.7, 0.0, 0.0, 0.0])
+    friction = np.random.default_rng(3).uniform(-0.5, 0.5, 7)
+    d = J.T @ -wrench_true + friction
+    reg = (1e-3 ** 2 + 0.03 ** 2) * np.eye(6)
+    previous = np.zeros(6)
+    for _ in range(200):                        # 0.2 s of samples
+        w = tool_wrench(J, d, np.zeros(7), 0.5, reg, 0.03, previous)
+        previous = -w
+    residual = d - J.T @ previous
+    print(f'\nall joints stuck, 1.5 kg payload: f_z {w[2]:.2f} N (true {wrench_true[2]}), '
+          f'largest unexplained joint disturbance {np.abs(residual).max():.3f} N m')
+    assert np.abs(residual).max() < 0.5 + 1e-3
+    assert -1.2 * 14.7 < w[2] < -0.7 * 14.7
+    # with no band (friction assumed known) a joint at rest would teach nothing
+    w0 = tool_wrench(J, J.T @ -wrench_true, np.zeros(7), 0.0, reg, 0.03, np.zeros(6))
+    assert abs(w0[2]) < 1e-6
+
+
 def test_bad_input_and_parameters_are_refused():
     with pytest.raises(ValueError, match='dob_cutoff'):
         ZmpObserver(MODEL, ZmpObserverParams(dob_cutoff=0.0))
@@ -189,6 +251,14 @@ def test_bad_input_and_parameters_are_refused():
         ZmpObserverParams(zmp_form='average').validate()
     with pytest.raises(ValueError, match='coulomb_friction'):
         ZmpObserverParams(coulomb_friction=float('nan')).validate()
+    with pytest.raises(ValueError, match='stuck_joint_weight'):
+        ZmpObserverParams(stuck_joint_weight=1.5).validate()
+    with pytest.raises(ValueError, match='stuck_memory'):
+        ZmpObserverParams(stuck_memory=-1.0).validate()
+    with pytest.raises(ValueError, match='static_friction_band'):
+        ZmpObserverParams(static_friction_band=float('inf')).validate()
+    with pytest.raises(ValueError, match='wrench_hold must be > 0'):
+        ZmpObserverParams(wrench_damping=0.0, wrench_hold=0.0).validate()
     obs = ZmpObserver(MODEL)
     q = MODEL.configuration([0, 0, 0], HOME)
     first = obs.update(q, np.zeros(10), np.zeros(7), 1e-3)

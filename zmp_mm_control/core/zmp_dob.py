@@ -17,15 +17,27 @@ One sample at a time, ``ZmpObserver(model, params).update(q, v, tau_arm, dt, whe
    over the interval) minus the identified friction ``tau_fri = coulomb sign(qd)`` for a joint
    moving faster than ``friction_velocity_threshold``. At rest the static friction is anywhere
    in its band (+-0.5 N m in the plant) and cannot be identified: it is taken as 0, the middle
-   of the band, so a joint at rest contributes its stuck friction (at most the band's half
-   width) to the estimate. What remains is eq. 14: tau_(H-H_n) + (M - M_n) qdd.
+   of the band, so a stuck joint's disturbance holds its friction (up to the band's half
+   width) besides eq. 14's tau_(H-H_n) + (M - M_n) qdd. Step 3 therefore weighs it less.
 3. Eq. 15: the equivalent end-effector wrench. With ``A v' + h + d = tau`` (core.dob's sign),
    ``d = J^T w_robot`` for the wrench the arm *applies* at the tool; the paper's eqs. 18-19 want
    the wrench *on the robot* (with ``- p_x f_z`` and ``D - f_z``, a payload hanging at the tool
-   must have f_z = - m g), so ``w = [f; m] = - (J^T)^+ d`` with J the arm's 6 x 7 tool-point
-   Jacobian (odom axes, LOCAL_WORLD_ALIGNED) and ``(J^T)^+ = (J J^T + lambda^2 I)^-1 J`` (the
-   least-squares pseudo-inverse; ``lambda`` = ``wrench_damping`` keeps it bounded at a
-   singularity, 0 = exact pseudo-inverse).
+   must have f_z = - m g), so ``w = [f; m] = - u`` with J the arm's 6 x 7 tool-point Jacobian
+   (odom axes, LOCAL_WORLD_ALIGNED) and u the weighted least-squares solution of J^T u = d:
+
+       u = argmin sum_j W_j (J_j^T u - d_j)^2 + lambda^2 |u|^2 + mu^2 |u - u_prev|^2
+         = (J W J^T + (lambda^2 + mu^2) I)^-1 (J W d + mu^2 u_prev)
+
+   W_j = 1 for a moving joint and ``stuck_joint_weight`` for one at rest now or within the last
+   ``stuck_memory`` [s] (the DOB's low-pass still holds the friction it stuck with): a stuck
+   joint's disturbance is mostly its unknown friction, which is internal to the robot and moves
+   no ZMP, but the plain pseudo-inverse reads it as a wrench at the tool. Only what lies beyond
+   the friction's band (``static_friction_band``) is certainly the wrench's: such a joint gets
+   weight 1 with its friction at the band's edge (``tool_wrench``). What the moving
+   joints cannot see (fewer than 6 of them move) is held at the last estimate by ``mu`` =
+   ``wrench_hold``; ``lambda`` = ``wrench_damping`` keeps it bounded at a singularity.
+   ``stuck_joint_weight = 1, wrench_hold = 0`` is the paper's damped pseudo-inverse
+   ``(J J^T + lambda^2 I)^-1 J d``.
 4. Eqs. 16-19 as in the paper, ``ZMP = N / D + (p_z f_x - p_x f_z + m_y) / (D - f_z)``
    (``zmp``), and the exact single fraction of the note under eq. 19,
    ``(N_x + p_z f_x - p_x f_z + m_y) / (D - f_z)`` (``zmp_exact``), which is the moment balance
@@ -67,6 +79,14 @@ class ZmpObserverParams:
     wheel_spin: bool = True                    # add the wheels' spin momentum rate
     zmp_form: str = 'exact'                    # which form zmp_selected is: paper | exact
     max_dt: float = 0.1                        # [s] a longer gap between samples resets
+    stuck_joint_weight: float = 0.0            # [-] weight of a joint at rest in eq. 15's
+                                               # least squares (1 = the paper's pseudo-inverse;
+                                               # 1 made the lateral ZMP 1.2 mm RMS wrong, 0: 0.5)
+    stuck_memory: float = 0.01                 # [s] a joint counts as at rest this long after
+                                               # it was (4 time constants of 400 rad/s)
+    wrench_hold: float = 0.03                  # [m] pull toward the last wrench of what the
+                                               # moving joints cannot see
+    static_friction_band: float = 0.5          # [N m] a stuck joint's friction is within +-this
 
     def validate(self) -> None:
         checks = (
@@ -78,18 +98,52 @@ class ZmpObserverParams:
             ('acceleration_cutoff', _num(self.acceleration_cutoff)
              and self.acceleration_cutoff >= 0, '>= 0'),
             ('wrench_damping', _num(self.wrench_damping) and self.wrench_damping >= 0, '>= 0'),
+            ('stuck_joint_weight', _num(self.stuck_joint_weight)
+             and 0 <= self.stuck_joint_weight <= 1, 'in [0, 1]'),
+            ('stuck_memory', _num(self.stuck_memory) and self.stuck_memory >= 0, '>= 0'),
+            ('wrench_hold', _num(self.wrench_hold) and self.wrench_hold >= 0, '>= 0'),
+            ('static_friction_band', _num(self.static_friction_band)
+             and self.static_friction_band >= 0, '>= 0'),
             ('max_dt', _num(self.max_dt) and self.max_dt > 0, '> 0'),
         )
         for name, ok, rule in checks:
             if not ok:
                 raise ValueError(f'ZMP observer parameter {name} must be a finite number {rule}, '
                                  f'got {getattr(self, name)!r}')
+        if self.stuck_joint_weight < 1 and self.wrench_damping == 0 and self.wrench_hold == 0:
+            raise ValueError('ZMP observer parameters: with stuck_joint_weight < 1, '
+                             'wrench_damping or wrench_hold must be > 0 (else the wrench is '
+                             'undetermined when fewer than 6 arm joints move)')
         if self.zmp_form not in ZMP_FORMS:
             raise ValueError(f'ZMP observer parameter zmp_form must be one of {list(ZMP_FORMS)}, '
                              f'got {self.zmp_form!r}')
         if not isinstance(self.wheel_spin, bool):
             raise ValueError(f'ZMP observer parameter wheel_spin must be a boolean, '
                              f'got {self.wheel_spin!r}')
+
+
+def tool_wrench(J: np.ndarray, d: np.ndarray, weights: np.ndarray, band: float,
+                regulariser: np.ndarray, hold: float, previous: np.ndarray) -> np.ndarray:
+    """Eq. 15 as weighted least squares: the wrench on the robot at the tool [N, N m] (6).
+
+    J: the arm's 6 x 7 tool Jacobian; d: the joint disturbances [N m] (7); weights: W_j (7), 1
+    for a moving joint, less for one at rest; band: a joint at rest holds an unknown friction
+    within +-band [N m]; regulariser: (lambda^2 + mu^2) I (6 x 6); hold: mu; previous: the
+    wrench the arm applied at the last sample (u_prev, 6). A joint at rest whose disturbance the
+    solution leaves more than `band` unexplained cannot be held by friction alone: its friction
+    is taken at the band's edge and the rest as the wrench's (weight 1); two such passes settle
+    it (a third is a safeguard). At rest with a payload this is what keeps its weight seen."""
+    prior = hold ** 2 * previous
+    edge = np.zeros(7)            # -1 / +1: a joint at rest whose friction is at the band's edge
+    for _ in range(3):
+        JW = J * np.where(edge != 0, 1.0, weights)
+        u = np.linalg.solve(JW @ J.T + regulariser, JW @ (d - band * edge) + prior)
+        r = d - J.T @ u                           # what the wrench leaves of each joint's d
+        beyond = (weights < 1.0) & (edge == 0) & (np.abs(r) > band)
+        if band <= 0 or not beyond.any():
+            break
+        edge = np.where(beyond, np.sign(r), edge)
+    return -u
 
 
 def _num(v) -> bool:
@@ -199,12 +253,16 @@ class ZmpObserver:
         self._samples = 0
         self._weight = np.array([0.0, 0.0, self.mass * self.g])   # [N] (read only)
         self._strictly_lower = np.tri(NQ, k=-1, dtype=bool)       # mask below the diagonal
-        self._damping = None       # (wrench_damping, lambda^2 I), see _damping_matrix
+        self._damping = None       # (wrench_damping, wrench_hold, regulariser), see _wrench
+        self._wrench_arm = np.zeros(6)   # u_prev: the last wrench the arm applied [N, N m]
+        self._since_stuck = np.zeros(7)  # [s] per arm joint since it was last at rest
 
     def reset(self) -> None:
         self.dob.reset()
         self.accel.reset()
         self._prev = None
+        self._wrench_arm = np.zeros(6)
+        self._since_stuck = np.zeros(7)
 
     def set_params(self, params: ZmpObserverParams) -> None:
         """New settings; the filters restart when their cut-offs change."""
@@ -227,12 +285,31 @@ class ZmpObserver:
         return np.array([math.copysign(c, qd) if abs(qd) >= threshold else 0.0
                          for qd in np.asarray(qd_arm, float).tolist()])
 
-    def _damping_matrix(self) -> np.ndarray:
-        """lambda^2 I (6 x 6) of the damped pseudo-inverse, cached for the current params."""
-        lam = self.params.wrench_damping
-        if self._damping is None or self._damping[0] != lam:
-            self._damping = (lam, lam ** 2 * np.eye(6))
-        return self._damping[1]
+    def _regulariser(self) -> np.ndarray:
+        """(lambda^2 + mu^2) I (6 x 6) of eq. 15's least squares, cached for the params."""
+        lam, mu = self.params.wrench_damping, self.params.wrench_hold
+        if self._damping is None or self._damping[:2] != (lam, mu):
+            self._damping = (lam, mu, (lam ** 2 + mu ** 2) * np.eye(6))
+        return self._damping[2]
+
+    def _joint_weights(self, qd_arm: np.ndarray, dt: float) -> np.ndarray | None:
+        """W of eq. 15 for the interval that began at joint rates `qd_arm` (7); None: all 1."""
+        p = self.params
+        threshold = p.friction_velocity_threshold
+        self._since_stuck = np.where(np.abs(qd_arm) < threshold, 0.0, self._since_stuck + dt)
+        if p.stuck_joint_weight == 1.0:
+            return None
+        return np.where(self._since_stuck > p.stuck_memory, 1.0, p.stuck_joint_weight)
+
+    def _wrench(self, J: np.ndarray, d: np.ndarray, weights: np.ndarray | None) -> np.ndarray:
+        """Eq. 15 for this sample, remembering what the arm applied for the next one."""
+        p = self.params
+        if weights is None:                       # the paper's damped pseudo-inverse
+            return -np.linalg.solve(J @ J.T + np.eye(6) * p.wrench_damping ** 2, J @ d)
+        wrench = tool_wrench(J, d, weights, p.static_friction_band, self._regulariser(),
+                             p.wrench_hold, self._wrench_arm)
+        self._wrench_arm = -wrench
+        return wrench
 
     def update(self, q, v, tau_arm, dt: float, wheel_rates=None) -> ZmpEstimate:
         """Advance to the sample (q, v) reached after `tau_arm` [N m] (7) acted for `dt` [s].
@@ -269,8 +346,10 @@ class ZmpObserver:
         prev = self._prev
         if prev is None:
             tau_net = tau_arm - self.friction(v[ARM])   # unused by the first DOB update
+            weights = self._joint_weights(v[ARM], 0.0)
         else:
             tau_net = tau_arm - self.friction(prev[1][ARM])
+            weights = self._joint_weights(prev[1][ARM], dt)
         d = self.dob.update(M[ARM, :], h_momentum, tau_net, v, dt).copy()
 
         # eqs. 9-10 over the interval, at its start
@@ -291,9 +370,7 @@ class ZmpObserver:
         J = pin.computeFrameJacobian(model, data, q0, self.ee_frame_id,
                                      pin.LOCAL_WORLD_ALIGNED)[:, ARM]
         tool = data.oMf[self.ee_frame_id].translation.copy()
-        JJt = J @ J.T
-        JJt += self._damping_matrix()
-        wrench = -np.linalg.solve(JJt, J @ d)
+        wrench = self._wrench(J, d, weights)
 
         # eqs. 16-19; the base_link conversions share one pose (and its cos/sin)
         x0, y0, psi0 = q0[:3].tolist()

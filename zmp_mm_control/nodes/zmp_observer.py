@@ -69,7 +69,7 @@ def _bool_check(v):
 
 def parameter_specs() -> list[ParameterSpec]:
     return [
-        ParameterSpec('dob_cutoff', 100.0, 'joint disturbance observer cut-off [rad/s]',
+        ParameterSpec('dob_cutoff', 400.0, 'joint disturbance observer cut-off [rad/s]',
                       positive),
         ParameterSpec('friction.coulomb', 0.3,
                       'identified Coulomb friction of the arm joints when moving [N m]',
@@ -77,6 +77,20 @@ def parameter_specs() -> list[ParameterSpec]:
         ParameterSpec('friction.velocity_threshold', 1e-3,
                       'below this joint speed the static friction is unknown and taken as 0 '
                       '[rad/s]', positive),
+        ParameterSpec('friction.static_band', 0.5,
+                      "a stuck joint's friction is within +- this; of its disturbance only "
+                      'what lies beyond it is the wrench\'s (eq. 15) [N m]', non_negative),
+        ParameterSpec('stuck_joint_weight', 0.0,
+                      "a joint at rest's weight in eq. 15's least squares; 1 with "
+                      "wrench_hold 0 = the paper's pseudo-inverse [-]",
+                      lambda v: None if isinstance(v, (int, float)) and not isinstance(v, bool)
+                      and 0 <= v <= 1 else 'must be a number in [0, 1]'),
+        ParameterSpec('stuck_memory', 0.01,
+                      'a joint counts as at rest this long after it last was [s]',
+                      non_negative),
+        ParameterSpec('wrench_hold', 0.03,
+                      'pull toward the last wrench of what the moving joints cannot see [m]',
+                      non_negative),
         ParameterSpec('acceleration_cutoff', 0.0,
                       'low-pass on the differenced velocities; 0 = none [rad/s]', non_negative),
         ParameterSpec('wrench_damping', 1e-3,
@@ -103,7 +117,10 @@ def observer_params(p: dict) -> ZmpObserverParams:
         friction_velocity_threshold=float(p['friction.velocity_threshold']),
         acceleration_cutoff=float(p['acceleration_cutoff']),
         wrench_damping=float(p['wrench_damping']), wheel_spin=bool(p['wheel_spin']),
-        zmp_form=str(p['zmp_form']), max_dt=float(p['max_dt']))
+        zmp_form=str(p['zmp_form']), max_dt=float(p['max_dt']),
+        static_friction_band=float(p['friction.static_band']),
+        stuck_joint_weight=float(p['stuck_joint_weight']),
+        stuck_memory=float(p['stuck_memory']), wrench_hold=float(p['wrench_hold']))
 
 
 class BadInput(ValueError):
