@@ -22,7 +22,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from .nodes._common import (CLOCK_QOS, STATE_QOS, ParameterError, ParameterSpec,
+from .nodes._common import (CLOCK_QOS, STATE_QOS, ParameterSpec,
                             declare_parameters, non_negative, run_node, stamp_to_ns)
 
 

@@ -66,7 +66,7 @@ def cmd_info(args) -> int:
     print(f"bag:       {info['bag']}")
     print(f"file:      {info['file']} ({info['size_bytes']} bytes, "
           f"{'indexed' if info['indexed'] else 'NOT indexed'})")
-    print(f"metadata:  " + (f"rosbag2 version {info['version']}, storage {info['storage']}"
+    print('metadata:  ' + (f"rosbag2 version {info['version']}, storage {info['storage']}"
                              if info['version'] is not None else 'missing'))
     print(f"start:     {_ns(info['start_ns'])}   end: {_ns(info['end_ns'])}   "
           f"duration: {info['duration_ns'] / 1e9:.3f} s")
