@@ -81,7 +81,7 @@ class ZmpObserverParams:
     max_dt: float = 0.1                        # [s] a longer gap between samples resets
     stuck_joint_weight: float = 0.0            # [-] weight of a joint at rest in eq. 15's
                                                # least squares (1 = the paper's pseudo-inverse;
-                                               # 1 made the lateral ZMP 1.2 mm RMS wrong, 0: 0.5)
+                                               # 1 made the lateral ZMP 1.2 mm RMS wrong, 0: 0.4)
     stuck_memory: float = 0.01                 # [s] a joint counts as at rest this long after
                                                # it was (4 time constants of 400 rad/s)
     wrench_hold: float = 0.03                  # [m] pull toward the last wrench of what the
@@ -292,20 +292,20 @@ class ZmpObserver:
             self._damping = (lam, mu, (lam ** 2 + mu ** 2) * np.eye(6))
         return self._damping[2]
 
-    def _joint_weights(self, qd_arm: np.ndarray, dt: float) -> np.ndarray | None:
-        """W of eq. 15 for the interval that began at joint rates `qd_arm` (7); None: all 1."""
+    def _joint_weights(self, qd_arm: np.ndarray, dt: float) -> np.ndarray:
+        """W of eq. 15 for the interval that began at joint rates `qd_arm` (7)."""
         p = self.params
         threshold = p.friction_velocity_threshold
         self._since_stuck = np.where(np.abs(qd_arm) < threshold, 0.0, self._since_stuck + dt)
-        if p.stuck_joint_weight == 1.0:
-            return None
         return np.where(self._since_stuck > p.stuck_memory, 1.0, p.stuck_joint_weight)
 
-    def _wrench(self, J: np.ndarray, d: np.ndarray, weights: np.ndarray | None) -> np.ndarray:
+    def _wrench(self, J: np.ndarray, d: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """Eq. 15 for this sample, remembering what the arm applied for the next one."""
         p = self.params
-        if weights is None:                       # the paper's damped pseudo-inverse
-            return -np.linalg.solve(J @ J.T + np.eye(6) * p.wrench_damping ** 2, J @ d)
+        if p.stuck_joint_weight == 1.0 and p.wrench_hold == 0.0:   # the paper's
+            wrench = -np.linalg.solve(J @ J.T + self._regulariser(), J @ d)
+            self._wrench_arm = -wrench
+            return wrench
         wrench = tool_wrench(J, d, weights, p.static_friction_band, self._regulariser(),
                              p.wrench_hold, self._wrench_arm)
         self._wrench_arm = -wrench
