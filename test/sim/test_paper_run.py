@@ -79,4 +79,5 @@ def test_zmp_angle_and_base_velocity(paper_run):
           f'{np.nanmax(np.abs(angle)) * 1e3:.1f} mrad; base velocity error max {v_err.max():.4f} '
           'm/s')
     assert np.sqrt(np.nanmean(angle ** 2)) < 0.01
+    assert np.nanmax(np.abs(angle)) < 0.02           # issue 4's bound, at every sample
     assert v_err.max() < 0.051

@@ -44,12 +44,9 @@ def test_the_paper_bounds_hold_on_the_bag(paper):
     assert m['zmp_dob_vs_cop_rms'] * 2 <= m['zmp_classic_vs_cop_rms']   # the DOB's worth
 
 
-@pytest.mark.xfail(strict=False, reason='open (issue 4): the true ZMP angle peaks at 0.019-0.030 '
-                   'rad over runs (the goal starts at a slightly different sim time each run), '
-                   'in blips of milliseconds; RMS about 0.007 rad. The floor is the shaping\'s '
-                   'heading: standing, the base yaws at 0.7 Hz (0.06 rad/s RMS) and the true CoP '
-                   'moves +-3.5 mm sideways (15 mrad at 0.2 m; braked, 0.002 mm); and arm joints '
-                   'sticking for ms at velocity reversals (the plant\'s static friction: the '
-                   'largest in-process peak, 22 mrad, is joint 3 held 8 ms). docs/zmp.md')
 def test_the_zmp_angle_stays_within_0_02_rad(paper):
+    """The true ZMP (the plant's CoP) within 0.02 rad of the base's x axis at every sample of
+    the run (issue 4). Five runs: 0.0174-0.0191 rad, each at the tool's sideways start from the
+    first stop (goal time 7.15 s), where arm joints break away from rest; 0.019-0.030 before
+    eq. 15 stopped reading the stuck joints' friction as a tool wrench (docs/zmp.md)."""
     assert paper.metrics['zmp_angle_deviation_max'] < 0.02
