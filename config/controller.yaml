@@ -26,6 +26,10 @@ controller:
     max_condition: 100000000.0   # [-] cond(J M^-1 J^T) beyond which the task is singular
     brake_arm_damping: 20.0      # [N m s/rad] safe brake: arm damping
     brake_wheel_damping: 20.0    # [N m s/rad] safe brake: wheel damping
+    breakaway_friction: 0.3      # [N m] an arm joint at rest that is to accelerate gets this (the
+                                 # identified friction) at once in that direction; 0 = off
+    breakaway_acceleration: 0.3  # [rad/s^2] commanded joint acceleration that counts for it
+    breakaway_velocity: 0.001    # [rad/s] slower = at rest (> 0)
     # Stability controller, eqs. 28-31 (used when use_zmp is true; core/stability.py)
     k_ps: 3.0                    # [1/s] ZMP error -> forward velocity
     k_ds: 2.5                    # [1/s] (COM - ZMP) damping, < k_ps

@@ -98,6 +98,12 @@ class ControllerConfig:
                                        # (COM + model error): bounds the base's effort
     zmp_max_acceleration: float = 2.0  # [m/s^2] bound on the shaping's base acceleration
     zmp_max_angular_acceleration: float = 3.0  # [rad/s^2]
+    # Break-away: an arm joint at rest that is to accelerate gets its identified friction in
+    # that direction at once (the DOB alone needs several ms to build it up, and the joint then
+    # breaks away with a jerk that moves the ZMP sideways: 15-20 mrad peaks of the ZMP angle).
+    breakaway_friction: float = 0.3      # [N m] identified arm friction (plant: 0.3 moving); 0 = off
+    breakaway_acceleration: float = 0.3  # [rad/s^2] commanded joint acceleration that counts
+    breakaway_velocity: float = 1e-3     # [rad/s] slower = at rest (the plant's stiction speed)
 
     def validate(self) -> None:
         if self.task not in ('pose', 'position'):
@@ -113,7 +119,8 @@ class ControllerConfig:
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f'controller parameter {f.name} must be a finite number >= 0, '
                                  f'got {v}')
-        for name in ('dob_cutoff', 'torque_rate_limit', 'max_condition', 'kp_position'):
+        for name in ('dob_cutoff', 'torque_rate_limit', 'max_condition', 'kp_position',
+                     'breakaway_velocity'):
             if getattr(self, name) <= 0:
                 raise ValueError(f'controller parameter {name} must be > 0')
         if int(self.manipulability_period) < 1:
@@ -261,6 +268,7 @@ class WholeBodyController:
         self._reach_rate = 0.0
         self._q_star_velocity = np.zeros(7)
         self._q_star_prev: np.ndarray | None = None
+        self._breakaway: np.ndarray | None = None   # the last tick's break-away torque [N m]
 
     # --- public ---------------------------------------------------------------------
     def reset(self) -> None:
@@ -275,6 +283,7 @@ class WholeBodyController:
         self._zmp_goal = None
         self._q_star_prev = None
         self._q_star_velocity[:] = 0.0
+        self._breakaway = None
 
     def step(self, obs: Observation, reference: Reference | None,
              base_command: BaseCommand | None, dt: float) -> Command:
@@ -319,6 +328,7 @@ class WholeBodyController:
         effort, saturated = self._limit(effort, 1e-3)
         self._hold = None
         self.dob.reset()
+        self._breakaway = None
         return Command(effort=effort, mode='brake', reason=reason, saturated=saturated)
 
     def reduced_dynamics(self, q: np.ndarray, nu: np.ndarray) -> 'ReducedDynamics':
@@ -396,14 +406,20 @@ class WholeBodyController:
         tau_null = hr + M.dot(nud - nud_task)         # lies in range(N^T): M N = N^T M
         tau = J.T.dot(h_c) + task.NT.dot(tau_null)    # eq. 3
 
-        # 5. disturbance observer on every coordinate
+        # 5. disturbance observer on every coordinate; the break-away torque of the last tick
+        # is known friction compensation, not a disturbance: the DOB is told the rest
         if cfg.dob_enabled and obs.applied_effort is not None:
             applied = np.asarray(obs.applied_effort, float)
             tau_applied = self._joint_to_reduced.dot(applied)
+            if self._breakaway is not None:
+                tau_applied = tau_applied - self._breakaway
             dhat = self.dob.update(M, hr, tau_applied, nu, dt)
             tau = tau + dhat
         else:
             dhat = np.zeros(NU)
+        self._breakaway = self._breakaway_torque(nu, nud)
+        if self._breakaway is not None:
+            tau = tau + self._breakaway
 
         # reduced forces -> actuator torques (joint order: arm, left, right)
         effort = self._reduced_to_joint.dot(tau)
@@ -561,6 +577,23 @@ class WholeBodyController:
         self._v_shaped = (v_ref_x + a_x * dt, v_ref_y + a_y * dt)
         return BaseCommand(v0=v_ref_x, psi0_dot=v_ref_y, v0_dot=a_x, psi0_ddot=a_y,
                            zmp_shaping=True, zmp_target=base_cmd.zmp_target)
+
+    def _breakaway_torque(self, nu: np.ndarray, nud: np.ndarray) -> np.ndarray | None:
+        """The identified friction [N m] (reduced coordinates) for the arm joints at rest that
+        are to accelerate, in the direction of their commanded acceleration; None: none."""
+        cfg = self.config
+        if cfg.breakaway_friction == 0:
+            return None
+        out = None
+        v_rest, a_min, f = cfg.breakaway_velocity, cfg.breakaway_acceleration, \
+            cfg.breakaway_friction
+        qd, qdd = nu[2:].tolist(), nud[2:].tolist()   # 7 floats: cheaper than numpy masks
+        for i in range(7):
+            if abs(qd[i]) < v_rest and abs(qdd[i]) > a_min:
+                if out is None:
+                    out = np.zeros(NU)
+                out[2 + i] = math.copysign(f, qdd[i])
+        return out
 
     def _observe_manipulability(self, q: np.ndarray, ref: Reference, R_ref: np.ndarray,
                                 dt: float) -> None:

@@ -62,6 +62,10 @@ _UNITS = {
     'max_condition': '[-] task singularity threshold',
     'brake_arm_damping': '[N m s/rad] arm damping in the safe brake',
     'brake_wheel_damping': '[N m s/rad] wheel damping in the safe brake',
+    'breakaway_friction': '[N m] identified friction given at once to an arm joint at rest '
+                          'that is to accelerate; 0 = off',
+    'breakaway_acceleration': '[rad/s^2] commanded joint acceleration that counts for it',
+    'breakaway_velocity': '[rad/s] slower = at rest',
 }
 
 
