@@ -256,12 +256,15 @@ def model():
     return RobotModel.from_urdf()
 
 
+# The original algorithm has no break-away friction (an addition: test_breakaway.py). Random
+# joint rates are almost never below its 1 mrad/s, but the comparison must not hang on that.
 CONFIGS = [
-    ControllerConfig(),
-    ControllerConfig(task='position'),
-    ControllerConfig(base_share='paper'),
-    ControllerConfig(task='position', base_share='paper', dob_enabled=False),
-    ControllerConfig(torque_rate_limit=1e9),
+    ControllerConfig(breakaway_friction=0.0),
+    ControllerConfig(task='position', breakaway_friction=0.0),
+    ControllerConfig(base_share='paper', breakaway_friction=0.0),
+    ControllerConfig(task='position', base_share='paper', dob_enabled=False,
+                     breakaway_friction=0.0),
+    ControllerConfig(torque_rate_limit=1e9, breakaway_friction=0.0),
 ]
 
 

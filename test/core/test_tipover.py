@@ -64,9 +64,9 @@ def test_with_stability_control_the_robot_stays_upright(scenario):
 
 @pytest.mark.xfail(strict=True, reason=(
     'not met: the 2.75 m/s^2 forward dash and hard stop with the 7.5 kg payload: with ZMP '
-    'shaping it tips at the stop (a rear corner, 8.57 s; it touched the rear edge at -0.46 mm '
-    'without tipping in session 3, tipped at 8.67 s from the speed work on); eqs. 28-30 tip at '
-    '6.74 s. See docs/scenarios.md, "tipover_dash".'))
+    'shaping and break-away friction the robot does not tip, but the true CoP touches the rear '
+    'edge (-0.99 mm at 8.43 s; a knife\'s edge: it tipped at the stop, 8.57-8.67 s, without '
+    'break-away friction); eqs. 28-30 tip at 6.74 s. See docs/scenarios.md, "tipover_dash".'))
 def test_with_stability_control_the_dash_stays_upright(dash):
     _check_upright(*_run(dash, stability=True))
 
