@@ -46,7 +46,7 @@ def test_the_paper_bounds_hold_on_the_bag(paper):
 
 def test_the_zmp_angle_stays_within_0_02_rad(paper):
     """The true ZMP (the plant's CoP) within 0.02 rad of the base's x axis at every sample of
-    the run (issue 4). Five runs: 0.0174-0.0191 rad, each at the tool's sideways start from the
-    first stop (goal time 7.15 s), where arm joints break away from rest; 0.019-0.030 before
-    eq. 15 stopped reading the stuck joints' friction as a tool wrench (docs/zmp.md)."""
+    the run (issue 4). Three runs: 0.0134-0.0142 rad; 0.0174-0.0191 without break-away
+    friction (at the tool's sideways start from the first stop, where joint 3 broke away with a
+    jerk), 0.019-0.030 with eq. 15's plain pseudo-inverse too (docs/zmp.md)."""
     assert paper.metrics['zmp_angle_deviation_max'] < 0.02
