@@ -253,7 +253,7 @@ class ZmpObserver:
         self._samples = 0
         self._weight = np.array([0.0, 0.0, self.mass * self.g])   # [N] (read only)
         self._strictly_lower = np.tri(NQ, k=-1, dtype=bool)       # mask below the diagonal
-        self._damping = None       # (wrench_damping, wrench_hold, regulariser), see _wrench
+        self._regulariser_cache = None   # (wrench_damping, wrench_hold, the 6 x 6 matrix)
         self._wrench_arm = np.zeros(6)   # u_prev: the last wrench the arm applied [N, N m]
         self._since_stuck = np.zeros(7)  # [s] per arm joint since it was last at rest
 
@@ -288,9 +288,9 @@ class ZmpObserver:
     def _regulariser(self) -> np.ndarray:
         """(lambda^2 + mu^2) I (6 x 6) of eq. 15's least squares, cached for the params."""
         lam, mu = self.params.wrench_damping, self.params.wrench_hold
-        if self._damping is None or self._damping[:2] != (lam, mu):
-            self._damping = (lam, mu, (lam ** 2 + mu ** 2) * np.eye(6))
-        return self._damping[2]
+        if self._regulariser_cache is None or self._regulariser_cache[:2] != (lam, mu):
+            self._regulariser_cache = (lam, mu, (lam ** 2 + mu ** 2) * np.eye(6))
+        return self._regulariser_cache[2]
 
     def _joint_weights(self, qd_arm: np.ndarray, dt: float) -> np.ndarray:
         """W of eq. 15 for the interval that began at joint rates `qd_arm` (7)."""
@@ -301,11 +301,7 @@ class ZmpObserver:
 
     def _wrench(self, J: np.ndarray, d: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """Eq. 15 for this sample, remembering what the arm applied for the next one."""
-        p = self.params
-        if p.stuck_joint_weight == 1.0 and p.wrench_hold == 0.0:   # the paper's
-            wrench = -np.linalg.solve(J @ J.T + self._regulariser(), J @ d)
-            self._wrench_arm = -wrench
-            return wrench
+        p = self.params       # weights all 1 and hold 0: the paper's damped pseudo-inverse
         wrench = tool_wrench(J, d, weights, p.static_friction_band, self._regulariser(),
                              p.wrench_hold, self._wrench_arm)
         self._wrench_arm = -wrench
