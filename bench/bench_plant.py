@@ -56,7 +56,7 @@ def bench_node_in_process(steps: int, domain_id: int) -> dict:
     from sensor_msgs.msg import JointState
 
     from zmp_mm_control.core.model import JOINT_NAMES
-    from zmp_mm_control.nodes._common import ns_to_stamp
+    from zmp_mm_control.ros.common import ns_to_stamp
     from zmp_mm_control.nodes.plant import PlantNode
     context = Context()
     rclpy.init(context=context, domain_id=domain_id, args=[])
@@ -92,7 +92,7 @@ class _Probe:
         from sensor_msgs.msg import JointState
 
         from zmp_mm_control.core.model import JOINT_NAMES
-        from zmp_mm_control.nodes._common import CLOCK_QOS, STATE_QOS, stamp_to_ns
+        from zmp_mm_control.ros.common import CLOCK_QOS, STATE_QOS, stamp_to_ns
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id, args=[])
         self.node = rclpy.create_node('bench_responder', context=self.context)

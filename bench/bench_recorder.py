@@ -43,7 +43,7 @@ def run(ticks: int, rate: float, depth: int, drain: int, tmp: Path) -> dict:
                 'output': str(tmp / f'bag_{drain}_{rate}_{time.monotonic_ns()}'),
                 'status_period': 0.02, 'discovery_period': 0.1, 'drain': drain,
                 'use_sim_time': True})
-            traffic = graph.start('zmp_mm_control.bag.traffic', params={
+            traffic = graph.start('zmp_mm_control.testing.traffic', params={
                 'count': ticks, 'rate': rate, 'depth': depth, 'linger': 60.0})
             while 'TRAFFIC_DONE' not in traffic.log_text():
                 probe.spin_for(0.01)

@@ -85,7 +85,7 @@ def _messages(sample, t_ns):
     from sensor_msgs.msg import JointState
 
     from zmp_mm_control.core.model import JOINT_NAMES
-    from zmp_mm_control.nodes._common import ns_to_stamp
+    from zmp_mm_control.ros.common import ns_to_stamp
     q, v, tau, wheels = sample
     js = JointState()
     js.header.stamp = ns_to_stamp(t_ns)
@@ -136,7 +136,7 @@ def bench_dds(steps: int, domain_id: int, log_dir: str) -> tuple[float, float]:
     from sensor_msgs.msg import JointState
 
     from zmp_mm_control.launch import ProcessGraph
-    from zmp_mm_control.nodes._common import stamp_to_ns
+    from zmp_mm_control.ros.common import stamp_to_ns
     from zmp_mm_control.testing import RosProbe
     samples = motion(steps)
     with ProcessGraph(domain_id, log_dir) as graph:

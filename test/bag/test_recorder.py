@@ -16,7 +16,7 @@ from bag_helpers import stamp_ns, status_counts, wait_exit, wait_traffic_done
 from zmp_mm_control.bag.reader import BagReader
 from zmp_mm_control.bag.repair import repair_bag
 
-TRAFFIC = 'zmp_mm_control.bag.traffic'
+TRAFFIC = 'zmp_mm_control.testing.traffic'
 
 
 def _start_recorder(graph, bag, **params):

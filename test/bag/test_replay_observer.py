@@ -22,7 +22,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from zmp_mm_control.bag.reader import BagReader
 from zmp_mm_control.graph import GraphOptions, node_specs
 from zmp_mm_control.launch import DomainLease, ProcessGraph
-from zmp_mm_control.nodes._common import stamp_to_ns
+from zmp_mm_control.ros.common import stamp_to_ns
 
 DURATION = 1.0                            # [s sim time] of the recorded run
 END_NS = int(round(DURATION * 1e9))
@@ -261,7 +261,7 @@ def test_lockstep_plays_state_by_state_in_stamp_order(ros_domain, tmp_path):
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
-    from zmp_mm_control.nodes._common import STATE_QOS
+    from zmp_mm_control.ros.common import STATE_QOS
 
     bag = _lockstep_bag(tmp_path / 'bag')
     ctx = Context()

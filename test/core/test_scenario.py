@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import yaml
 
-from zmp_mm_control.cli.send_goal import GoalSpec
+from zmp_mm_control.core.goal_spec import GoalSpec
 from zmp_mm_control.core.trajectory import Limits
 from zmp_mm_control.sim.model_errors import ModelErrors
 from zmp_mm_control.sim.scenario import (GENERATOR_BLEND, GENERATOR_LIMITS,

@@ -20,7 +20,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from zmp_mm_control.graph import GraphOptions, node_specs
-from zmp_mm_control.nodes._common import stamp_to_ns
+from zmp_mm_control.ros.common import stamp_to_ns
 
 DT_NS = 1_000_000          # [ns] the plant's default step
 # Realtime tests run the plant at a twentieth of real time: sim time per wall time is what a

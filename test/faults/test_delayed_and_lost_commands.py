@@ -1,4 +1,4 @@
-"""Delayed and lost /joint_commands through a relay (zmp_mm_control.testing_relay): the realtime
+"""Delayed and lost /joint_commands through a relay (zmp_mm_control.testing.relay): the realtime
 watchdog fires; lockstep stays correct and deterministic (identical /joint_states)."""
 import numpy as np
 from rosgraph_msgs.msg import Clock
@@ -7,7 +7,7 @@ from sensor_msgs.msg import JointState
 from fault_helpers import (DT_NS, arrays, ns, start_run, subscribe_all, unexpected_dead, wait_sim,
                            wait_status, watchdog_command_stamp)
 
-RELAY = 'zmp_mm_control.testing_relay'
+RELAY = 'zmp_mm_control.testing.relay'
 RAW = {'controller': {'joint_commands': 'joint_commands_raw'}}
 
 

@@ -22,7 +22,7 @@ from fault_helpers import (assert_not_tipped, goal_msg, hold_reference,
                            wait_status)
 from zmp_mm_control.core.goal_validation import goal_digest
 from zmp_mm_control.core.model import JOINT_NAMES
-from zmp_mm_control.nodes._common import STATE_QOS, ns_to_stamp
+from zmp_mm_control.ros.common import STATE_QOS, ns_to_stamp
 from zmp_mm_control.nodes.trajectory_generator import goal_from_msg
 
 N_COMMANDS = 2000

@@ -1,4 +1,4 @@
-"""nodes/cdr.py reads the serialized lockstep inputs exactly as rclpy deserializes them."""
+"""ros/cdr.py reads the serialized lockstep inputs exactly as rclpy deserializes them."""
 import array
 
 import numpy as np
@@ -9,7 +9,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from zmp_mm_control.nodes import cdr
+from zmp_mm_control.ros import cdr
 
 FRAMES = ('', 'a', 'odom', 'base_link', 'abc', 'abcdefg')
 

@@ -11,7 +11,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from zmp_mm_control.graph import GraphOptions, composed_args, node_specs, start_graph
-from zmp_mm_control.nodes._common import stamp_to_ns
+from zmp_mm_control.ros.common import stamp_to_ns
 from zmp_mm_control.nodes.composed import ProtocolError, split_argv
 
 DURATION = 1.5          # [s sim time] of each lockstep run: long enough to outlast discovery

@@ -7,7 +7,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from zmp_mm_control.nodes._common import stamp_to_ns
+from zmp_mm_control.ros.common import stamp_to_ns
 from zmp_mm_control.paths import config_path
 
 
@@ -253,7 +253,7 @@ def test_realtime_pairs_each_state_with_its_own_odometry(feed_context):
 
 def _cmd(sent):
     from zmp_mm_control.core.model import JOINT_NAMES
-    from zmp_mm_control.nodes._common import ns_to_stamp
+    from zmp_mm_control.ros.common import ns_to_stamp
     msg = JointState(name=list(JOINT_NAMES), effort=sent[1])
     msg.header.stamp = ns_to_stamp(sent[0])
     return msg

@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from zmp_mm_control.core.model import JOINT_NAMES
-from zmp_mm_control.nodes._common import ns_to_stamp, stamp_to_ns
+from zmp_mm_control.ros.common import ns_to_stamp, stamp_to_ns
 from zmp_mm_control.paths import urdf_path
 
 DT_NS = 1_000_000            # [ns] the default 1 ms step

@@ -45,7 +45,7 @@ class _Watcher:
         from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
 
-        from zmp_mm_control.nodes._common import CLOCK_QOS, STATE_QOS
+        from zmp_mm_control.ros.common import CLOCK_QOS, STATE_QOS
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id, args=[])
         self.node = rclpy.create_node('demo_watcher', context=self.context)
@@ -59,7 +59,7 @@ class _Watcher:
         self.node.create_subscription(DiagnosticArray, 'plant/status', self._on_status, 10)
         self.node.create_subscription(PoseStamped, 'ground_truth/ee_pose', self._on_ee,
                                       STATE_QOS)
-        from zmp_mm_control.nodes._common import LATCHED_QOS
+        from zmp_mm_control.ros.common import LATCHED_QOS
         from trajectory_msgs.msg import MultiDOFJointTrajectory
         self.trajectory: dict | None = None
         self.references = 0

@@ -90,7 +90,7 @@ def split_argv(argv: list[str]) -> tuple[list[str], list[str], list[tuple[str, l
 def make_executor(kind: str, context=None):
     """'lean' (``lean_executor.LeanExecutor``, the default), 'single' (rclpy's
     SingleThreadedExecutor) or 'events' (the experimental EventsExecutor); docs/speed.md."""
-    from ._common import make_executor as make
+    from ..ros.common import make_executor as make
     return make(kind, context)
 
 
@@ -136,7 +136,7 @@ def share_time_source(built: list) -> int:
 
 
 def destroy_nodes(built: list) -> None:
-    from ._common import restore_qos_event_handlers
+    from ..ros.common import restore_qos_event_handlers
     for node in reversed(built):
         close = getattr(node, 'close', None)
         try:
@@ -176,7 +176,7 @@ def main(argv=None) -> int:
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
-    from ._common import (ParameterError, attach_timing, drop_qos_event_handlers,
+    from ..ros.common import (ParameterError, attach_timing, drop_qos_event_handlers,
                           spin_profiled)
 
     rclpy.init(args=['composed', *global_args])

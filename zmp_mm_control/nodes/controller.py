@@ -40,8 +40,8 @@ from ..core.controller import (BaseCommand, Command, ControllerConfig, Observati
                                WholeBodyController)
 from ..core.model import JOINT_NAMES, RobotModel, yaw_from_quaternion
 from ..core.stop_profile import StopProfile, extrapolate
-from . import cdr
-from ._common import (STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
+from ..ros import cdr
+from ..ros.common import (STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
                       non_negative, one_of, positive, run_node, stamp_to_ns)
 
 NODE_NAME = 'controller'
@@ -139,7 +139,7 @@ class ControllerNode(Node):
         self.pub_twist = self.create_publisher(TwistStamped, 'controller/ee_twist', STATE_QOS)
         self.pub_base = self.create_publisher(TwistStamped, 'controller/base_command', STATE_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'controller/status', 10)
-        # Every input is taken serialized and read with nodes/cdr.py (no Python message objects
+        # Every input is taken serialized and read with ros/cdr.py (no Python message objects
         # every tick); _on_state, _on_odom, ... take message objects (the fallback for a
         # buffer cdr.py does not read).
         self._js_reader = cdr.JointStateReader()

@@ -41,7 +41,7 @@ from ..paths import urdf_path
 from ..sim.model_errors import ModelErrors, apply_model_errors
 from ..sim.plant_conditions import PlantConditions, load_plant_conditions
 from ..sim.world import CASTER_LINKS, WHEEL_LINKS, PlantConfig, PlantState, World
-from ._common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
+from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
                       declare_parameters, non_negative, ns_to_stamp, one_of, positive,
                       run_node, stamp_to_ns)
 

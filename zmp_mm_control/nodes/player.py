@@ -58,7 +58,7 @@ from rclpy.parameter import Parameter
 
 from zmp_mm_control.bag.reader import BagReader, NotMcapError
 from zmp_mm_control.bag.types import UnknownMessageType, message_class, qos_from_dicts
-from zmp_mm_control.nodes._common import ParameterError, ns_to_stamp
+from zmp_mm_control.ros.common import ParameterError, ns_to_stamp
 
 
 LOCKSTEP_WINDOW = 64        # stamps a lockstep replay keeps pending while a state completes

@@ -41,7 +41,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 
 from zmp_mm_control.bag.types import UnknownMessageType, message_class, qos_to_dict, type_hash
 from zmp_mm_control.bag.writer import BagExistsError, BagWriter
-from zmp_mm_control.nodes._common import ParameterError
+from zmp_mm_control.ros.common import ParameterError
 
 STATUS_TOPIC = '/recorder/status'
 

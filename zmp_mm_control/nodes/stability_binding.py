@@ -14,7 +14,7 @@ from ..core.base_stabilizer import stabilizing_base_command
 from ..core.controller import BaseCommand, Reference
 from ..core.stability import StabilityController, StabilityGains
 from ..core.support_polygon import support_polygon_from_urdf
-from ._common import ParameterError, ParameterSpec, declare_parameters
+from ..ros.common import ParameterError, ParameterSpec, declare_parameters
 
 _DESCRIPTIONS = {
     'k_ps': '[1/s] eq. 28: ZMP error -> forward velocity',

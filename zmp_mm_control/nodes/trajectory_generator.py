@@ -27,7 +27,7 @@ from ..core.goal_validation import (Code, Context, Goal, GoalPoint, Problem, Ver
                                     Workspace, goal_digest, validate_goal)
 from ..core.model import ARM_JOINTS, RobotModel, yaw_from_quaternion
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
-from ._common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
+from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
                       declare_parameters, in_range, non_negative, ns_to_stamp, positive,
                       run_node, stamp_to_ns)
 

@@ -37,8 +37,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ..core.model import ARM_JOINTS, WHEEL_JOINTS, RobotModel, yaw_from_quaternion
 from ..core.support_polygon import force_angle_from_zmp, support_polygon_from_urdf
 from ..core.zmp_dob import ZMP_FORMS, ZmpObserver, ZmpObserverParams
-from . import cdr
-from ._common import (LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
+from ..ros import cdr
+from ..ros.common import (LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
                       non_negative, ns_to_stamp, one_of, positive, run_node, stamp_to_ns)
 
 NODE_NAME = 'zmp_observer'
@@ -202,7 +202,7 @@ class ZmpObserverNode(Node):
         self._window = int(merged['pairing_window'])
 
     # -- input ----------------------------------------------------------------------------
-    # The subscriptions take the serialized messages and read the numbers with nodes/cdr.py
+    # The subscriptions take the serialized messages and read the numbers with ros/cdr.py
     # (no Python message objects every tick); _on_joint_states / _on_odom take message objects
     # (the fallback for a buffer cdr.py does not read, and bench/bench_zmp_observer.py).
     def _on_joint_states_raw(self, data: bytes) -> None:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cli.send_goal import GoalSpec, GoalSpecError, goal_spec_from_dict
+from ..core.goal_spec import GoalSpec, GoalSpecError, goal_spec_from_dict
 from ..core.goal_validation import Context, Goal, GoalPoint, Workspace, validate_goal
 from ..core.stability import StabilityGains
 from ..core.trajectory import Limits, Trajectory, hold as hold_trajectory

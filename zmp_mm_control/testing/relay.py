@@ -1,6 +1,6 @@
 """A test relay for /joint_commands: forwards with a delay and/or drops a fraction.
 
-    python -m zmp_mm_control.testing_relay --ros-args -p delay:=0.05 -p drop:=0.1 -p seed:=1
+    python -m zmp_mm_control.testing.relay --ros-args -p delay:=0.05 -p drop:=0.1 -p seed:=1
 
 Start the controller with ``-r joint_commands:=joint_commands_raw``: the relay subscribes
 ``input`` (``/joint_commands_raw``) and publishes ``output`` (``/joint_commands``), both with the
@@ -22,7 +22,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from .nodes._common import (CLOCK_QOS, STATE_QOS, ParameterSpec,
+from ..ros.common import (CLOCK_QOS, STATE_QOS, ParameterSpec,
                             declare_parameters, non_negative, run_node, stamp_to_ns)
 
 

@@ -1,6 +1,6 @@
 """A node that publishes plant-like traffic with known counts: for recorder tests and benchmarks.
 
-    python -m zmp_mm_control.bag.traffic --ros-args -p count:=1000 -p rate:=1000.0
+    python -m zmp_mm_control.testing.traffic --ros-args -p count:=1000 -p rate:=1000.0
 
 Each tick k publishes ``/clock`` = k * dt (if ``clock``), then one message on each of the
 ``topics`` parameter's topics (``/joint_states`` JointState of the 9 joints, ``/odom``
