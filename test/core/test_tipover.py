@@ -9,8 +9,8 @@ its signed distance to the support polygon):
 
 Default controller and gains, default plant; the scenario sets only the plant's conditions (arm,
 payload) and the goal. ``tipover``: the payload carried sideways (the COM leaves over the left
-edge without control); ``tipover_dash``: a fast forward dash and hard stop, which the default
-stability controller does not yet survive (xfail, strict: it turns red the day it passes).
+edge without control); ``tipover_dash``: a fast forward dash and hard stop (7.5 kg reached
+forward, 2.75 m/s^2): the reach loops and speed scaling keep it upright.
 """
 import time
 
@@ -62,12 +62,6 @@ def test_with_stability_control_the_robot_stays_upright(scenario):
     _check_upright(*_run(scenario, stability=True))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'not met: the 2.75 m/s^2 forward dash and hard stop with the 7.5 kg payload: with ZMP '
-    'shaping and break-away friction the plant does not report a tip, but the robot rocks on '
-    'its rear edge after the stop (the true CoP on the rear edge and at both rear corners, '
-    '8.40-8.63 s, least margin -0.99 mm; without break-away friction it tipped there, 8.57-8.67 '
-    's); eqs. 28-30 tip at 6.74 s. See docs/scenarios.md, "tipover_dash".'))
 def test_with_stability_control_the_dash_stays_upright(dash):
     _check_upright(*_run(dash, stability=True))
 

@@ -53,6 +53,7 @@ from .manipulability import ManipulabilityConfig, ManipulabilityObserver
 from .model import ARM, NQ, RobotModel
 from .zmp import PlanarPose
 from .zmp_feedforward import zmp_shift_rows
+from .support_polygon import support_polygon_from_urdf
 from .opspace import SingularTaskError, TaskDynamics, task_bias_force, task_dynamics
 from .robot_parameters import RobotParameters
 
@@ -96,7 +97,16 @@ class ControllerConfig:
                                        # zmp_target from where the ZMP was when shaping began
     zmp_target_window: float = 0.02    # [m] the target stays this close to the static ZMP
                                        # (COM + model error): bounds the base's effort
-    zmp_max_acceleration: float = 2.0  # [m/s^2] bound on the shaping's base acceleration
+    # The reach loops: the tool's horizontal distance from the arm's mount and its bearing
+    # from the heading, kept within these bands around their values when tracking began
+    reach_deadband: float = 0.07       # [m] the reach loop leaves this much change alone
+    bearing_deadband: float = 0.15     # [rad]
+    reach_stiffness: float = 30.0      # [1/s^2] base acceleration per unit beyond the band
+    reach_damping: float = 10.0        # [1/s] ... per unit rate beyond it
+    reach_deceleration: float = 2.0    # [m/s^2, rad/s^2] the band applies to the change at
+                                       # which the present rate could be stopped at this rate
+    zmp_band: float = 0.04             # [m] the ZMP target stays this far inside the polygon
+    zmp_max_acceleration: float = 4.0  # [m/s^2] bound on the shaping's base acceleration
     zmp_max_angular_acceleration: float = 3.0  # [rad/s^2]
     # Break-away: an arm joint at rest that is to accelerate gets its identified friction in
     # that direction at once (the DOB alone needs several ms to build it up, and the joint then
@@ -120,7 +130,7 @@ class ControllerConfig:
                 raise ValueError(f'controller parameter {f.name} must be a finite number >= 0, '
                                  f'got {v}')
         for name in ('dob_cutoff', 'torque_rate_limit', 'max_condition', 'kp_position',
-                     'breakaway_velocity'):
+                     'breakaway_velocity', 'reach_deceleration'):
             if getattr(self, name) <= 0:
                 raise ValueError(f'controller parameter {name} must be > 0')
         if int(self.manipulability_period) < 1:
@@ -256,6 +266,10 @@ class WholeBodyController:
         self._kp = np.array([config.kp_position] * 3 + [config.kp_orientation] * 3)[:self.n_task]
         self._kd = np.array([config.kd_position] * 3 + [config.kd_orientation] * 3)[:self.n_task]
         self._kp_floats, self._kd_floats = self._kp.tolist(), self._kd.tolist()
+        mount = model.frame_placement(pin.neutral(model.model), 'arm_base_link').translation
+        self._mount_x = float(mount[0])      # [m] the arm's mount on base_link's x axis
+        self._band_box = _band_box(support_polygon_from_urdf(model.urdf_text).vertices,
+                                   config.zmp_band)
         self._hold: Reference | None = None
         self._last_effort: np.ndarray | None = None
         self._ticks = 0
@@ -266,11 +280,22 @@ class WholeBodyController:
         self._zmp_goal: tuple | None = None
         self._yaw_rate_slow = 0.0
         self._reach_rate = 0.0
+        self._reach_ref: tuple | None = None   # (reach [m], bearing [rad]) when tracking began
+        # The last tick's stability signals (the controller's belief): the shaping's predicted
+        # ZMP before the band (base_link [m], None without shaping) and the reach and bearing
+        # changes at which their rates could be stopped [m, rad]
+        self.predicted_zmp: tuple | None = None
+        self.projected_reach = (0.0, 0.0)
+        self.band_active = False        # the ZMP target was moved into the safety band
         self._q_star_velocity = np.zeros(7)
         self._q_star_prev: np.ndarray | None = None
         self._breakaway: np.ndarray | None = None   # the last tick's break-away torque [N m]
 
     # --- public ---------------------------------------------------------------------
+    def begin_plan(self) -> None:
+        """A new plan starts: the reach loops keep the tool's reach and bearing of now."""
+        self._reach_ref = None
+
     def reset(self) -> None:
         self.dob.reset()
         self.manipulability.reset()
@@ -281,6 +306,7 @@ class WholeBodyController:
         self._zmp_predicted = None
         self._zmp_offset = (0.0, 0.0)
         self._zmp_goal = None
+        self._reach_ref = None
         self._q_star_prev = None
         self._q_star_velocity[:] = 0.0
         self._breakaway = None
@@ -476,6 +502,7 @@ class WholeBodyController:
             base_cmd = self._shaped_base_command(obs, base_cmd, base_task, nud_task, q, rd, dt)
         else:
             self._v_shaped = None
+            self.predicted_zmp, self.projected_reach, self.band_active = None, (0.0, 0.0), False
         # eq. 27's wheel accelerations [right, left] -> the base's [v0dot, psi0ddot] reference,
         # less the task's share: 2-vectors, in floats
         acc_r, acc_l = self.wheel_controller.reference_acceleration_floats(
@@ -533,6 +560,7 @@ class WholeBodyController:
             self._zmp_goal = start
             self._yaw_rate_slow = v_y
             self._reach_rate = v_x - cmd_x
+            self._reach_ref = None
         elif zmp_measured is not None and self._zmp_predicted is not None:
             k = min(1.0, dt / cfg.zmp_offset_filter) if cfg.zmp_offset_filter > 0 else 1.0
             off_x, off_y = self._zmp_offset
@@ -561,11 +589,34 @@ class WholeBodyController:
         self._yaw_rate_slow += (v_y - self._yaw_rate_slow) * k
         k = min(1.0, dt / cfg.zmp_damping_filter) if cfg.zmp_damping_filter > 0 else 1.0
         self._reach_rate += (v_x - cmd_x - self._reach_rate) * k
-        b_x = goal_x + cfg.zmp_damping * self._reach_rate - off_x - free_x
-        b_y = goal_y + cfg.zmp_yaw_damping * (v_y - self._yaw_rate_slow) - off_y - free_y
+        target_x = goal_x + cfg.zmp_damping * self._reach_rate
+        target_y = goal_y + cfg.zmp_yaw_damping * (v_y - self._yaw_rate_slow)
         det = g00 * g11 - g01 * g10                    # G a = b by Cramer's rule
-        a_x = (g11 * b_x - g01 * b_y) / det if det != 0 else math.nan
-        a_y = (g00 * b_y - g10 * b_x) / det if det != 0 else math.nan
+        if det == 0:
+            raise FloatingPointError('ZMP shaping: the base accelerations do not move the ZMP')
+        a_x, a_y = _solve2(g00, g01, g10, g11, det, target_x - off_x - free_x,
+                           target_y - off_y - free_y)
+        # The reach loops: the tool's reach from the arm's mount and its bearing beyond a band
+        # around their values when tracking began add a spring and damper acceleration, so the
+        # base keeps up with a tool that accelerates harder than holding the ZMP allows; the ZMP
+        # then moves, but never out of the safety band.
+        reach, bearing, reach_rate, bearing_rate = self._reach(obs, rd)
+        if self._reach_ref is None:
+            self._reach_ref = (reach, bearing)
+        e_reach, e_bearing = reach - self._reach_ref[0], bearing - self._reach_ref[1]
+        self.projected_reach = (_projected(e_reach, reach_rate, cfg),
+                                _projected(e_bearing, bearing_rate, cfg))
+        a_x += _reach_acceleration(self.projected_reach[0], reach_rate, cfg.reach_deadband, cfg)
+        a_y += _reach_acceleration(self.projected_reach[1], bearing_rate, cfg.bearing_deadband,
+                                   cfg)
+        pred_x = free_x + off_x + g00 * a_x + g01 * a_y
+        pred_y = free_y + off_y + g10 * a_x + g11 * a_y
+        self.predicted_zmp = (pred_x, pred_y)
+        band_x, band_y = self._inside_band(pred_x, pred_y)
+        self.band_active = (band_x, band_y) != (pred_x, pred_y)
+        if self.band_active:
+            a_x, a_y = _solve2(g00, g01, g10, g11, det, band_x - off_x - free_x,
+                               band_y - off_y - free_y)
         bound_x, bound_y = cfg.zmp_max_acceleration, cfg.zmp_max_angular_acceleration
         a_x = min(max(a_x, -bound_x), bound_x)
         a_y = min(max(a_y, -bound_y), bound_y)
@@ -577,6 +628,32 @@ class WholeBodyController:
         self._v_shaped = (v_ref_x + a_x * dt, v_ref_y + a_y * dt)
         return BaseCommand(v0=v_ref_x, psi0_dot=v_ref_y, v0_dot=a_x, psi0_ddot=a_y,
                            zmp_shaping=True, zmp_target=base_cmd.zmp_target)
+
+    def _reach(self, obs: Observation, rd: '_Dynamics') -> tuple[float, float, float, float]:
+        """The tool's horizontal reach [m] from the arm's mount, its bearing from the heading
+        [rad] and their rates [m/s, rad/s], from the nominal model's tool placement and twist."""
+        yaw = float(obs.base_pose[2])
+        c, s = math.cos(yaw), math.sin(yaw)
+        p = rd.oMe.translation
+        dx, dy = float(p[0]) - float(obs.base_pose[0]), float(p[1]) - float(obs.base_pose[1])
+        x, y = c * dx + s * dy - self._mount_x, -s * dx + c * dy   # from the mount, base axes
+        twist = rd.J_full[:2].dot(rd.qdot).tolist()                # tool velocity, odom
+        v0, w = float(obs.base_velocity[0]), float(obs.base_velocity[1])
+        # the tool's velocity relative to base_link, in base axes
+        vx = c * twist[0] + s * twist[1] - v0 + w * y
+        vy = -s * twist[0] + c * twist[1] - w * (x + self._mount_x)
+        reach = math.hypot(x, y)
+        if reach < 1e-6:
+            return reach, 0.0, 0.0, 0.0
+        return (reach, math.atan2(y, x), (x * vx + y * vy) / reach,
+                (x * vy - y * vx) / (reach * reach))
+
+    def _inside_band(self, x: float, y: float) -> tuple[float, float]:
+        """(x, y) [m] base_link moved into the support polygon shrunk by ``zmp_band``."""
+        x0, x1, w0, w1 = self._band_box
+        x = min(max(x, x0), x1)
+        half = w0 + (w1 - w0) * (x - x0) / (x1 - x0) if x1 > x0 else w0
+        return x, min(max(y, -half), half)
 
     def _breakaway_torque(self, nu: np.ndarray, nud: np.ndarray) -> np.ndarray | None:
         """The identified friction [N m] (reduced coordinates) for the arm joints at rest that
@@ -655,6 +732,42 @@ class WholeBodyController:
 def _rotation(quaternion) -> np.ndarray:
     """The rotation matrix of a (possibly unnormalised) quaternion x y z w."""
     return pin.Quaternion(np.asarray(quaternion, float)).normalized().toRotationMatrix()
+
+
+def _solve2(g00: float, g01: float, g10: float, g11: float, det: float, b_x: float,
+            b_y: float) -> tuple[float, float]:
+    """G a = b for a 2 x 2 G by Cramer's rule."""
+    return (g11 * b_x - g01 * b_y) / det, (g00 * b_y - g10 * b_x) / det
+
+
+def _projected(error: float, rate: float, cfg: ControllerConfig) -> float:
+    """The reach or bearing change [m or rad] at which its rate could be stopped."""
+    return error + rate * abs(rate) / (2.0 * cfg.reach_deceleration)
+
+
+def _reach_acceleration(projected: float, rate: float, deadband: float,
+                        cfg: ControllerConfig) -> float:
+    """The reach loop's base acceleration for a projected reach or bearing change [m or rad]
+    and its rate: a spring and damper on what lies beyond the deadband, 0 inside it."""
+    excess = projected - min(max(projected, -deadband), deadband)
+    if excess == 0.0:
+        return 0.0
+    return cfg.reach_stiffness * excess + cfg.reach_damping * rate
+
+
+def _band_box(vertices: np.ndarray, band: float) -> tuple[float, float, float, float]:
+    """(x0, x1, half-width at x0, at x1) [m]: the support polygon (symmetric about base_link's
+    x axis) shrunk by `band`, as a trapezoid whose half-width is linear in x."""
+    v = np.asarray(vertices, float)
+    x0, x1 = float(v[:, 0].min()) + band, float(v[:, 0].max()) - band
+
+    def half_width(x: float) -> float:
+        ys = []
+        for (ax, ay), (bx, by) in zip(v, np.roll(v, -1, axis=0)):
+            if min(ax, bx) <= x <= max(ax, bx) and ax != bx:
+                ys.append(abs(ay + (by - ay) * (x - ax) / (bx - ax)))
+        return float(max(0.0, min(ys) - band)) if ys else 0.0
+    return x0, x1, half_width(x0), half_width(x1)
 
 
 def _wheel_effort_limit(model: RobotModel) -> float:

@@ -6,6 +6,7 @@ against the reference sampled at t_k.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -14,6 +15,7 @@ import numpy as np
 from ..core.controller import (BaseCommand, ControllerConfig, Observation, Reference,
                                WholeBodyController)
 from ..core.model import RobotModel
+from ..core.speed_scaling import PlanFollower, SpeedScalingConfig, StabilitySignals
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, Waypoint, plan
 from ..core.base_stabilizer import stabilizing_base_command
 from ..core.stability import StabilityController, StabilityGains
@@ -45,6 +47,8 @@ class LoopLog:
     mode: list = field(default_factory=list)
     tipped: list = field(default_factory=list)
     compute_time: list = field(default_factory=list)
+    speed_scaling: list = field(default_factory=list)     # f of the tick's reference
+    plan_time: list = field(default_factory=list)         # [s] plan time of the tick's reference
 
     def arrays(self) -> dict:
         return {k: np.asarray(v) for k, v in self.__dict__.items()}
@@ -96,7 +100,8 @@ class ClosedLoop:
                  controller: ControllerConfig = ControllerConfig(),
                  stability: StabilityGains | None = None, stability_enabled: bool = True,
                  observer: ZmpObserverParams = ZmpObserverParams(), base_xy_yaw=(0.0, 0.0, 0.0),
-                 zmp_shaping: bool = True):
+                 zmp_shaping: bool = True,
+                 speed_scaling: SpeedScalingConfig | bool = True):
         self.model = RobotModel.from_urdf()
         errors = ModelErrors.default() if model_errors is None else model_errors
         self.world = World(apply_model_errors(self.model.urdf_text, errors), plant)
@@ -108,6 +113,10 @@ class ClosedLoop:
                           if stability is not None and stability_enabled else None)
         self.dt = plant.dt
         self.zmp_shaping = zmp_shaping
+        if isinstance(speed_scaling, bool):
+            speed_scaling = SpeedScalingConfig(enabled=speed_scaling)
+        self.speed_scaling = speed_scaling
+        self.follower: PlanFollower | None = None
         self._applied = None
         self.estimate = None
 
@@ -117,16 +126,47 @@ class ClosedLoop:
         import pinocchio as pin
         return ReferenceSample.at_rest(oMe.translation, pin.Quaternion(oMe.rotation).coeffs())
 
-    def run(self, trajectory: Trajectory | None, seconds: float,
-            log: LoopLog | None = None, start_time: float = 0.0) -> LoopLog:
+    def signals(self) -> StabilitySignals:
+        """The stability signals of the last tick: the observer's ZMP and the controller's
+        prediction and reach (what the controller node has too; not ground truth)."""
+        margin = math.inf
+        if self.estimate is not None:
+            zmp = self.estimate.zmp_selected_base
+            margin = (self.polygon.margin(zmp)[0] if np.all(np.isfinite(zmp[:2])) else 0.0)
+        c = self.controller
+        if c.predicted_zmp is not None:
+            margin = min(margin, self.polygon.margin(c.predicted_zmp)[0])
+        return StabilitySignals(zmp_margin=margin, reach=c.projected_reach[0],
+                                bearing=c.projected_reach[1])
+
+    def run(self, trajectory: Trajectory | None, seconds: float | None,
+            log: LoopLog | None = None, start_time: float = 0.0, tail: float = 0.0,
+            max_seconds: float | None = None) -> LoopLog:
         """Run for `seconds` of sim time; the trajectory's time 0 is sim time `start_time`
-        [s] (before it: hold). Ticks with a trajectory sample are logged."""
+        [s] (before it: hold), sampled with speed scaling. seconds None: until the plan is done
+        and `tail` [s] more, at most `max_seconds`. Ticks with a trajectory sample are logged."""
         log = LoopLog() if log is None else log
-        for _ in range(int(round(seconds / self.dt))):
+        self.follower = None
+        n = None if seconds is None else int(round(seconds / self.dt))
+        limit = None if max_seconds is None else int(round(max_seconds / self.dt))
+        ticks, tail_left = 0, int(round(tail / self.dt))
+        while True:
+            if n is not None and ticks >= n:
+                break
+            if limit is not None and ticks >= limit:
+                break
+            if n is None and self.follower is not None and self.follower.done:
+                if tail_left <= 0:
+                    break
+                tail_left -= 1
+            ticks += 1
             state = self.state
             sample = None
             if trajectory is not None and state.t >= start_time - 1e-9:
-                sample = trajectory.sample(state.t - start_time)
+                if self.follower is None:
+                    self.follower = PlanFollower(trajectory, self.speed_scaling)
+                    self.controller.begin_plan()
+                sample = self.follower.step(self.signals(), self.dt)
             reference = reference_from_sample(sample) if sample is not None else None
             obs = observation_from_state(state, self._applied)
             q, v = self.world.model_configuration(state)
@@ -159,6 +199,8 @@ class ClosedLoop:
                 log.mode.append(cmd.mode)
                 log.tipped.append(state.tipped)
                 log.compute_time.append(cmd.compute_time)
+                log.speed_scaling.append(self.follower.scaling.f)
+                log.plan_time.append(self.follower.t)
             self.state = self.world.step(cmd.effort)
             self._applied = self.state.effort.copy()
         return log

@@ -172,10 +172,12 @@ def run_in_process(scenario: Scenario, stability: bool | StabilityGains = True, 
         now = loop.state.t
         trajectory = plan_goal(scenario, loop, held, now)
         loop.goal_start, loop.trajectory = now, trajectory
-        rest = trajectory.duration + tail
-        if seconds is not None:
-            rest = min(rest, max(0.0, seconds - now))
-        loop.run(trajectory, rest, log=log, start_time=now)
+        if seconds is None:     # until the plan is done (speed scaling may stretch it), then tail
+            loop.run(trajectory, None, log=log, start_time=now, tail=tail,
+                     max_seconds=2.0 * trajectory.duration + 20.0)
+        else:
+            loop.run(trajectory, min(trajectory.duration + tail, max(0.0, seconds - now)),
+                     log=log, start_time=now)
     except BaseException:
         loop.close()
         raise

@@ -1,0 +1,195 @@
+"""Speed scaling: stability's authority over the task.
+
+The controller owns the plan and advances along it by ``f * dt`` of trajectory time a tick, as
+ros2_controllers' joint_trajectory_controller does with its speed scaling factor. ``f`` in [0, 1]
+falls when the ZMP's margin to the support polygon or the tool's reach from the base leave their
+bands, and recovers when they are back; it moves with bounded rate and acceleration so that the
+reference stays smooth and the tool stays on its path:
+
+    position p(s),  velocity f v(s),  acceleration f^2 a(s) + f' v(s)   (s: trajectory time)
+
+``PlanFollower.step(signals, dt) -> ReferenceSample`` on plain data; docs/speed_scaling.md.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from .trajectory import ReferenceSample, Trajectory
+
+
+@dataclass(frozen=True)
+class SpeedScalingConfig:
+    """When and how fast the task slows; units in brackets. ``validate()`` names the culprit."""
+    enabled: bool = True
+    margin_slow: float = 0.10       # [m] ZMP margin below which f falls ...
+    margin_stop: float = 0.05       # [m] ... to 0 at this margin
+    reach_slow: float = 0.075       # [m] projected reach change beyond which f falls ...
+    reach_stop: float = 0.13        # [m] ... to 0 here
+    bearing_slow: float = 0.16      # [rad] projected bearing change likewise
+    bearing_stop: float = 0.35      # [rad]
+    acceleration_limit: float = 2.0  # [m/s^2] the tool's planned acceleration is scaled to at
+                                     # most this (f^2 |a|), f lowered ahead over `preview`
+    preview: float = 0.5            # [s] of plan time looked ahead for that
+    preview_rate: float = 1.0       # [1/s] largest rate at which f falls for the preview
+    fall_rate: float = 2.0          # [1/s] largest rate at which f falls
+    rise_rate: float = 0.5          # [1/s] largest rate at which f recovers
+    max_f_acceleration: float = 20.0  # [1/s^2] bound on f'' (the reference's jerk)
+    time_constant: float = 0.05     # [s] f's approach to its target inside those bounds
+    stall_timeout: float = 10.0     # [s] f below stall_level this long: the plan is stalled
+    stall_level: float = 0.05       # [-]
+
+    def validate(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == 'enabled':
+                if not isinstance(v, bool):
+                    raise ValueError(f'speed scaling parameter enabled must be a boolean, got {v!r}')
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or v <= 0:
+                raise ValueError(f'speed scaling parameter {f.name} must be a finite number > 0, '
+                                 f'got {v!r}')
+        for slow, stop in (('margin_stop', 'margin_slow'), ('reach_slow', 'reach_stop'),
+                           ('bearing_slow', 'bearing_stop')):
+            if getattr(self, slow) >= getattr(self, stop):
+                raise ValueError(f'speed scaling parameter {slow} = {getattr(self, slow)} must be '
+                                 f'< {stop} = {getattr(self, stop)}')
+        if self.stall_level >= 1:
+            raise ValueError(f'speed scaling parameter stall_level must be < 1, got '
+                             f'{self.stall_level}')
+
+
+@dataclass(frozen=True)
+class StabilitySignals:
+    """What the last tick said about stability (the controller's belief, not ground truth)."""
+    zmp_margin: float = math.inf       # [m] least margin of the observed and predicted ZMP
+    reach: float = 0.0                 # [m] projected change of the tool's reach (signed)
+    bearing: float = 0.0               # [rad] projected change of its bearing (signed)
+
+
+def _ramp(value: float, slow: float, stop: float) -> float:
+    """1 at or below `slow`, 0 at or beyond `stop`, linear between."""
+    if value <= slow:
+        return 1.0
+    if value >= stop:
+        return 0.0
+    return (stop - value) / (stop - slow)
+
+
+def scaling_target(signals: StabilitySignals, cfg: SpeedScalingConfig) -> tuple[float, str]:
+    """(f_target, reason): the most restrictive of the three signals; reason '' at 1."""
+    candidates = (
+        (_ramp(-signals.zmp_margin, -cfg.margin_slow, -cfg.margin_stop), 'zmp_margin'),
+        (_ramp(abs(signals.reach), cfg.reach_slow, cfg.reach_stop), 'reach'),
+        (_ramp(abs(signals.bearing), cfg.bearing_slow, cfg.bearing_stop), 'bearing'),
+    )
+    target, reason = min(candidates, key=lambda c: c[0])
+    if not math.isfinite(target):
+        return 0.0, 'not_finite'
+    return target, (reason if target < 1.0 else '')
+
+
+class SpeedScaling:
+    """The factor f and its rate, moved toward a target with bounded rate and acceleration."""
+
+    def __init__(self, config: SpeedScalingConfig = SpeedScalingConfig()):
+        config.validate()
+        self.config = config
+        self.f = 1.0
+        self.f_dot = 0.0            # [1/s]
+        self.reason = ''
+        self.time_lost = 0.0        # [s] wall of sim time minus trajectory time advanced
+        self._low_for = 0.0         # [s] f below stall_level
+
+    def reset(self) -> None:
+        self.f, self.f_dot, self.reason, self.time_lost, self._low_for = 1.0, 0.0, '', 0.0, 0.0
+
+    @property
+    def stalled(self) -> bool:
+        return self._low_for >= self.config.stall_timeout
+
+    def step(self, signals: StabilitySignals, dt: float, cap: float = 1.0) -> float:
+        """Advance f by one tick of dt [s] toward the stability signals' target and at most
+        `cap` (the preview of the plan's acceleration); returns f."""
+        cfg = self.config
+        if not cfg.enabled:
+            self.f, self.f_dot, self.reason = 1.0, 0.0, ''
+            return 1.0
+        target, self.reason = scaling_target(signals, cfg)
+        tau = cfg.time_constant
+        rate = min(max((target - self.f) / tau, -cfg.fall_rate), cfg.rise_rate)
+        cap_rate = min(max((cap - self.f) / tau, -cfg.preview_rate), cfg.rise_rate)
+        if cap_rate < rate:
+            rate = cap_rate
+            self.reason = 'acceleration'
+
+        step = cfg.max_f_acceleration * dt
+        self.f_dot = min(max(rate, self.f_dot - step), self.f_dot + step)
+        f = self.f + self.f_dot * dt
+        if f >= 1.0 or f <= 0.0:
+            f = min(max(f, 0.0), 1.0)
+            self.f_dot = 0.0
+        self.f = f
+        self.time_lost += (1.0 - f) * dt
+        self._low_for = self._low_for + dt if f < cfg.stall_level else 0.0
+        return f
+
+
+class PlanFollower:
+    """A plan sampled with speed scaling: ``step(signals, dt)`` returns the tick's reference.
+
+    ``t`` is the plan's time reached [s] (``s`` above); ``done`` once it reached the end."""
+
+    GRID = 0.01     # [s] plan-time spacing of the acceleration preview
+
+    def __init__(self, trajectory: Trajectory, config: SpeedScalingConfig = SpeedScalingConfig()):
+        self.trajectory = trajectory
+        self.scaling = SpeedScaling(config)
+        self.t = 0.0
+        self._cap = _acceleration_caps(trajectory, config, self.GRID)
+
+    @property
+    def done(self) -> bool:
+        return self.t >= self.trajectory.duration
+
+    def current(self) -> ReferenceSample:
+        """The reference at the plan time reached, with the present scaling (no advance)."""
+        return scale_sample(self.trajectory.sample(self.t), self.scaling.f, self.scaling.f_dot)
+
+    def step(self, signals: StabilitySignals, dt: float) -> ReferenceSample:
+        """The reference for this tick, then advance by f dt of plan time."""
+        sample = self.current()
+        i = min(int(self.t / self.GRID), len(self._cap) - 1)
+        f = self.scaling.step(signals, dt, float(self._cap[i]))
+        self.t = min(self.t + f * dt, max(self.trajectory.duration, 0.0))
+        return sample
+
+
+def _acceleration_caps(trajectory: Trajectory, cfg: SpeedScalingConfig,
+                       grid: float) -> np.ndarray:
+    """f's cap on a plan-time grid: sqrt(limit / |a|) of the largest planned linear
+    acceleration within the preview ahead (1 where that is within the limit)."""
+    duration = max(trajectory.duration, 0.0)
+    n = max(1, int(math.ceil(duration / grid)) + 1)
+    ts = np.minimum(np.arange(n) * grid, duration)
+    a = np.linalg.norm(trajectory.sample_many(ts)['linear_acceleration'], axis=1)
+    ahead = int(math.ceil(cfg.preview / grid))
+    peak = np.array([a[i:i + ahead + 1].max() for i in range(n)])
+    return np.minimum(1.0, np.sqrt(cfg.acceleration_limit / np.maximum(peak, 1e-12)))
+
+
+def scale_sample(sample: ReferenceSample, f: float, f_dot: float) -> ReferenceSample:
+    """The sample as seen when plan time advances at rate f [-] changing at f_dot [1/s]."""
+    if f == 1.0 and f_dot == 0.0:
+        return sample
+    return ReferenceSample(
+        position=sample.position, quaternion=sample.quaternion,
+        linear_velocity=f * np.asarray(sample.linear_velocity),
+        angular_velocity=f * np.asarray(sample.angular_velocity),
+        linear_acceleration=f * f * np.asarray(sample.linear_acceleration)
+        + f_dot * np.asarray(sample.linear_velocity),
+        angular_acceleration=f * f * np.asarray(sample.angular_acceleration)
+        + f_dot * np.asarray(sample.angular_velocity))
