@@ -16,7 +16,7 @@ COMPOSED = 'composed'    # the executable (zmp_mm_control.nodes.composed) of a c
 
 # Topics the recorder leaves out by default: high-rate and only of use to Foxglove users, who
 # can add them back with --record-all.
-RECORD_EXCLUDE = r'^/(markers|parameter_events|rosout)$'
+RECORD_EXCLUDE = r'^/(parameter_events|rosout)$'
 
 
 @dataclass

@@ -120,6 +120,7 @@ class BagReader:
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, ChannelInfo] = {}
         self._counts: dict[int, int] | None = None
+        self._stats_counts: dict[int, int] | None = None
         self._start: int | None = None
         self._end: int | None = None
         self.metadata_records: dict[str, dict] = {}
@@ -151,6 +152,19 @@ class BagReader:
         """``{topic: messages readable in the file}``."""
         self._ensure_stats()
         return {c.topic: self._counts.get(c.id, 0) for c in self._channels.values()}
+
+    def statistics_counts(self) -> dict[str, int] | None:
+        """``{topic: count}`` of the MCAP Statistics record; None without a summary."""
+        if not self.has_summary or self._stats_counts is None:
+            return None
+        return {c.topic: self._stats_counts.get(c.id, 0) for c in self._channels.values()}
+
+    def scanned_counts(self) -> dict[str, int]:
+        """``{topic: messages}`` counted by reading the whole file (not from its summary)."""
+        counts: dict[int, int] = {}
+        for message in self._scan_messages():
+            counts[message.channel_id] = counts.get(message.channel_id, 0) + 1
+        return {c.topic: counts.get(c.id, 0) for c in self._channels.values()}
 
     @property
     def start_time_ns(self) -> int | None:
@@ -317,6 +331,7 @@ class BagReader:
             if stats is not None:
                 counts = dict(stats.channel_message_counts)
                 self._counts = counts
+                self._stats_counts = dict(counts)
                 if stats.message_count:
                     self._start, self._end = stats.message_start_time, stats.message_end_time
             self.has_summary = True

@@ -113,12 +113,20 @@ def message_definition(type_name: str) -> str:
 
     Raises :class:`UnknownMessageType` when a ``.msg`` of the type or of a dependency is missing.
     """
+    return definition_from_text(type_name, None)
+
+
+def definition_from_text(type_name: str, root_text: str | None) -> str:
+    """:func:`message_definition` of a type whose own ``.msg`` text is `root_text` (a type that
+    is not installed, e.g. tf2_msgs/msg/TFMessage) and whose dependencies are installed;
+    ``root_text=None`` reads it from the share directory too."""
     seen: set[str] = set()
 
-    def append(dep_type: str, depth: int) -> str:
+    def append(dep_type: str, depth: int, text: str | None = None) -> str:
         if depth <= 0:
             raise RecursionError(f'definition of {type_name} nests too deep')
-        text = _interface_file(dep_type, '.msg').read_text(encoding='utf-8')
+        if text is None:
+            text = _interface_file(dep_type, '.msg').read_text(encoding='utf-8')
         package = split_type(dep_type)[0]
         result = text
         for dep in msg_dependencies(text, package):
@@ -127,7 +135,7 @@ def message_definition(type_name: str) -> str:
                 result += '\n' + DELIMITER + f'MSG: {dep}\n' + append(dep, depth - 1)
         return result
 
-    return append(type_name, 50)
+    return append(type_name, 50, root_text)
 
 
 @lru_cache(maxsize=None)

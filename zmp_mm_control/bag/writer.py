@@ -24,6 +24,8 @@ from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
 
+from . import interrupts
+from .interrupts import GUARD
 from .types import (full_type_name, message_definition, qos_profiles_yaml, type_hash,
                     yaml_lines)
 
@@ -146,6 +148,7 @@ class BagWriter:
         self._end_ns: int | None = None
         self._last_flush_ns: int | None = None
         self._unflushed = 0
+        self._taps: dict[str, list] = {}
         self.closed = False
 
     # -- topics -------------------------------------------------------------------------------
@@ -185,9 +188,32 @@ class BagWriter:
         return {name: t.message_count for name, t in self._topics.items()}
 
     # -- messages -----------------------------------------------------------------------------
+    def add_tap(self, topic: str, tap) -> None:
+        """Call ``tap(log_time_ns, data)`` after each message of `topic` is written (e.g.
+        :mod:`~zmp_mm_control.bag.tf`); a tap writes with ``_write``."""
+        self._taps.setdefault(topic, []).append(tap)
+
     def write(self, topic: str, log_time_ns: int, data: bytes,
               publish_time_ns: int | None = None, sequence: int = 0) -> None:
-        """Append one serialized (CDR) message of a registered topic."""
+        """Append one serialized (CDR) message of a registered topic, then run its taps.
+
+        A SIGINT in the middle is raised when the message is written and counted
+        (:mod:`~zmp_mm_control.bag.interrupts`).
+        """
+        GUARD.depth += 1
+        try:
+            self._write(topic, log_time_ns, data, publish_time_ns, sequence)
+            taps = self._taps.get(topic)
+            if taps:
+                for tap in taps:
+                    tap(log_time_ns, data)
+        finally:
+            GUARD.depth -= 1
+            if GUARD.pending:
+                interrupts.leave()
+
+    def _write(self, topic: str, log_time_ns: int, data: bytes,
+               publish_time_ns: int | None = None, sequence: int = 0) -> None:
         channel_id = self._channels.get(topic)
         if channel_id is None:
             raise KeyError(f"topic '{topic}' was not added to bag '{self.path}'")
@@ -214,12 +240,18 @@ class BagWriter:
 
     def flush(self, log_time_ns: int | None = None) -> None:
         """Close the current chunk and hand everything to the operating system."""
-        self._mcap.flush()
-        self._unflushed = 0
-        if log_time_ns is not None:
-            self._last_flush_ns = log_time_ns
-        elif self._end_ns is not None:
-            self._last_flush_ns = self._end_ns
+        GUARD.depth += 1
+        try:
+            self._mcap.flush()
+            self._unflushed = 0
+            if log_time_ns is not None:
+                self._last_flush_ns = log_time_ns
+            elif self._end_ns is not None:
+                self._last_flush_ns = self._end_ns
+        finally:
+            GUARD.depth -= 1
+            if GUARD.pending:
+                interrupts.leave()
 
     # -- closing ------------------------------------------------------------------------------
     def metadata(self) -> dict:
@@ -232,17 +264,23 @@ class BagWriter:
         """Finish the MCAP file (summary, index) and write ``metadata.yaml``; idempotent."""
         if self.closed:
             return self.metadata()
-        info = self.metadata()
-        self._mcap.flush()
-        self._mcap.add_metadata('rosbag2', {
-            'serialized_metadata': '\n'.join(yaml_lines(info)),
-            'ROS_DISTRO': ROS_DISTRO})
-        self._mcap.finish()
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
-        write_metadata_file(self.path, info)
-        self.closed = True
+        GUARD.depth += 1
+        try:
+            info = self.metadata()
+            self._mcap.flush()
+            self._mcap.add_metadata('rosbag2', {
+                'serialized_metadata': '\n'.join(yaml_lines(info)),
+                'ROS_DISTRO': ROS_DISTRO})
+            self._mcap.finish()
+            self._file.flush()
+            os.fsync(self._file.fileno())
+            self._file.close()
+            write_metadata_file(self.path, info)
+            self.closed = True
+        finally:
+            GUARD.depth -= 1
+            if GUARD.pending:
+                interrupts.leave()
         return info
 
     def __enter__(self) -> 'BagWriter':

@@ -28,11 +28,47 @@ def _ns(ns: int | None) -> str:
     return '-' if ns is None else f'{ns / 1e9:.9f} s'
 
 
+def count_mismatch_lines(meta: dict[str, int], stats: dict[str, int] | None,
+                         scanned: dict[str, int]) -> list[str]:
+    """One line per topic whose counts disagree: metadata.yaml, MCAP statistics (if the file
+    has a summary) and the messages actually in the file, and which of them is wrong."""
+    topics = sorted(set(meta) | set(scanned) | set(stats or {}))
+    bad = [t for t in topics
+           if len({meta.get(t, 0), scanned.get(t, 0)}
+                  | ({stats.get(t, 0)} if stats is not None else set())) > 1]
+    if not bad:
+        return []
+    what = 'metadata.yaml / MCAP statistics / in the file' if stats is not None else \
+        'metadata.yaml / in the file (no MCAP summary)'
+    lines = [f'message counts differ on {len(bad)} topic{"s" * (len(bad) != 1)} ({what}):']
+    for t in bad:
+        n_meta, n_file = meta.get(t, 0), scanned.get(t, 0)
+        wrong = []
+        if n_meta != n_file:
+            wrong.append('metadata.yaml')
+        if stats is not None and stats.get(t, 0) != n_file:
+            wrong.append('MCAP statistics')
+        counts = f'{n_meta} / {stats.get(t, 0)} / {n_file}' if stats is not None else \
+            f'{n_meta} / {n_file}'
+        lines.append(f'  {t}: {counts} ({" and ".join(wrong)} wrong; the file holds {n_file})')
+    return lines
+
+
 def info_dict(path: str) -> dict:
     from zmp_mm_control.bag.reader import BagReader
 
     reader = BagReader(path)
     counts = reader.message_counts()
+    meta = reader.bag_metadata
+    meta_counts = None
+    if meta is not None:
+        meta_counts = {t['topic_metadata']['name']: t['message_count']
+                       for t in meta.get('topics_with_message_count') or []}
+    mismatch = []
+    if meta_counts is not None and meta_counts != counts:
+        scanned = reader.scanned_counts()
+        mismatch = count_mismatch_lines(meta_counts, reader.statistics_counts(), scanned)
+        counts = scanned            # the table shows what the file holds
     topics = []
     for topic, channel in sorted(reader.channels().items()):
         qos = channel.offered_qos_profiles()
@@ -41,14 +77,7 @@ def info_dict(path: str) -> dict:
             'reliability': sorted({q.get('reliability', '?') for q in qos}),
             'durability': sorted({q.get('durability', '?') for q in qos}),
             'publishers': len(qos), 'type_hash': channel.type_hash})
-    meta = reader.bag_metadata
-    meta_counts = None
-    if meta is not None:
-        meta_counts = {t['topic_metadata']['name']: t['message_count']
-                       for t in meta.get('topics_with_message_count') or []}
-    warnings = list(reader.warnings)
-    if meta_counts is not None and meta_counts != counts:
-        warnings.append(f'metadata.yaml counts {meta_counts} differ from the file {counts}')
+    warnings = list(reader.warnings) + mismatch
     return {'bag': str(reader.bag_dir), 'file': str(reader.mcap_path),
             'size_bytes': reader.size, 'indexed': reader.has_summary,
             'version': None if meta is None else meta.get('version'),
@@ -78,7 +107,7 @@ def cmd_info(args) -> int:
         qos = '/'.join(t['reliability'] + t['durability'])
         print(f"  {t['topic']:<{width}}  {t['type']:<{twidth}}  {t['count']:>8}  {qos}")
     for w in info['warnings']:
-        print(f'warning:   {w}')
+        print(f'           {w}' if w.startswith('  ') else f'warning:   {w}')
     return 0
 
 

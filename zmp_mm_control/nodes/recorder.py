@@ -16,6 +16,9 @@ Parameters (all read at start; ``flush_interval`` may also be changed while reco
 - ``discovery_period`` [s, wall clock]: how often new topics are looked for (default 0.2).
 - ``status_period`` [s, wall clock]: ``/recorder/status`` (DiagnosticArray) rate; 0 disables.
 - ``use_sim_time``: when true, log time = receive time on the ROS (``/clock``) clock.
+- ``tf`` (bool, default true): also write ``/tf`` and ``/tf_static`` into the bag, the nominal
+  URDF's forward kinematics of the recorded ``/joint_states`` and ``/odom``
+  (:mod:`zmp_mm_control.bag.tf`); the graph's own ``/tf`` topics are then not recorded.
 
 Every subscription is raw (serialized CDR in, CDR out) and its QoS adapts to the publishers'
 offers the way rosbag2 does (reliable if all offer reliable, transient_local if all offer it,
@@ -39,6 +42,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
+from zmp_mm_control.bag.interrupts import defer_sigint_during_writes
+from zmp_mm_control.bag.tf import TF_STATIC_TOPIC, TF_TOPIC, attach_tf
 from zmp_mm_control.bag.types import UnknownMessageType, message_class, qos_to_dict, type_hash
 from zmp_mm_control.bag.writer import BagExistsError, BagWriter
 from zmp_mm_control.ros.common import ParameterError
@@ -82,6 +87,8 @@ class Recorder(Node):
           '(0: one message per executor wake-up), >= 0')
         d('discovery_period', 0.2, '[s] wall-clock period of the search for new topics')
         d('status_period', 1.0, '[s] wall-clock period of /recorder/status; 0 disables it')
+        d('tf', True, 'write /tf and /tf_static (nominal URDF forward kinematics of '
+          '/joint_states and /odom) into the bag')
 
         self.flush_interval = self._validated_flush(self.get_parameter('flush_interval').value)
         self.depth = int(self.get_parameter('depth').value)
@@ -114,6 +121,11 @@ class Recorder(Node):
         except BagExistsError as exc:
             raise ParameterError(f"parameter 'output': {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        defer_sigint_during_writes()    # a Ctrl-C waits until the message is written
+        self._own_topics = {self._resolve('/recorder/status')}
+        if self.get_parameter('tf').value:
+            attach_tf(self.writer, warn=self.get_logger().warning)
+            self._own_topics |= {TF_TOPIC, TF_STATIC_TOPIC}
 
         self._subscriptions_by_topic: dict[str, object] = {}
         self._skipped: set[str] = set()
@@ -180,7 +192,7 @@ class Recorder(Node):
                 continue
             elif p.name in ('output', 'scenario', 'topics', 'regex', 'exclude_regex',
                             'include_hidden', 'depth', 'drain', 'discovery_period',
-                            'status_period'):
+                            'status_period', 'tf'):
                 return SetParametersResult(
                     successful=False,
                     reason=f"parameter '{p.name}' is read at start only; restart the recorder")
@@ -188,7 +200,7 @@ class Recorder(Node):
 
     # -- topics -------------------------------------------------------------------------------
     def wanted(self, topic: str) -> bool:
-        if topic == self._own_status:
+        if topic == self._own_status or topic in self._own_topics:
             return False
         if self.topic_list:
             return topic in self.topic_list
