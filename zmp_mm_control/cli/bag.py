@@ -138,10 +138,11 @@ def cmd_play(args, ros_args) -> int:
         params['topics'] = args.topics
     if args.lockstep:
         params['lockstep'] = True
-    for name in ('lockstep_topic', 'lockstep_type', 'lockstep_timeout'):
+    for name in ('lockstep_topic', 'lockstep_type', 'lockstep_timeout',
+                 'lockstep_max_unanswered', 'lockstep_match_timeout'):
         if getattr(args, name) is not None:
             params[name] = getattr(args, name)
-    return player.main(['player'] + _node_args(params, ros_args))
+    return player.main(['player'] + _node_args(params, ros_args))  # 1: lockstep gave up
 
 
 def cmd_record(args, ros_args) -> int:
@@ -201,6 +202,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help='lockstep: the answer type (default geometry_msgs/msg/PointStamped)')
     p.add_argument('--lockstep-timeout', type=float, metavar='SECONDS',
                    help='lockstep: wall-clock wait for an answer (default 5)')
+    p.add_argument('--lockstep-max-unanswered', type=int, metavar='N',
+                   help='lockstep: N states in a row without an answer end the replay with '
+                        'exit 1 (default 3)')
+    p.add_argument('--lockstep-match-timeout', type=float, metavar='SECONDS',
+                   help='lockstep: wall-clock wait for the downstream to match; no publisher '
+                        'of the answer topic by then: exit 1 (default 30)')
 
     p = sub.add_parser('record', help='record topics to a new bag (the recorder node)',
                        description='Run the recorder node until Ctrl-C / SIGTERM. Extra node '

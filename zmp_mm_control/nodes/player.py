@@ -22,6 +22,10 @@ Parameters:
   ``std_msgs/Header``.
 - ``lockstep_timeout`` [s, wall] (> 0, default 5.0): give up waiting for the answer of a
   state after this (a warning, counted); the state is re-published every 0.5 s meanwhile.
+- ``lockstep_max_unanswered`` (int >= 1, default 3): this many states in a row without an
+  answer end the replay (an error; exit 1): nothing is answering any more.
+- ``lockstep_match_timeout`` [s, wall] (> 0, default 30): wait this long for the downstream to
+  match; with no publisher on ``lockstep_topic`` by then the replay does not start (exit 1).
 
 Each topic is published with the QoS its recorded publishers offered (reliability and
 durability from the bag's ``offered_qos_profiles``; keep_last 1000, or 1 when latched).
@@ -38,9 +42,12 @@ played when it has a message on every played topic (a reorder window of
 topic, same stamp) or one not newer than the last played state is skipped and counted
 (``repeats``); a state that lacks a topic is published without waiting for an answer
 (``incomplete``). Before the first state the player waits (up to 30 s) until every state
-publisher has a subscription and the answer topic a publisher. ``rate`` is not used;
-``loop`` is refused (the downstream drops stamps that are not newer). The final log line is
-``lockstep: N states, A answered, U unanswered, I incomplete, R repeats skipped``.
+publisher has a subscription and the answer topic a publisher (``lockstep_match_timeout``;
+no answer publisher by then: exit 1). ``rate`` is not used; ``loop`` is refused (the
+downstream drops stamps that are not newer). The final log line is ``lockstep: N states, A
+answered, U unanswered, I incomplete, R repeats skipped``; the exit code is 1 when a state was
+unanswered or the replay gave up, so that a bounded wait (at most ``lockstep_match_timeout`` +
+``lockstep_max_unanswered`` x ``lockstep_timeout`` of waiting in vain) ends every replay.
 """
 from __future__ import annotations
 
@@ -63,7 +70,11 @@ from zmp_mm_control.ros.common import ParameterError, ns_to_stamp
 
 LOCKSTEP_WINDOW = 64        # stamps a lockstep replay keeps pending while a state completes
 LOCKSTEP_REPUBLISH = 0.5    # [s wall] lockstep: re-publish the waiting state this often
-LOCKSTEP_MATCH_TIMEOUT = 30.0   # [s wall] lockstep: wait this long for the downstream to match
+LOCKSTEP_MATCH_TIMEOUT = 30.0   # [s wall] lockstep: default wait for the downstream to match
+
+
+class LockstepAbort(RuntimeError):
+    """The lockstep replay cannot go on: nothing answers."""
 
 
 def header_stamp_ns(cdr: bytes) -> int:
@@ -107,6 +118,10 @@ class Player(Node):
         d('lockstep_type', 'geometry_msgs/msg/PointStamped',
           'lockstep: the answer type (stamped: it begins with a std_msgs/Header)')
         d('lockstep_timeout', 5.0, '[s] lockstep: wall-clock wait for an answer, > 0')
+        d('lockstep_max_unanswered', 3, 'lockstep: states in a row without an answer that end '
+          'the replay (exit 1), >= 1')
+        d('lockstep_match_timeout', LOCKSTEP_MATCH_TIMEOUT, '[s] lockstep: wall-clock wait for '
+          'the downstream to match; no answer publisher by then: exit 1; > 0')
 
         g = lambda name: self.get_parameter(name).value  # noqa: E731
         self.rate = float(g('rate'))
@@ -135,6 +150,20 @@ class Player(Node):
             raise ParameterError(f"parameter 'lockstep_timeout' must be > 0 [s], "
                                  f'got {self.lockstep_timeout!r}')
         self.lockstep_timeout = float(self.lockstep_timeout)
+        self.max_unanswered = g('lockstep_max_unanswered')
+        if isinstance(self.max_unanswered, bool) or not isinstance(self.max_unanswered, int) \
+                or self.max_unanswered < 1:
+            raise ParameterError(f"parameter 'lockstep_max_unanswered' must be an integer >= 1, "
+                                 f'got {self.max_unanswered!r}')
+        self.match_timeout = g('lockstep_match_timeout')
+        if (isinstance(self.match_timeout, bool)
+                or not isinstance(self.match_timeout, (int, float))
+                or not self.match_timeout > 0):
+            raise ParameterError(f"parameter 'lockstep_match_timeout' must be > 0 [s], "
+                                 f'got {self.match_timeout!r}')
+        self.match_timeout = float(self.match_timeout)
+        self.failure: str | None = None     # why the replay ended early (exit 1)
+        self._unanswered_in_a_row = 0
         if self.lockstep and self.loop:
             raise ParameterError("parameter 'loop' cannot be used with 'lockstep' (a second pass "
                                  'repeats stamps the downstream has already processed)')
@@ -260,18 +289,25 @@ class Player(Node):
 
     def _wait_for_downstream(self) -> None:
         """lockstep: until every state publisher has a subscription and the answer topic a
-        publisher (max LOCKSTEP_MATCH_TIMEOUT)."""
-        deadline = time.monotonic() + LOCKSTEP_MATCH_TIMEOUT
+        publisher (max ``lockstep_match_timeout``); no answer publisher then: LockstepAbort."""
+        deadline = time.monotonic() + self.match_timeout
         while not self.stop.is_set():
             unmatched = [t for t, p in self.publishers_by_topic.items()
                          if p.get_subscription_count() == 0]
-            if self.answer_sub.get_publisher_count() == 0:
+            no_answer = self.answer_sub.get_publisher_count() == 0
+            if no_answer:
                 unmatched.append(f'{self.answer_topic} (no publisher)')
             if not unmatched:
                 return
             if time.monotonic() > deadline:
+                if no_answer:
+                    raise LockstepAbort(
+                        f'no node publishes {self.answer_topic} after {self.match_timeout} s '
+                        f'(lockstep_match_timeout): nothing would answer the states; start '
+                        f'the node to replay into (e.g. zmp_observer) first, or set '
+                        f'lockstep_topic')
                 self.get_logger().warning(f'lockstep: {unmatched} not matched after '
-                                          f'{LOCKSTEP_MATCH_TIMEOUT} s; playing anyway')
+                                          f'{self.match_timeout} s; playing anyway')
                 return
             time.sleep(0.02)
 
@@ -346,6 +382,13 @@ class Player(Node):
                 now = time.monotonic()
                 if now >= deadline:
                     counts['unanswered'] += 1
+                    self._unanswered_in_a_row += 1
+                    if self._unanswered_in_a_row >= self.max_unanswered:
+                        raise LockstepAbort(
+                            f'{self._unanswered_in_a_row} states in a row without an answer on '
+                            f'{self.answer_topic} ({self.lockstep_timeout} s each, the last '
+                            f'stamped {stamp} ns; lockstep_max_unanswered '
+                            f'{self.max_unanswered}): the downstream does not answer')
                     self.get_logger().warning(
                         f'lockstep: no {self.answer_topic} stamped {stamp} ns within '
                         f'{self.lockstep_timeout} s; going on', throttle_duration_sec=2.0)
@@ -355,6 +398,7 @@ class Player(Node):
                     republish = now + LOCKSTEP_REPUBLISH
                 self._answer_cond.wait(min(0.1, deadline - now, max(republish - now, 0.0)))
         counts['answered'] += 1
+        self._unanswered_in_a_row = 0
         return True
 
     def play_once(self) -> None:
@@ -391,7 +435,11 @@ class Player(Node):
                 return
             self._wait_for_subscribers()
             if self.lockstep:
-                self.play_lockstep()
+                try:
+                    self.play_lockstep()
+                except LockstepAbort as exc:
+                    self.failure = f'lockstep: giving up: {exc}'
+                    self.get_logger().error(self.failure)
             while not self.lockstep and not self.stop.is_set():
                 self.play_once()
                 if not self.loop:
@@ -406,6 +454,9 @@ class Player(Node):
                     f"lockstep: {c['states']} states, {c['answered']} answered, "
                     f"{c['unanswered']} unanswered, {c['incomplete']} incomplete, "
                     f"{c['repeats']} repeats skipped")
+                if self.failure is None and c['unanswered']:
+                    self.failure = (f"lockstep: {c['unanswered']} of {c['states']} states "
+                                    f'unanswered: the replay is not the run')
             self.stop.wait(self.linger)
         finally:
             self.done.set()
@@ -434,6 +485,9 @@ def main(args=None) -> int:
         executor.shutdown(timeout_sec=0.5)
         player.destroy_node()
         rclpy.try_shutdown()
+    if player.failure is not None:
+        print(f'[player] error: {player.failure}', file=sys.stderr, flush=True)
+        return 1
     return 0
 
 
