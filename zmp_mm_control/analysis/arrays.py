@@ -25,6 +25,7 @@ Fields per message type (all float64 arrays, N samples; NaN where a message lack
 PoseStamped                          ``position`` (N,3) [m], ``orientation`` (N,4) [x y z w]
 PointStamped                         ``position`` (N,3) [m]
 TwistStamped                         ``linear`` (N,3) [m/s], ``angular`` (N,3) [rad/s]
+AccelStamped                         ``linear`` (N,3) [m/s^2], ``angular`` (N,3) [rad/s^2]
 Odometry                             ``position``, ``orientation`` (pose in ``odom``), ``linear``,
                                      ``angular`` (twist in ``base_link``), ``yaw`` (N,) [rad]
 MultiDOFJointTrajectory (1 point)    ``position``, ``orientation``, ``velocity`` [m/s],
@@ -59,6 +60,7 @@ TOPICS = {
     'stability': '/stability',
     'odom': '/odom',
     'base_command': '/controller/base_command',
+    'base_acceleration': '/controller/base_acceleration',
     'controller_status': '/controller/status',
     'plant_status': '/plant/status',
     'joint_states': '/joint_states',
@@ -203,6 +205,9 @@ class _Collector:
         elif t == 'geometry_msgs/msg/TwistStamped':
             rows.setdefault('linear', []).append(_xyz(msg.twist.linear))
             rows.setdefault('angular', []).append(_xyz(msg.twist.angular))
+        elif t == 'geometry_msgs/msg/AccelStamped':
+            rows.setdefault('linear', []).append(_xyz(msg.accel.linear))
+            rows.setdefault('angular', []).append(_xyz(msg.accel.angular))
         elif t == 'nav_msgs/msg/Odometry':
             self.child_frame_id = self.child_frame_id or msg.child_frame_id
             rows.setdefault('position', []).append(_xyz(msg.pose.pose.position))
@@ -287,7 +292,7 @@ class _Collector:
 
 SUPPORTED_TYPES = frozenset({
     'geometry_msgs/msg/PoseStamped', 'geometry_msgs/msg/PointStamped',
-    'geometry_msgs/msg/TwistStamped', 'nav_msgs/msg/Odometry',
+    'geometry_msgs/msg/TwistStamped', 'geometry_msgs/msg/AccelStamped', 'nav_msgs/msg/Odometry',
     'trajectory_msgs/msg/MultiDOFJointTrajectory', 'geometry_msgs/msg/PolygonStamped',
     'sensor_msgs/msg/JointState', 'diagnostic_msgs/msg/DiagnosticArray'})
 

@@ -3,8 +3,9 @@
 Inputs: ``/joint_states`` + ``/odom`` (always), ``/reference`` (``use_reference``), ``/zmp`` +
 ``/com`` (``use_zmp``, for the stability controller). Output every control tick:
 ``/joint_commands`` stamped with the stamp of the state it answers, plus
-``/controller/ee_pose``, ``/controller/ee_twist``, ``/controller/base_command`` and, every
-``status_period``, ``/controller/status``.
+``/controller/ee_pose``, ``/controller/ee_twist``, ``/controller/base_command`` (v0, psi0dot),
+``/controller/base_acceleration`` (their rates) and, every ``status_period``,
+``/controller/status``.
 
 - lockstep: for each state stamp t_k the node waits until it holds every configured input
   stamped t_k, then answers once; a state re-published with the same stamp gets the same answer
@@ -29,7 +30,7 @@ from dataclasses import fields
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
+from geometry_msgs.msg import AccelStamped, PointStamped, PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -138,6 +139,8 @@ class ControllerNode(Node):
         self.pub_pose = self.create_publisher(PoseStamped, 'controller/ee_pose', STATE_QOS)
         self.pub_twist = self.create_publisher(TwistStamped, 'controller/ee_twist', STATE_QOS)
         self.pub_base = self.create_publisher(TwistStamped, 'controller/base_command', STATE_QOS)
+        self.pub_base_accel = self.create_publisher(AccelStamped, 'controller/base_acceleration',
+                                                    STATE_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'controller/status', 10)
         # Every input is taken serialized and read with ros/cdr.py (no Python message objects
         # every tick); _on_state, _on_odom, ... take message objects (the fallback for a
@@ -164,6 +167,8 @@ class ControllerNode(Node):
         self._twist_msg.header.frame_id = 'odom'
         self._base_msg = TwistStamped()
         self._base_msg.header.frame_id = 'base_link'
+        self._base_accel_msg = AccelStamped()
+        self._base_accel_msg.header.frame_id = 'base_link'
         self.get_logger().info(
             f"controller ready: mode={self.mode}, task={self.core.config.task}, "
             f"use_reference={self.values['use_reference']}, use_zmp={self.values['use_zmp']}, "
@@ -568,8 +573,14 @@ class ControllerNode(Node):
             bc = command.base_command
             base.twist.linear.x = float(bc.v0)
             base.twist.angular.z = float(bc.psi0_dot)
-            base.twist.linear.y = float(bc.v0_dot)   # v0dot_cmd [m/s^2] (eq. 30)
             self.pub_base.publish(base)
+        if self.pub_base_accel.get_subscription_count():   # eq. 30's rates of the command
+            accel = self._base_accel_msg
+            accel.header.stamp = header_stamp
+            bc = command.base_command
+            accel.accel.linear.x = float(bc.v0_dot)
+            accel.accel.angular.z = float(bc.psi0_ddot)
+            self.pub_base_accel.publish(accel)
         period = int(self.values['status_period'] * 1e9)
         if self._last_status_ns is None or stamp - self._last_status_ns >= period:
             self._last_status_ns = stamp
