@@ -11,6 +11,10 @@
   <maintainer email="zmp-mm-control@example.org">zmp_mm_control developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Keys: ROS packages by name, the rest rosdep keys of ros/rosdistro rosdep/python.yaml.
+       test/system/test_package.py holds them together with requirements.txt and the imports. -->
+  <buildtool_depend>python3-setuptools</buildtool_depend>
+
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
@@ -22,16 +26,17 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-pybullet-pip</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
+  <!-- mcap itself has no rosdep key; mcap-ros2-support (pip) requires it -->
+  <exec_depend>mcap-ros2-support</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -19,7 +19,7 @@ if [ ! -x "$ZMP_VENV/bin/python" ] || [ "$(cat "$ZMP_VENV/.zmp_stamp" 2>/dev/nul
   echo "$_zmp_stamp_want" > "$ZMP_VENV/.zmp_stamp"
   echo "[bootstrap] done" >&2
 fi
-export PATH="$ZMP_VENV/bin:$PATH"
+export PATH="$ZMP_VENV/bin:$ZMP_VENV/lib/zmp_mm_control:$PATH"   # and the nodes (plant ...)
 # The PyPI ROS wheels keep their ament index under the venv's share/; point ament at it.
 export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:+$AMENT_PREFIX_PATH:}$ZMP_VENV"
 # Default to localhost-only discovery (see README, "Security").
