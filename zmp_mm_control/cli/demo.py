@@ -270,7 +270,7 @@ def main(argv=None) -> int:
             return 1
     print(f'demo: bag {bag} (opens in Foxglove); logs {out / "logs"}; analysis '
           f'{out / "analysis"}', flush=True)
-    print('demo: Foxglove layout config/foxglove/zmp_mm_control.json (Layouts > Import)', flush=True)
+    print('demo: Foxglove layout config/foxglove/zmp_mm_control.json (Layouts > Import)')
     return 1 if tipped else 0
 
 

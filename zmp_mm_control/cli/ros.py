@@ -30,8 +30,9 @@ def _scalar(value) -> str:
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, float):
-        return repr(value) if math.isfinite(value) else ('.nan' if value != value else
-                                                        ('.inf' if value > 0 else '-.inf'))
+        if math.isfinite(value):
+            return repr(value)
+        return '.nan' if value != value else ('.inf' if value > 0 else '-.inf')
     if isinstance(value, str):
         plain = value and value.strip() == value and not any(c in value for c in ':#\n') \
             and value[0] not in '[]{}&*!|>%@`"\',-?'
