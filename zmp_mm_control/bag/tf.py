@@ -29,7 +29,7 @@ TF_MSG_TEXT = 'geometry_msgs/TransformStamped[] transforms\n'
 # RIHS01 of tf2_msgs/msg/TFMessage (Jazzy); test/bag/test_tf.py checks it against rosbags.
 TF_TYPE_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
 ODOM_FRAME = 'odom'
-PENDING = 64        # states kept waiting for their other half (/joint_states or /odom)
+PENDING = 4096      # states kept waiting for their other half: a burst queues a topic ahead
 
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')

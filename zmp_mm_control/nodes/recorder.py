@@ -18,7 +18,8 @@ Parameters (all read at start; ``flush_interval`` may also be changed while reco
 - ``use_sim_time``: when true, log time = receive time on the ROS (``/clock``) clock.
 - ``tf`` (bool, default true): also write ``/tf`` and ``/tf_static`` into the bag, the nominal
   URDF's forward kinematics of the recorded ``/joint_states`` and ``/odom``
-  (:mod:`zmp_mm_control.bag.tf`); the graph's own ``/tf`` topics are then not recorded.
+  (:mod:`zmp_mm_control.bag.tf`), when the selection (``topics``, ``regex``...) takes ``/tf``;
+  the graph's own ``/tf`` topics are then not recorded.
 
 Every subscription is raw (serialized CDR in, CDR out) and its QoS adapts to the publishers'
 offers the way rosbag2 does (reliable if all offer reliable, transient_local if all offer it,
@@ -121,15 +122,15 @@ class Recorder(Node):
         except BagExistsError as exc:
             raise ParameterError(f"parameter 'output': {exc}") from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        defer_sigint_during_writes()    # a Ctrl-C waits until the message is written
-        self._own_topics = {self._resolve('/recorder/status')}
-        if self.get_parameter('tf').value:
-            attach_tf(self.writer, warn=self.get_logger().warning)
-            self._own_topics |= {TF_TOPIC, TF_STATIC_TOPIC}
 
         self._subscriptions_by_topic: dict[str, object] = {}
         self._skipped: set[str] = set()
         self._own_status = self._resolve(STATUS_TOPIC)
+        defer_sigint_during_writes()    # a Ctrl-C waits until the message is written
+        self._own_topics: set[str] = set()
+        if self.get_parameter('tf').value and self.wanted(TF_TOPIC):   # as the selection says
+            attach_tf(self.writer, warn=self.get_logger().warning)
+            self._own_topics = {TF_TOPIC, TF_STATIC_TOPIC}
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_write_wall = time.monotonic()
         self._status_pub = None
