@@ -135,17 +135,20 @@ def _stamp_clock(msg) -> int:
 
 def test_recorded_bag_has_every_link_at_every_state_and_matches_ground_truth(recorded_bag):
     poses = LinkPoses(urdf_path().read_text())
-    states, ee_truth, tf, static = set(), {}, {}, {}
+    joints, odom, ee_truth, tf, static = set(), set(), {}, {}, {}
     with RosbagsReader(recorded_bag) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
         assert types['/tf'] == types['/tf_static'] == 'tf2_msgs/msg/TFMessage'
         assert '/markers' in types, 'the recorder records /markers by default'
         wanted = [c for c in reader.connections
-                  if c.topic in ('/tf', '/tf_static', '/joint_states', '/ground_truth/ee_pose')]
+                  if c.topic in ('/tf', '/tf_static', '/joint_states', '/odom',
+                                 '/ground_truth/ee_pose')]
         for conn, _t, raw in reader.messages(connections=wanted):
             msg = JAZZY.deserialize_cdr(raw, conn.msgtype)
             if conn.topic == '/joint_states':
-                states.add(_stamp(msg.header))
+                joints.add(_stamp(msg.header))
+            elif conn.topic == '/odom':
+                odom.add(_stamp(msg.header))
             elif conn.topic == '/ground_truth/ee_pose':
                 ee_truth[_stamp(msg.header)] = _se3(
                     [msg.pose.position.x, msg.pose.position.y, msg.pose.position.z],
@@ -157,7 +160,11 @@ def test_recorded_bag_has_every_link_at_every_state_and_matches_ground_truth(rec
                     tr, ro = t.transform.translation, t.transform.rotation
                     target.setdefault(_stamp(t.header), {})[t.child_frame_id] = (
                         t.header.frame_id, _se3([tr.x, tr.y, tr.z], [ro.x, ro.y, ro.z, ro.w]))
-    assert len(states) >= 1000, len(states)
+    # A state is a /joint_states and an /odom of one stamp: the recorder subscribes to topics
+    # as it discovers them, so the first few ms of one of them may be missing (none is later).
+    states = joints & odom
+    assert len(states) >= 900, (len(joints), len(odom))
+    assert max(joints | odom) in states
     assert len(static) == 1, 'one /tf_static message'
     fixed = next(iter(static.values()))
     assert set(fixed) == {j.child for j in poses.fixed}
@@ -173,5 +180,6 @@ def test_recorded_bag_has_every_link_at_every_state_and_matches_ground_truth(rec
         dp, da = _errors(_chain({**fixed, **tf[stamp]}, 'ee_link'), ee_truth[stamp])
         worst = (max(worst[0], dp), max(worst[1], da))
         assert dp < POSITION_MARGIN and da < ANGLE_MARGIN, (stamp, dp, da)
-    print(f'{len(states)} states with every link; odom->ee_link vs /ground_truth/ee_pose at '
+    print(f'{len(states)} states ({len(joints)} /joint_states, {len(odom)} /odom) with every '
+          f'link; odom->ee_link vs /ground_truth/ee_pose at '
           f'{len(picks)} stamps: worst {worst[0]:.2e} m, {worst[1]:.2e} rad')

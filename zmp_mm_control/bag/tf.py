@@ -47,20 +47,46 @@ def _string(out: bytearray, text: str) -> None:
     out += _U32.pack(len(raw)) + raw
 
 
+class TfSerializer:
+    """TFMessages of a fixed list of (parent, child) frames: the CDR bytes are laid out once
+    and each message only fills in the stamp and the 7 numbers of every transform."""
+
+    def __init__(self, frames: Iterable[tuple[str, str]]):
+        self.frames = list(frames)
+        out = bytearray(b'\x00\x01\x00\x00')
+        out += _U32.pack(len(self.frames))
+        self._stamps, self._values = [], []
+        for parent, child in self.frames:
+            out += b'\0' * (-(len(out) - 4) % 4)
+            self._stamps.append(len(out))
+            out += bytes(_STAMP.size)
+            _string(out, parent)
+            _string(out, child)
+            out += b'\0' * (-(len(out) - 4) % 8)
+            self._values.append(len(out))
+            out += bytes(_D7.size)
+        self._template = bytes(out)
+
+    def serialize(self, stamp_ns: int, values: Iterable[Iterable[float]]) -> bytes:
+        """The message stamped `stamp_ns`; `values`: per frame x, y, z, qx, qy, qz, qw."""
+        out = bytearray(self._template)
+        sec, nanosec = stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000
+        for at in self._stamps:
+            _STAMP.pack_into(out, at, sec, nanosec)
+        n = 0
+        for at, v in zip(self._values, values):
+            _D7.pack_into(out, at, *v)
+            n += 1
+        if n != len(self.frames):
+            raise ValueError(f'{n} transforms for {len(self.frames)} frames')
+        return bytes(out)
+
+
 def serialize_tf(stamp_ns: int, transforms: Iterable[Transform]) -> bytes:
     """A TFMessage (CDR, little endian) of `transforms`, every one stamped `stamp_ns`."""
     transforms = list(transforms)
-    stamp = _STAMP.pack(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
-    out = bytearray(b'\x00\x01\x00\x00')
-    out += _U32.pack(len(transforms))
-    for t in transforms:
-        out += b'\0' * (-(len(out) - 4) % 4)
-        out += stamp
-        _string(out, t.parent)
-        _string(out, t.child)
-        out += b'\0' * (-(len(out) - 4) % 8)
-        out += _D7.pack(*t.translation, *t.rotation)
-    return bytes(out)
+    return TfSerializer((t.parent, t.child) for t in transforms).serialize(
+        stamp_ns, [(*t.translation, *t.rotation) for t in transforms])
 
 
 class TfTap:
@@ -79,6 +105,8 @@ class TfTap:
         self._warned: set[str] = set()
         self._static_written = False
         self.states = 0
+        self._tf = TfSerializer([(ODOM_FRAME, self.poses.root)]
+                                + [(j.parent, j.child) for j in self.poses.moving])
         qos = default_qos_dict(reliable=True, depth=100)
         latched = default_qos_dict(reliable=True, transient_local=True, depth=1)
         definition = tf_definition()
@@ -130,7 +158,7 @@ class TfTap:
     def _emit(self, stamp: int, log_time_ns: int, names, positions, position,
               orientation) -> None:
         try:
-            moving = self.poses.moving_transforms(names, positions)
+            moving = self.poses.moving_xyzquat(names, positions)
         except ValueError as exc:
             self._warn_once('names', f'/tf: {exc}; such states get no /tf')
             return
@@ -138,8 +166,8 @@ class TfTap:
             self.writer._write(TF_STATIC_TOPIC, log_time_ns,
                                serialize_tf(stamp, self.poses.static_transforms()))
             self._static_written = True
-        base = Transform(ODOM_FRAME, self.poses.root, tuple(position), tuple(orientation))
-        self.writer._write(TF_TOPIC, log_time_ns, serialize_tf(stamp, [base, *moving]))
+        base = (*position, *orientation)
+        self.writer._write(TF_TOPIC, log_time_ns, self._tf.serialize(stamp, [base, *moving]))
         self._last_stamp = stamp
         self.states += 1
         for pending in (self._joints, self._odom):   # older halves will never pair now

@@ -96,8 +96,9 @@ class LinkPoses:
                     or child_frame.parentJoint != jid):
                 raise ValueError(f"joint '{j.name}': the pinocchio model does not connect "
                                  f"'{j.parent}' to '{j.child}' through it")
-            self._chain.append((j.parent, j.child, parent_frame.placement.inverse(), jid,
-                                child_frame.placement))
+            pre, post = parent_frame.placement.inverse(), child_frame.placement
+            self._chain.append((j.parent, j.child, None if pre.isIdentity() else pre, jid,
+                                None if post.isIdentity() else post))
         self._order: tuple[str, ...] | None = None
         self._order_slots: list[tuple[int, int]] = []
         self._q = pin.neutral(self.model)
@@ -145,10 +146,23 @@ class LinkPoses:
     def moving_transforms(self, names: Sequence[str], positions: Sequence[float]
                           ) -> list[Transform]:
         """parent_T_child of every moving joint at the given joint positions."""
+        return [Transform(j.parent, j.child, tuple(v[:3]), tuple(v[3:]))
+                for j, v in zip(self.moving, self.moving_xyzquat(names, positions))]
+
+    def moving_xyzquat(self, names: Sequence[str], positions: Sequence[float]
+                       ) -> list[list[float]]:
+        """:meth:`moving_transforms` as ``[x, y, z, qx, qy, qz, qw]`` lists (the fast path)."""
         pin.forwardKinematics(self.model, self.data, self.configuration(names, positions))
         liMi = self.data.liMi
-        return [_transform(parent, child, pre * liMi[jid] * post)
-                for parent, child, pre, jid, post in self._chain]
+        out = []
+        for _parent, _child, pre, jid, post in self._chain:
+            m = liMi[jid]
+            if pre is not None:
+                m = pre * m
+            if post is not None:
+                m = m * post
+            out.append(pin.SE3ToXYZQUAT(m).tolist())
+        return out
 
     def link_placements(self, names: Sequence[str], positions: Sequence[float],
                         base_position: Sequence[float] = (0.0, 0.0, 0.0),
