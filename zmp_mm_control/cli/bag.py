@@ -148,7 +148,8 @@ def cmd_play(args, ros_args) -> int:
 def cmd_record(args, ros_args) -> int:
     from zmp_mm_control.nodes import recorder
 
-    params = {'flush_interval': float(args.flush_interval), 'use_sim_time': args.use_sim_time}
+    params = {'flush_interval': float(args.flush_interval), 'use_sim_time': args.use_sim_time,
+              'tf': not args.no_tf}
     for name in ('output', 'scenario', 'regex', 'exclude_regex'):
         value = getattr(args, name)
         if value:
@@ -222,6 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='log time a chunk may span before it is written, in (0, 1]')
     p.add_argument('--use-sim-time', action='store_true',
                    help='log time from /clock (as the nodes of the graph)')
+    p.add_argument('--no-tf', action='store_true',
+                   help='do not write /tf and /tf_static computed from /joint_states and /odom '
+                        '(docs/bags.md); an explicit --topics list gets them only if it names /tf')
     return parser
 
 
