@@ -112,3 +112,36 @@ def test_bag_info_names_each_topic_whose_counts_differ(tmp_path, capsys):
     assert '/b: 11 / 10 / 10 (metadata.yaml wrong; the file holds 10)' in lines, out
     assert not any(line.startswith('/a:') for line in lines), out
     assert len(out) < 2000, out      # no dump of every topic's count
+
+
+ROS_SCRIPT = r'''
+import os, signal, sys, time
+import rclpy
+from zmp_mm_control.bag import interrupts
+rclpy.init()
+assert interrupts.defer_sigint_during_writes()
+interrupts.GUARD.depth += 1            # inside a bag write
+os.kill(os.getpid(), signal.SIGINT)
+for _ in range(1000):
+    pass
+print('deferred', interrupts.GUARD.pending, flush=True)
+deadline = time.monotonic() + 5
+while rclpy.ok() and time.monotonic() < deadline:
+    time.sleep(0.01)
+print('rclpy shut down', not rclpy.ok(), flush=True)
+interrupts.GUARD.depth -= 1
+try:
+    interrupts.leave()
+except KeyboardInterrupt:
+    print('raised after the write', flush=True)
+'''
+
+
+def test_rclpy_still_shuts_down_on_sigint_and_the_interrupt_follows_the_write(ros_domain):
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, '-c', ROS_SCRIPT], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.splitlines() == ['deferred True', 'rclpy shut down True',
+                                       'raised after the write'], out.stdout + out.stderr
