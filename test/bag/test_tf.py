@@ -110,13 +110,35 @@ def _stamp(header) -> int:
     return header.stamp.sec * 10**9 + header.stamp.nanosec
 
 
+def _goal_ahead(start, dx: float):
+    """A one-waypoint tool goal `dx` [m] ahead of the pose `start` (a geometry_msgs Transform)."""
+    from geometry_msgs.msg import Transform as TransformMsg
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+    goal = MultiDOFJointTrajectory()
+    goal.header.frame_id = 'odom'
+    goal.joint_names = ['ee_link']
+    target = TransformMsg()
+    target.translation.x = start.translation.x + dx
+    target.translation.y, target.translation.z = start.translation.y, start.translation.z
+    target.rotation = start.rotation
+    goal.points = [MultiDOFJointTrajectoryPoint(transforms=[target])]
+    return goal
+
+
 @pytest.fixture
 def recorded_bag(graph, probe, tmp_path):
-    """A 1 s lockstep run of the default graph with the recorder (the arm holds home)."""
+    """A 1 s lockstep run of the default graph with the recorder, the tool sent 10 cm ahead."""
     from rosgraph_msgs.msg import Clock
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
     bag = tmp_path / 'bag'
     probe.subscribe('/clock', Clock, depth=10)
+    probe.subscribe('/reference', MultiDOFJointTrajectory, depth=10)
+    goal_pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
     start_graph(graph, GraphOptions(scenario='paper', record=str(bag), duration=DURATION))
+    assert probe.spin_until(lambda: probe.messages.get('/reference') or graph.dead(), 120), \
+        [n.log_text()[-1500:] for n in graph.nodes.values()]
+    assert probe.spin_until(lambda: goal_pub.get_subscription_count() > 0, 30)
+    goal_pub.publish(_goal_ahead(probe.messages['/reference'][-1].points[0].transforms[0], 0.1))
 
     def sim_end():
         clock = probe.messages.get('/clock') or []
@@ -180,6 +202,10 @@ def test_recorded_bag_has_every_link_at_every_state_and_matches_ground_truth(rec
         dp, da = _errors(_chain({**fixed, **tf[stamp]}, 'ee_link'), ee_truth[stamp])
         worst = (max(worst[0], dp), max(worst[1], da))
         assert dp < POSITION_MARGIN and da < ANGLE_MARGIN, (stamp, dp, da)
+    first, last = (ee_truth[s].translation for s in (checked[0], checked[-1]))
+    moved = float(np.linalg.norm(last - first))
     print(f'{len(states)} states ({len(joints)} /joint_states, {len(odom)} /odom) with every '
           f'link; odom->ee_link vs /ground_truth/ee_pose at '
-          f'{len(picks)} stamps: worst {worst[0]:.2e} m, {worst[1]:.2e} rad')
+          f'{len(picks)} stamps: worst {worst[0]:.2e} m, {worst[1]:.2e} rad; the tool moved '
+          f'{moved * 1000:.1f} mm')
+    assert moved > 0.005, 'the tool did not move: the check saw one pose only'
