@@ -100,7 +100,7 @@ class LinkPoses:
             self._chain.append((j.parent, j.child, None if pre.isIdentity() else pre, jid,
                                 None if post.isIdentity() else post))
         self._order: tuple[str, ...] | None = None
-        self._order_slots: list[tuple[int, int]] = []
+        self._order_slots: list[tuple[int, int, int]] = []   # (index in positions, idx_q, nq)
         self._q = pin.neutral(self.model)
         self._forward(self._q)
         self._static = [self._relative(j) for j in self.fixed]
@@ -119,7 +119,7 @@ class LinkPoses:
 
     def configuration(self, names: Sequence[str], positions: Sequence[float]) -> np.ndarray:
         """pinocchio's q for joint positions given by name (a continuous joint as cos, sin);
-        joints not named stay at zero. Raises ValueError naming a moving joint that is missing."""
+        other names are ignored. Raises ValueError naming the moving joints that are missing."""
         names = tuple(names)
         if names != self._order:
             index = {n: i for i, n in enumerate(names)}
