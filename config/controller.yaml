@@ -4,7 +4,7 @@ controller:
     use_sim_time: true
     mode: lockstep               # lockstep | realtime (docs/conventions.md)
     dt: 0.001                    # [s] control period (= the plant step)
-    use_reference: true          # wait for /reference each tick (false: hold in place)
+    use_reference: true          # follow the plans on /planned_trajectory (false: hold in place)
     use_zmp: false               # wait for /zmp and /com, steer the base by eqs. 28-31
     stability_enabled: true      # false: the reference's feed-forward only (paper's ablation)
     watchdog_timeout: 0.02       # [s sim time] realtime: older inputs are stale -> brake
@@ -48,10 +48,8 @@ controller:
     zmp_offset_filter: 0.02      # [s] low-pass of the observer's ZMP minus the predicted one
     zmp_target_approach: 1.0     # [s] the target approaches zmp_des from where the ZMP was
     zmp_target_window: 0.02      # [m] ... and stays this close to the static ZMP (COM + model error)
-    zmp_max_acceleration: 2.0    # [m/s^2] bound on the shaping's base acceleration
+    zmp_max_acceleration: 4.0    # [m/s^2] bound on the shaping's base acceleration
     zmp_max_angular_acceleration: 3.0  # [rad/s^2]
     # Realtime fault handling (nodes/controller.py)
-    stop_deceleration: 1.0       # [m/s^2] stale /reference: the tool stops at this deceleration
-    stop_angular_deceleration: 2.0   # [rad/s^2] ... and its rotation at this one
-    stop_ramp_time: 0.1          # [s] ... reached and left over this (jerk <= 10 m/s^3); 0 = step
+    stop_angular_deceleration: 2.0   # [rad/s^2] stale /zmp: the base's yaw rate stops at this
     base_stop_deceleration: 0.5  # [m/s^2] stale /zmp: the base stops at this deceleration

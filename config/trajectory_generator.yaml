@@ -1,4 +1,4 @@
-# trajectory_generator: goal validation and the jerk-limited end-effector reference.
+# trajectory_generator: goal validation and the jerk-limited end-effector plan.
 # Units in the comments; every value is validated at start and on change (docs/trajectory.md).
 trajectory_generator:
   ros__parameters:
@@ -15,5 +15,5 @@ trajectory_generator:
       reach_margin: 0.05            # [m] kept off the stretched arm's reach, [0, 0.5]
     quaternion_tolerance: 0.001     # [-] accepted | |q| - 1 | of goal orientations
     blend: true                     # [-] blend pass-through waypoints (false: stop at each)
-    control_period: 0.0             # [s] answer ticks whose stamp is a multiple of it; 0 = all
+    plan_spacing: 0.02              # [s] between the samples of /planned_trajectory
     path_resolution: 0.1            # [s] time between poses of /planned_path

@@ -296,6 +296,15 @@ class WholeBodyController:
         """A new plan starts: the reach loops keep the tool's reach and bearing of now."""
         self._reach_ref = None
 
+    @property
+    def held_reference(self) -> Reference | None:
+        """The pose held while no reference is given (None while tracking one)."""
+        return self._hold
+
+    def hold_reference(self, obs: Observation) -> Reference:
+        """The tool's present pose (nominal model) at rest: a reference to hold."""
+        return self._hold_reference(obs)
+
     def reset(self) -> None:
         self.dob.reset()
         self.manipulability.reset()

@@ -52,6 +52,7 @@ class Code(IntEnum):
     STAMP_IN_PAST = 12
     NO_STATE = 13
     INVALID_GOAL = 14
+    ROBOT_TIPPED = 15
 
 
 @dataclass(frozen=True)

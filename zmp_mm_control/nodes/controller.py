@@ -1,24 +1,22 @@
 """controller: the whole-body controller (``core/controller.py``) behind ROS topics.
 
-Inputs: ``/joint_states`` + ``/odom`` (always), ``/reference`` (``use_reference``), ``/zmp`` +
-``/com`` (``use_zmp``, for the stability controller). Output every control tick:
-``/joint_commands`` stamped with the stamp of the state it answers, plus
-``/controller/ee_pose``, ``/controller/ee_twist``, ``/controller/base_command`` (v0, psi0dot),
-``/controller/base_acceleration`` (their rates) and, every ``status_period``,
-``/controller/status``.
+Inputs: ``/joint_states`` + ``/odom`` (always), ``/planned_trajectory`` (``use_reference``: the
+plan the generator accepted, followed with speed scaling, core/plan_executor.py), ``/zmp`` +
+``/com`` (``use_zmp``, for the stability controller), ``/plant/status`` (a tip). Output every
+control tick: ``/joint_commands`` stamped with the stamp of the state it answers, ``/reference``
+(what it tracked), ``/controller/ee_pose``, ``/controller/ee_twist``,
+``/controller/base_command`` (v0, psi0dot), ``/controller/base_acceleration`` (their rates)
+and, every ``status_period``, ``/controller/status`` (mode, plan progress, speed scaling).
 
 - lockstep: for each state stamp t_k the node waits until it holds every configured input
   stamped t_k, then answers once; a state re-published with the same stamp gets the same answer
   again (the core is not stepped twice).
-- realtime: it answers each state once (on its arrival) with the newest other inputs,
-  whatever arrives after that for the same stamp publishes nothing; an input older than
-  ``watchdog_timeout`` (sim time) is stale. A stale state (or no reference ever) brakes. A
-  stale reference (the trajectory generator died or lags) is a smooth stop: the tool continues
-  from the last reference with its velocity brought to zero at ``stop_deceleration`` [m/s^2]
-  (``stop_angular_deceleration`` [rad/s^2] for the rotation), reached and left over
-  ``stop_ramp_time`` [s] (bounded jerk, core/stop_profile.py), then holds that pose
-  (docs/faults.md). A stale ZMP brakes the base (the controller never steers the base on old
-  ZMP data) and holds the tool.
+- realtime: it answers each state once (on its arrival) with the newest other inputs; an input
+  older than ``watchdog_timeout`` (sim time) is stale. A stale state brakes. A stale ZMP aborts
+  the plan, brakes the base at a bounded deceleration and holds the tool (the controller never
+  steers the base on old ZMP data; docs/faults.md).
+- the plant reports tipped: the plan is aborted and the controller stays in its safe mode
+  (wheels braked; the arm held or limp, ``tip_response``) until it is restarted.
 """
 from __future__ import annotations
 
@@ -30,20 +28,25 @@ from dataclasses import fields
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import AccelStamped, PointStamped, PoseStamped, TwistStamped
+from geometry_msgs.msg import (AccelStamped, PointStamped, PoseStamped, Transform, Twist,
+                               TwistStamped)
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import MultiDOFJointTrajectory
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from ..core.controller import (BaseCommand, Command, ControllerConfig, Observation, Reference,
                                WholeBodyController)
 from ..core.model import JOINT_NAMES, RobotModel, yaw_from_quaternion
-from ..core.stop_profile import StopProfile, extrapolate
+from ..core.plan_executor import EXECUTING, PlanExecutor
+from ..core.sampled_trajectory import PlanSamples, SampledTrajectory
+from ..core.speed_scaling import SpeedScalingConfig, StabilitySignals
+from ..core.support_polygon import support_polygon_from_urdf
+from ..core.trajectory import ReferenceSample
 from ..ros import cdr
-from ..ros.common import (STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
-                      non_negative, one_of, positive, run_node, stamp_to_ns)
+from ..ros.common import (LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
+                          declare_parameters, one_of, positive, run_node, stamp_to_ns)
 
 NODE_NAME = 'controller'
 _CDR_ERRORS = (cdr.CdrError, struct.error, ValueError)
@@ -80,6 +83,34 @@ def _check_config_field(name):
     return check
 
 
+_SCALING_UNITS = {
+    'enabled': 'speed scaling on: stability slows the task (false: the plan at its own pace)',
+    'margin_slow': '[m] ZMP margin below which the task slows', 'margin_stop': '[m] ... stops',
+    'reach_slow': "[m] tool's projected reach change beyond which the task slows",
+    'reach_stop': '[m] ... stops', 'bearing_slow': "[rad] tool's projected bearing change "
+    'beyond which the task slows', 'bearing_stop': '[rad] ... stops',
+    'acceleration_limit': "[m/s^2] the plan's tool acceleration is scaled to at most this",
+    'preview': '[s] plan time looked ahead for that',
+    'preview_rate': '[1/s] largest rate at which the scaling falls for the preview',
+    'fall_rate': '[1/s] largest rate at which the scaling falls',
+    'rise_rate': '[1/s] largest rate at which it recovers',
+    'max_f_acceleration': "[1/s^2] bound on the scaling's second derivative",
+    'time_constant': "[s] the scaling's approach to its target",
+    'stall_timeout': '[s] scaling below stall_level this long aborts the plan',
+    'stall_level': '[-]',
+}
+
+
+def _check_scaling_field(name):
+    def check(value):
+        try:
+            SpeedScalingConfig(**{name: value}).validate()
+        except (ValueError, TypeError) as exc:
+            return str(exc)
+        return None
+    return check
+
+
 def _is_bool(v):
     return None if isinstance(v, bool) else 'must be a boolean'
 
@@ -95,8 +126,8 @@ class ControllerNode(Node):
                           one_of('lockstep', 'realtime'), read_only=True),
             ParameterSpec('dt', 0.001, '[s] control period (the plant step, or a multiple)',
                           positive, read_only=True),
-            ParameterSpec('use_reference', True, 'wait for /reference (false: hold in place)',
-                          _is_bool, read_only=True),
+            ParameterSpec('use_reference', True, 'follow the plans on /planned_trajectory '
+                          '(false: hold in place)', _is_bool, read_only=True),
             ParameterSpec('use_zmp', False, 'wait for /zmp and /com and steer the base with the '
                           'stability controller (eqs. 28-31)', _is_bool, read_only=True),
             ParameterSpec('stability_enabled', True, 'stability controller on (false: the '
@@ -105,17 +136,20 @@ class ControllerNode(Node):
                           'this are stale', positive),
             ParameterSpec('status_period', 0.1, '[s sim time] /controller/status period',
                           positive),
-            ParameterSpec('stop_deceleration', 1.0, '[m/s^2] realtime: deceleration of the '
-                          'tool to a stop when /reference goes stale', positive),
-            ParameterSpec('stop_ramp_time', 0.1, '[s] realtime: the tool\'s stop '
-                          'deceleration ramps in and out over this (jerk at most '
-                          'stop_deceleration / stop_ramp_time); 0 = a step', non_negative),
             ParameterSpec('base_stop_deceleration', 0.5, '[m/s^2] realtime: deceleration of '
                           'the base to a stop when /zmp goes stale', positive),
             ParameterSpec('stop_angular_deceleration', 2.0, '[rad/s^2] realtime: angular '
-                          'deceleration of the tool to a stop when /reference goes stale',
+                          'deceleration of the base to a stop when /zmp goes stale',
                           positive),
+            ParameterSpec('tip_response', 'hold', "the plant reports tipped: wheels braked and "
+                          "the arm 'hold' (gravity-compensated, damped) or 'limp' (damped only)",
+                          one_of('hold', 'limp')),
         ]
+        scaling = SpeedScalingConfig()
+        specs += [ParameterSpec(f'speed_scaling.{f.name}', getattr(scaling, f.name),
+                                _SCALING_UNITS.get(f.name, f.name), _check_scaling_field(f.name),
+                                read_only=True)
+                  for f in fields(SpeedScalingConfig)]
         self.values = declare_parameters(self, specs, on_change=self._on_change)
         self.model = RobotModel.from_urdf()
         self.core = WholeBodyController(self.model, self._config())
@@ -123,7 +157,7 @@ class ControllerNode(Node):
         self.mode = self.values['mode']
         self.dt = float(self.values['dt'])
         self._joint_index = None
-        self._pending = {name: OrderedDict() for name in ('state', 'odom', 'ref', 'zmp', 'com')}
+        self._pending = {name: OrderedDict() for name in ('state', 'odom', 'zmp', 'com')}
         self._answered: tuple[int, JointState] | None = None
         self._last_status_ns = None
         self._stats = {'stale_inputs': 0, 'dropped_inputs': 0, 'ticks': 0, 'saturated': 0}
@@ -131,9 +165,14 @@ class ControllerNode(Node):
         self._stale = ''
         self._latest = {}
         self._used: dict = {}     # realtime: kind -> (stamp, value) of the last tick's inputs
-        self._stop: StopProfile | None = None   # realtime: smooth stop on a stale reference
+        self.plan_executor = PlanExecutor(SpeedScalingConfig(**{
+            f.name: self.values[f'speed_scaling.{f.name}'] for f in fields(SpeedScalingConfig)}))
+        self.polygon = support_polygon_from_urdf(self.model.urdf_text)
+        self._tipped = ''             # the plant's tip report (latched): safe mode
+        self._tracked: ReferenceSample | None = None   # the last tick's reference
         self._base_stop_from = None   # (stamp [ns], v0 [m/s], psi0_dot [rad/s]) on a stale ZMP
         self._zmp_hold = None         # the tool pose held while the ZMP is stale
+        self._zmp_latest = None       # the last tick's ZMP (base_link [m]) for the scaling
 
         self.pub_cmd = self.create_publisher(JointState, 'joint_commands', STATE_QOS)
         self.pub_pose = self.create_publisher(PoseStamped, 'controller/ee_pose', STATE_QOS)
@@ -142,6 +181,8 @@ class ControllerNode(Node):
         self.pub_base_accel = self.create_publisher(AccelStamped, 'controller/base_acceleration',
                                                     STATE_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'controller/status', 10)
+        self.pub_reference = self.create_publisher(MultiDOFJointTrajectory, 'reference',
+                                                   STATE_QOS)
         # Every input is taken serialized and read with ros/cdr.py (no Python message objects
         # every tick); _on_state, _on_odom, ... take message objects (the fallback for a
         # buffer cdr.py does not read).
@@ -150,8 +191,17 @@ class ControllerNode(Node):
                                  raw=True)
         self.create_subscription(Odometry, 'odom', self._on_odom_raw, STATE_QOS, raw=True)
         if self.values['use_reference']:
-            self.create_subscription(MultiDOFJointTrajectory, 'reference',
-                                     self._on_reference_raw, STATE_QOS, raw=True)
+            self.create_subscription(MultiDOFJointTrajectory, 'planned_trajectory',
+                                     self._on_plan, LATCHED_QOS)
+        self.create_subscription(DiagnosticArray, 'plant/status', self._on_plant_status, 10)
+        self._ref_msg = MultiDOFJointTrajectory()
+        self._ref_msg.header.frame_id = 'odom'
+        self._ref_msg.joint_names = ['ee_link']
+        point = MultiDOFJointTrajectoryPoint()
+        point.transforms = [Transform()]
+        point.velocities = [Twist()]
+        point.accelerations = [Twist()]
+        self._ref_msg.points = [point]
         if self.values['use_zmp']:
             self.create_subscription(PointStamped, 'zmp', self._on_zmp_raw, STATE_QOS, raw=True)
             self.create_subscription(PointStamped, 'com', self._on_com_raw, STATE_QOS, raw=True)
@@ -251,24 +301,6 @@ class ControllerNode(Node):
                                     np.array([lin[0], ang[2]])))
         self._try_answer()
 
-    def _on_reference_raw(self, data: bytes) -> None:
-        try:
-            stamp, tf, vel, acc = cdr.read_reference(data)
-        except _CDR_ERRORS:
-            self._decode(data, MultiDOFJointTrajectory, self._on_reference)
-            return
-        if tf is None:
-            self._stats['dropped_inputs'] += 1
-            return
-        z3 = np.zeros(3)
-        self._store('ref', stamp, Reference(
-            position=np.array(tf[:3]), quaternion=np.array(tf[3:]),
-            linear_velocity=np.array(vel[:3]) if vel else z3,
-            angular_velocity=np.array(vel[3:]) if vel else z3,
-            linear_acceleration=np.array(acc[:3]) if acc else z3,
-            angular_acceleration=np.array(acc[3:]) if acc else z3))
-        self._try_answer()
-
     def _on_zmp_raw(self, data: bytes) -> None:
         try:
             stamp, p = cdr.read_point_stamped(data)
@@ -315,24 +347,30 @@ class ControllerNode(Node):
         self._store('odom', stamp_to_ns(msg.header.stamp), value)
         self._try_answer()
 
-    def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
-        if not msg.points or not msg.points[0].transforms:
+    def _on_plan(self, msg: MultiDOFJointTrajectory) -> None:
+        """A plan from the generator: followed from its header stamp on (docs/trajectory.md)."""
+        try:
+            plan = SampledTrajectory(plan_from_msg(msg))
+        except (ValueError, IndexError) as exc:
             self._stats['dropped_inputs'] += 1
+            self.get_logger().error(f'/planned_trajectory dropped: {exc}')
             return
-        pt = msg.points[0]
-        tf = pt.transforms[0]
-        z3 = np.zeros(3)
-        vel = pt.velocities[0] if pt.velocities else None
-        acc = pt.accelerations[0] if pt.accelerations else None
-        ref = Reference(
-            position=np.array([tf.translation.x, tf.translation.y, tf.translation.z]),
-            quaternion=np.array([tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w]),
-            linear_velocity=_vec(vel.linear) if vel else z3,
-            angular_velocity=_vec(vel.angular) if vel else z3,
-            linear_acceleration=_vec(acc.linear) if acc else z3,
-            angular_acceleration=_vec(acc.angular) if acc else z3)
-        self._store('ref', stamp_to_ns(msg.header.stamp), ref)
-        self._try_answer()
+        if self._tipped:
+            self.get_logger().error('/planned_trajectory ignored: the robot tipped')
+            return
+        start = stamp_to_ns(msg.header.stamp)
+        self.plan_executor.receive(plan, start)
+        self.get_logger().info(f'plan of {len(msg.points)} samples, {plan.duration:.3f} s, '
+                               f'from t = {start * 1e-9:.3f} s')
+
+    def _on_plant_status(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if values.get('tipped') == 'true' and not self._tipped:
+                self._tipped = values.get('tip_reason') or status.message or 'tipped'
+                self.plan_executor.abort(f'the plant reports tipped: {self._tipped}')
+                self.get_logger().error(f'the plant reports tipped ({self._tipped}): plan '
+                                        f'aborted, safe mode ({self.values["tip_response"]})')
 
     def _on_zmp(self, msg: PointStamped) -> None:
         self._store('zmp', stamp_to_ns(msg.header.stamp), np.array([msg.point.x, msg.point.y]))
@@ -373,8 +411,6 @@ class ControllerNode(Node):
     # --- the tick ---------------------------------------------------------------------
     def _required(self) -> list[str]:
         kinds = ['state', 'odom']
-        if self.values['use_reference']:
-            kinds.append('ref')
         if self.values['use_zmp']:
             kinds += ['zmp', 'com']
         return kinds
@@ -432,10 +468,6 @@ class ControllerNode(Node):
             else:
                 inputs[kind] = chosen[1]
                 self._used[kind] = chosen
-        ref = inputs.get('ref')
-        if ref is not None and self._used['ref'][0] < stamp:
-            # the newest reference lags the state (realtime): carried to the state's stamp
-            inputs['ref'] = extrapolate(ref, (stamp - self._used['ref'][0]) * 1e-9)
         self._drop_through(stamp)
         self._tick(stamp, inputs, stale=','.join(stale))
 
@@ -469,38 +501,72 @@ class ControllerNode(Node):
         obs = Observation(t=stamp * 1e-9, arm_position=pos[:7], arm_velocity=vel[:7],
                           wheel_velocity=vel[7:9], base_pose=odom[0], base_velocity=odom[1],
                           applied_effort=eff)
-        reference = inputs.get('ref')
-        stopping = ''
-        if self.values['use_reference'] and reference is None:
-            reference, stopping = self._stop_reference(stamp)
-        elif self._stop is not None:
-            self._stop = None
-            self.get_logger().info(f'fresh /reference at t = {stamp * 1e-9:.3f} s: tracking')
-        if self.values['use_reference'] and reference is None:
-            command = self.core.brake(obs, f'stale inputs: {stale}')
+        if self._tipped:
+            command = self._safe_mode(obs)
+            self._tracked = None
+            self._publish(stamp, command)
+            return
+        zmp_stale = self.values['use_zmp'] and (inputs.get('zmp') is None
+                                                or inputs.get('com') is None)
+        if zmp_stale and self.plan_executor.progress().state == EXECUTING:
+            self.plan_executor.abort(f'stale inputs: {stale}')
+        sample = (self.plan_executor.reference(stamp, self._signals(), self.dt)
+                  if self.values['use_reference'] else None)
+        if self.plan_executor.started:
+            self.core.begin_plan()
+        reference = reference_from_sample(sample) if sample is not None else None
+        base_command = None
+        if zmp_stale:
+            # stale ZMP: brake the base at a bounded deceleration (a step to zero speed pitches
+            # a top-heavy robot onto its casters) and hold the tool
+            base_command = self._base_stop(stamp, odom[1])
+            if self._zmp_hold is None:
+                self._zmp_hold = self.core.hold_reference(obs)
+            reference = self._zmp_hold
         else:
-            base_command = None
+            self._base_stop_from = self._zmp_hold = None
             if self.values['use_zmp']:
-                if inputs.get('zmp') is None or inputs.get('com') is None:
-                    # stale ZMP: brake the base at a bounded deceleration (a step to zero
-                    # speed pitches a top-heavy robot onto its casters) and hold the tool
-                    base_command = self._base_stop(stamp, odom[1])
-                    if self._zmp_hold is None:
-                        self._zmp_hold = self.core._hold_reference(obs)
-                    reference = self._zmp_hold
-                else:
-                    self._base_stop_from = self._zmp_hold = None
-                if base_command is None and self._stability_active() and \
-                        reference is not None:
-                    base_command = self.stability.command(inputs['zmp'], inputs['com'],
-                                                          reference, float(odom[0][2]), stamp)
-            command = self.core.step(obs, reference, base_command, self.dt)
-            if stale and command.mode != 'brake':
-                command.reason = f'stale inputs: {stale}' + (f'; {stopping}' if stopping else '')
-                if (stopping.startswith('stopped') or self._zmp_hold is not None) and \
-                        command.mode == 'tracking':
-                    command.mode = 'hold'
+                self._zmp_latest = inputs['zmp']
+            if self._stability_active() and reference is not None:
+                base_command = self.stability.command(inputs['zmp'], inputs['com'],
+                                                      reference, float(odom[0][2]), stamp)
+        command = self.core.step(obs, reference, base_command, self.dt)
+        if stale and command.mode != 'brake':
+            command.reason = f'stale inputs: {stale}'
+            if self._zmp_hold is not None and command.mode == 'tracking':
+                command.mode = 'hold'
+        self._tracked = self._reference_tracked(reference)
         self._publish(stamp, command)
+
+    def _signals(self) -> StabilitySignals:
+        """The last tick's stability signals for the speed scaling: the observer's ZMP and the
+        core's predicted ZMP and reach (the controller's belief)."""
+        margin = float('inf')
+        zmp = self._zmp_latest
+        if zmp is not None:
+            margin = (self.polygon.margin(zmp)[0] if np.all(np.isfinite(zmp[:2])) else 0.0)
+        if self.core.predicted_zmp is not None:
+            margin = min(margin, self.polygon.margin(self.core.predicted_zmp)[0])
+        return StabilitySignals(zmp_margin=margin, reach=self.core.projected_reach[0],
+                                bearing=self.core.projected_reach[1])
+
+    def _reference_tracked(self, reference: Reference | None) -> ReferenceSample | None:
+        ref = reference if reference is not None else self.core.held_reference
+        if ref is None:
+            return None
+        return ReferenceSample(ref.position, ref.quaternion, ref.linear_velocity,
+                               ref.angular_velocity, ref.linear_acceleration,
+                               ref.angular_acceleration)
+
+    def _safe_mode(self, obs: Observation) -> Command:
+        """After a tip: wheels braked; the arm gravity-compensated and damped ('hold') or only
+        damped ('limp')."""
+        command = self.core.brake(obs, f'the plant reports tipped: {self._tipped}')
+        if self.values['tip_response'] == 'limp':
+            effort = command.effort.copy()
+            effort[:7] = -self.core.config.brake_arm_damping * np.nan_to_num(obs.arm_velocity)
+            command.effort, _ = self.core._limit(effort, self.dt)
+        return command
 
     def _base_stop(self, stamp: int, base_velocity) -> BaseCommand:
         """Stale ZMP: the base's speed and yaw rate ramped to zero from what they were."""
@@ -514,28 +580,6 @@ class ControllerNode(Node):
         w = math.copysign(max(abs(w0) - alpha * tau, 0.0), w0)
         return BaseCommand(v0=v, psi0_dot=w, v0_dot=-math.copysign(a, v0) if v else 0.0,
                            psi0_ddot=-math.copysign(alpha, w0) if w else 0.0)
-
-    def _stop_reference(self, stamp: int):
-        """realtime, /reference stale: the smooth-stop reference for `stamp`, or (None, '') when
-        there is nothing to continue from (no fresh reference ever, or state stale: brake)."""
-        latest = self._latest.get('ref')
-        if latest is None:
-            return None, ''
-        if self._stop is None:
-            # from the last reference carried to the moment it went stale (continuous pose and
-            # velocity), then ramped down
-            t_stale = latest[0] + int(self.values['watchdog_timeout'] * 1e9)
-            self._stop = StopProfile(t_stale, extrapolate(latest[1], (t_stale - latest[0]) * 1e-9),
-                                     float(self.values['stop_deceleration']),
-                                     float(self.values['stop_angular_deceleration']),
-                                     float(self.values['stop_ramp_time']))
-            self.get_logger().warning(
-                f'/reference stale at t = {stamp * 1e-9:.3f} s (last {latest[0] * 1e-9:.3f} s): '
-                f'stopping the tool in {self._stop.duration:.3f} s, then holding')
-        ref = self._stop.sample(stamp)
-        state = 'stopped, holding' if stamp >= self._stop.end_ns else 'stopping'
-        return ref, (f'{state} (smooth stop at {self._stop.deceleration:g} m/s^2 from '
-                     f'{self._stop.speed:.3f} m/s)')
 
     def _publish(self, stamp: int, command: Command) -> None:
         msg = self._cmd_msg
@@ -581,6 +625,9 @@ class ControllerNode(Node):
             accel.accel.linear.x = float(bc.v0_dot)
             accel.accel.angular.z = float(bc.psi0_ddot)
             self.pub_base_accel.publish(accel)
+        if self._tracked is not None and self.pub_reference.get_subscription_count():
+            self.pub_reference.publish(fill_reference(self._ref_msg, self._tracked, stamp,
+                                                      self.plan_executor.progress()))
         period = int(self.values['status_period'] * 1e9)
         if self._last_status_ns is None or stamp - self._last_status_ns >= period:
             self._last_status_ns = stamp
@@ -600,8 +647,6 @@ class ControllerNode(Node):
             'saturated': str(command.saturated).lower(),
             'saturated_ticks': str(self._stats['saturated']),
             'stale_inputs': self._stale or 'none',
-            'stopping': ('none' if self._stop is None else 'stopped' if
-                         self._last_status_ns >= self._stop.end_ns else 'stopping'),
             'stale_ticks': str(self._stats['stale_inputs']),
             'dropped_inputs': str(self._stats['dropped_inputs']),
             'ticks': str(self._stats['ticks']),
@@ -609,7 +654,19 @@ class ControllerNode(Node):
             'manipulability': f'{command.manipulability:.5f}',
             'base_v0_cmd': f'{command.base_command.v0:.5f}',
             'base_psi0dot_cmd': f'{command.base_command.psi0_dot:.5f}',
+            'tipped': str(bool(self._tipped)).lower(),
         }
+        progress = self.plan_executor.progress()
+        values.update({
+            'plan_state': progress.state,
+            'plan_start': '' if progress.start_ns is None else str(progress.start_ns),
+            'plan_time': f'{progress.plan_time:.4f}',
+            'plan_duration': f'{progress.duration:.4f}',
+            'plan_reason': progress.reason,
+            'speed_scaling': f'{progress.speed_scaling:.4f}',
+            'scaling_reason': progress.scaling_reason or 'none',
+            'time_lost': f'{progress.time_lost:.4f}',
+        })
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         arr = DiagnosticArray()
         arr.header.stamp = header_stamp
@@ -619,6 +676,50 @@ class ControllerNode(Node):
 
 def _vec(v) -> np.ndarray:
     return np.array([v.x, v.y, v.z])
+
+
+def reference_from_sample(s: ReferenceSample) -> Reference:
+    return Reference(position=s.position, quaternion=s.quaternion,
+                     linear_velocity=s.linear_velocity, angular_velocity=s.angular_velocity,
+                     linear_acceleration=s.linear_acceleration,
+                     angular_acceleration=s.angular_acceleration)
+
+
+def plan_from_msg(msg: MultiDOFJointTrajectory) -> PlanSamples:
+    """/planned_trajectory's points (one transform, twist and acceleration each) as samples;
+    ValueError naming what is wrong."""
+    if not msg.points:
+        raise ValueError('no points')
+    rows = []
+    for i, pt in enumerate(msg.points):
+        if not pt.transforms or not pt.velocities or not pt.accelerations:
+            raise ValueError(f'point {i} lacks a transform, velocity or acceleration')
+        tf, v, a = pt.transforms[0], pt.velocities[0], pt.accelerations[0]
+        rows.append((pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9,
+                     (tf.translation.x, tf.translation.y, tf.translation.z),
+                     (tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w),
+                     (v.linear.x, v.linear.y, v.linear.z), (v.angular.x, v.angular.y, v.angular.z),
+                     (a.linear.x, a.linear.y, a.linear.z),
+                     (a.angular.x, a.angular.y, a.angular.z)))
+    cols = list(zip(*rows))
+    return PlanSamples(*(np.array(c, float) for c in cols))
+
+
+def fill_reference(msg: MultiDOFJointTrajectory, s: ReferenceSample, stamp_ns: int,
+                   progress) -> MultiDOFJointTrajectory:
+    """/reference: the tick's reference in the reused message; time_from_start = plan time."""
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_ns // 10**9, stamp_ns % 10**9
+    pt = msg.points[0]
+    tf, vel, acc = pt.transforms[0], pt.velocities[0], pt.accelerations[0]
+    p, q = s.position.tolist(), s.quaternion.tolist()
+    tf.translation.x, tf.translation.y, tf.translation.z = p
+    tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = q
+    for dst, src in ((vel.linear, s.linear_velocity), (vel.angular, s.angular_velocity),
+                     (acc.linear, s.linear_acceleration), (acc.angular, s.angular_acceleration)):
+        dst.x, dst.y, dst.z = (float(c) for c in src)
+    t = int(round(progress.plan_time * 1e9)) if progress.state != 'idle' else 0
+    pt.time_from_start.sec, pt.time_from_start.nanosec = t // 10**9, t % 10**9
+    return msg
 
 
 def main(args=None) -> int:

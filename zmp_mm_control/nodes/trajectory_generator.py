@@ -1,11 +1,13 @@
-"""trajectory_generator: /goal_trajectory -> /reference every control tick (lockstep).
+"""trajectory_generator: /goal_trajectory -> the accepted plan on /planned_trajectory.
 
-Subscribes ``/clock`` explicitly (every tick, deterministic), ``/joint_states`` + ``/odom`` (the
-current end-effector pose by forward kinematics of the core model while idle) and
-``/goal_trajectory``. Publishes ``/reference`` stamped with each control tick's sim time,
-``/planned_path`` (latched) and ``/trajectory_status`` (diagnostic_msgs/DiagnosticArray with one
-status, latched). The math is in ``core/trajectory.py`` and ``core/goal_validation.py``; the
-interface is described in docs/trajectory.md.
+A goal is validated and planned once (``core/goal_validation.py``, ``core/trajectory.py``); the
+accepted plan goes to the controller as timed samples (``/planned_trajectory``, latched,
+header stamp = the plan's start in sim time; core/sampled_trajectory.py), which follows it with
+speed scaling. The generator has no per-tick work: it learns the tool's reference from the
+controller's ``/reference`` (where a new plan starts), the plan's progress from
+``/controller/status`` and a tip from ``/plant/status``, and reports on ``/trajectory_status``
+(diagnostic_msgs/DiagnosticArray with one status, latched): accepted / rejected / executing /
+succeeded / preempted / aborted. ``/planned_path`` (latched) is for views. docs/trajectory.md.
 """
 from __future__ import annotations
 
@@ -26,10 +28,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from ..core.goal_validation import (Code, Context, Goal, GoalPoint, Problem, Verdict,
                                     Workspace, goal_digest, validate_goal)
 from ..core.model import ARM_JOINTS, RobotModel, yaw_from_quaternion
+from ..core.sampled_trajectory import sample_plan
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
 from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
-                      declare_parameters, in_range, non_negative, ns_to_stamp, positive,
-                      run_node, stamp_to_ns)
+                          declare_parameters, in_range, ns_to_stamp, positive, run_node,
+                          stamp_to_ns)
 
 NODE_NAME = 'trajectory_generator'
 # Deep enough that a burst of goals is queued, not dropped unseen: a KEEP_LAST reader that is
@@ -76,9 +79,9 @@ def parameter_specs() -> list[ParameterSpec]:
         ParameterSpec('blend', True,
                       'pass-through waypoints are blended (true) or stopped at (false) [-]',
                       lambda v: None if isinstance(v, bool) else 'must be a boolean'),
-        ParameterSpec('control_period', 0.0,
-                      'answer /clock ticks whose stamp is a multiple of this; 0 = every '
-                      'tick [s]', non_negative),
+        ParameterSpec('plan_spacing', 0.02,
+                      'time between the samples of /planned_trajectory [s] (the controller '
+                      'interpolates them exactly to about 1 um)', in_range(0.001, 0.1)),
         ParameterSpec('path_resolution', 0.1,
                       'time between the poses of /planned_path [s]', positive),
     ]
@@ -110,39 +113,6 @@ def _set_vec(dst, v) -> None:
     dst.x, dst.y, dst.z = x, y, z
 
 
-def reference_msg(sample: ReferenceSample, stamp_ns: int, since_start_ns: int
-                  ) -> MultiDOFJointTrajectory:
-    """/reference for `sample` at `stamp_ns`, a new message (see fill_reference)."""
-    msg = MultiDOFJointTrajectory()
-    msg.header.frame_id = 'odom'
-    msg.joint_names = ['ee_link']
-    pt = MultiDOFJointTrajectoryPoint()
-    pt.transforms, pt.velocities, pt.accelerations = [Transform()], [Twist()], [Twist()]
-    msg.points = [pt]
-    return fill_reference(msg, sample, stamp_ns, since_start_ns)
-
-
-def fill_reference(msg: MultiDOFJointTrajectory, sample: ReferenceSample, stamp_ns: int,
-                   since_start_ns: int) -> MultiDOFJointTrajectory:
-    """Write `sample` into a message made by reference_msg (no new objects: the generator
-    reuses one message every tick)."""
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
-    pt = msg.points[0]
-    tf = pt.transforms[0]
-    _set_vec(tf.translation, sample.position)
-    q = np.asarray(sample.quaternion, dtype=float).tolist()
-    rot = tf.rotation
-    rot.x, rot.y, rot.z, rot.w = q[0], q[1], q[2], q[3]
-    vel, acc = pt.velocities[0], pt.accelerations[0]
-    _set_vec(vel.linear, sample.linear_velocity)
-    _set_vec(vel.angular, sample.angular_velocity)
-    _set_vec(acc.linear, sample.linear_acceleration)
-    _set_vec(acc.angular, sample.angular_acceleration)
-    since = max(int(since_start_ns), 0)
-    pt.time_from_start.sec, pt.time_from_start.nanosec = since // 10**9, since % 10**9
-    return msg
-
-
 class _ActiveGoal:
     def __init__(self, goal_id: str, digest: str, verdict: Verdict):
         self.goal_id = goal_id
@@ -163,37 +133,38 @@ class TrajectoryGenerator(Node):
         self.model = RobotModel.from_urdf()
         self._params = declare_parameters(self, parameter_specs(), self._on_params)
         self._apply_params(self._params)
-        self.arm_index = None
         self.joint_positions: dict[str, float] | None = None
         self.base_pose: tuple | None = None      # (x, y, yaw) from /odom
         self.last_tick_ns: int | None = None
-        self.unanswered_tick_ns: int | None = None
         self.hold_traj: Trajectory | None = None
-        self.active: _ActiveGoal | None = None
-        self.pending: _ActiveGoal | None = None
+        self.active: _ActiveGoal | None = None   # the plan the controller executes
+        self.pending: _ActiveGoal | None = None  # accepted, handed over, not started yet
         self.goal_count = 0
-        self.last_good: ReferenceSample | None = None
-        self._answer_cache: tuple[int, MultiDOFJointTrajectory] | None = None   # (tick, msg)
-        self._reference_out = reference_msg(hold(np.zeros(3), np.array([0.0, 0, 0, 1]))
-                                            .sample(0.0), 0, 0)
+        self._tracked: tuple[int, ReferenceSample, float] | None = None   # /reference
+        self._tipped = ''
         self._raw_state: dict[str, bytes] = {}   # the newest /joint_states, /odom, unparsed
 
-        self.pub_reference = self.create_publisher(MultiDOFJointTrajectory, 'reference',
-                                                   STATE_QOS)
+        self.pub_plan = self.create_publisher(MultiDOFJointTrajectory, 'planned_trajectory',
+                                              LATCHED_QOS)
         self.pub_path = self.create_publisher(Path, 'planned_path', LATCHED_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'trajectory_status',
                                                 LATCHED_QOS)
         self.create_subscription(Clock, 'clock', self._on_clock, CLOCK_QOS)
-        # The state is needed only to capture the pose to hold (at start, after time went back)
-        # and to validate a goal: taken serialized (no message objects built every tick) and
-        # deserialized only then.
+        # The state is needed only for the pose to start from before the controller tracks
+        # anything, and to validate a goal: taken serialized, deserialized only then.
         self.create_subscription(JointState, 'joint_states',
                                  lambda data: self._on_raw_state('joint_states', data),
                                  STATE_QOS, raw=True)
         self.create_subscription(Odometry, 'odom', lambda data: self._on_raw_state('odom', data),
                                  STATE_QOS, raw=True)
+        self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference_raw,
+                                 STATE_QOS, raw=True)
+        self.create_subscription(DiagnosticArray, 'controller/status', self._on_controller,
+                                 10)
+        self.create_subscription(DiagnosticArray, 'plant/status', self._on_plant, 10)
         self.create_subscription(MultiDOFJointTrajectory, 'goal_trajectory', self._on_goal,
                                  GOAL_QOS)
+        self._raw_reference: bytes | None = None
         self.get_logger().info(
             f'ready: limits {self._limits}, workspace: shoulder '
             f'{self._workspace.shoulder_height:.3f} m high, reach {self._workspace.reach:.3f} m')
@@ -215,7 +186,7 @@ class TrajectoryGenerator(Node):
                                                margin=float(p['workspace.reach_margin']))
         self._quat_tol = float(p['quaternion_tolerance'])
         self._blend = bool(p['blend'])
-        self._period_ns = int(round(float(p['control_period']) * 1e9))
+        self._plan_spacing = float(p['plan_spacing'])
         self._path_dt = float(p['path_resolution'])
 
     # -- state ------------------------------------------------------------------------------
@@ -254,10 +225,6 @@ class TrajectoryGenerator(Node):
     def _state_arrived(self) -> None:
         if self.hold_traj is None and self._state_known():
             self._capture_hold()
-            if self.unanswered_tick_ns is not None:
-                t = self.unanswered_tick_ns
-                self.unanswered_tick_ns = None
-                self._answer(t)
 
     def _measured_pose(self):
         q = self.model.configuration(self.base_pose,
@@ -269,36 +236,52 @@ class TrajectoryGenerator(Node):
     def _capture_hold(self) -> None:
         position, quat = self._measured_pose()
         self.hold_traj = hold(position, quat)
-        self.get_logger().info(f'holding at the current end-effector pose {position.round(4)}')
+        self.get_logger().info(f'the end-effector is at {position.round(4)}')
         self._publish_path(self.hold_traj, self.last_tick_ns or 0)
 
-    # -- reference --------------------------------------------------------------------------
+    # -- the controller's side --------------------------------------------------------------
+    def _on_reference_raw(self, data: bytes) -> None:
+        self._raw_reference = data        # decoded only when a goal needs it
+
+    def _reference(self) -> tuple[int, ReferenceSample, float] | None:
+        """(stamp [ns], sample, plan time [s]) of the controller's newest /reference."""
+        data, self._raw_reference = self._raw_reference, None
+        if data is not None:
+            msg = deserialize_message(data, MultiDOFJointTrajectory)
+            if msg.points and msg.points[0].transforms:
+                pt = msg.points[0]
+                tf = pt.transforms[0]
+                v = pt.velocities[0] if pt.velocities else Twist()
+                a = pt.accelerations[0] if pt.accelerations else Twist()
+                q = np.array([tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w])
+                sample = ReferenceSample(np.array(_vec(tf.translation)), q / np.linalg.norm(q),
+                                         np.array(_vec(v.linear)), np.array(_vec(v.angular)),
+                                         np.array(_vec(a.linear)), np.array(_vec(a.angular)))
+                self._tracked = (stamp_to_ns(msg.header.stamp), sample,
+                                 pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9)
+        return self._tracked
+
     def _source_at(self, t_ns: int) -> ReferenceSample:
-        """The reference the generator would publish at t_ns with what it has now."""
-        if self.active is not None and t_ns >= self.active.start_ns:
-            return self.active.sample(t_ns)
-        return self.hold_traj.sample(0.0)
+        """Where the tool's reference will be at t_ns as far as the generator knows: the plan
+        executing, continued from the plan time the controller reached (at f = 1 from there);
+        else the pose the controller holds (or the measured pose before it tracks anything)."""
+        tracked = self._reference()
+        if tracked is None:
+            return self.hold_traj.sample(0.0)
+        stamp, sample, plan_time = tracked
+        goal = self.active
+        if goal is not None and stamp >= goal.start_ns:
+            return goal.trajectory.sample(plan_time + max(t_ns - stamp, 0) * 1e-9)
+        return ReferenceSample.at_rest(sample.position, sample.quaternion)
 
     def _on_clock(self, msg: Clock) -> None:
         t = stamp_to_ns(msg.clock)
         if self.last_tick_ns is not None and t < self.last_tick_ns:
             self._time_went_back(t)
         self.last_tick_ns = t
-        if self._period_ns > 0 and t % self._period_ns != 0:
-            return
-        if self._answer_cache is not None and self._answer_cache[0] == t:
-            # the lockstep plant re-publishing the tick it waits on: the same answer again,
-            # without a second pass through the goal state machine
-            self.pub_reference.publish(self._answer_cache[1])
-            return
-        if self.hold_traj is None:
-            self.unanswered_tick_ns = t     # answered as soon as the state is known
-            return
-        self._answer(t)
 
     def _time_went_back(self, t: int) -> None:
         reason = f'sim time went back from {self.last_tick_ns / 1e9:.6f} s to {t / 1e9:.6f} s'
-        self._answer_cache = None
         self._parse_state()
         for g in (self.active, self.pending):
             if g is not None:
@@ -306,43 +289,62 @@ class TrajectoryGenerator(Node):
                              stamp_ns=t)
                 self.get_logger().error(f'goal {g.goal_id} aborted: {reason}')
         self.active = self.pending = None
+        self._tracked = self._raw_reference = None
         self.hold_traj = None
         if self._state_known():
             self._capture_hold()
 
-    def _answer(self, t: int) -> None:
-        if self.pending is not None and t >= self.pending.start_ns:
-            if self.active is not None:
-                self._finish(self.active, PREEMPTED, f'preempted by goal '
-                             f'{self.pending.goal_id}', t)
-            self.active, self.pending = self.pending, None
-        goal = self.active
-        if goal is not None and t >= goal.start_ns and not goal.started:
-            goal.started = True
-            self._status(EXECUTING, goal, Code.OK, goal.verdict.reason, stamp_ns=t)
-        try:
-            sample = self._source_at(t)
-            if not sample.is_finite():
-                raise FloatingPointError('non-finite reference sample')
-        except Exception as exc:  # noqa: BLE001 -- hold the last good reference, say why
-            sample = self.last_good or self.hold_traj.sample(0.0)
-            if goal is not None:
-                self._finish(goal, ABORTED, f'reference could not be computed: {exc!r}', t,
-                             level=DiagnosticStatus.ERROR)
-                self.get_logger().error(f'goal {goal.goal_id} aborted: {exc!r}')
-            self.hold_traj = hold(sample.position, sample.quaternion)
+    def _on_controller(self, msg: DiagnosticArray) -> None:
+        """The plan's progress as the controller reports it -> the goal's status."""
+        for status in msg.status:
+            v = {kv.key: kv.value for kv in status.values}
+            if not v.get('plan_start'):
+                continue
+            start, state, t = int(v['plan_start']), v.get('plan_state', ''), \
+                stamp_to_ns(msg.header.stamp)
+            goal = self._goal_starting_at(start)
+            if goal is None:
+                continue
+            if goal is self.pending and state in ('executing', 'done', 'aborted'):
+                if self.active is not None:
+                    self._finish(self.active, PREEMPTED, f'preempted by goal {goal.goal_id}', t)
+                self.active, self.pending = goal, None
+            if goal is not self.active:
+                continue
+            if not goal.started and state in ('executing', 'done'):
+                goal.started = True
+                self._status(EXECUTING, goal, Code.OK, goal.verdict.reason, stamp_ns=t)
+            if state == 'done':
+                self._finish(goal, SUCCEEDED, 'final waypoint reached (time lost to speed '
+                             f"scaling {float(v.get('time_lost', 0)):.3f} s)", t)
+                self.active = None
+            elif state == 'aborted':
+                self._abort(goal, v.get('plan_reason') or 'the controller aborted the plan', t)
+
+    def _goal_starting_at(self, start_ns: int):
+        for goal in (self.pending, self.active):
+            if goal is not None and goal.start_ns == start_ns:
+                return goal
+        return None
+
+    def _on_plant(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            v = {kv.key: kv.value for kv in status.values}
+            if v.get('tipped') == 'true' and not self._tipped:
+                self._tipped = v.get('tip_reason') or status.message or 'tipped'
+                t = stamp_to_ns(msg.header.stamp)
+                for goal in (self.active, self.pending):
+                    if goal is not None:
+                        self._abort(goal, f'the plant reports tipped: {self._tipped}', t)
+                self.active = self.pending = None
+
+    def _abort(self, goal: _ActiveGoal, reason: str, t: int) -> None:
+        self._finish(goal, ABORTED, reason, t, level=DiagnosticStatus.ERROR)
+        self.get_logger().error(f'goal {goal.goal_id} aborted: {reason}')
+        if goal is self.active:
             self.active = None
-            goal = None
-        since = t - goal.start_ns if goal is not None and t >= goal.start_ns else 0
-        msg = fill_reference(self._reference_out, sample, t, since)   # reused every tick
-        self.pub_reference.publish(msg)
-        self._answer_cache = (t, msg)
-        self.last_good = sample
-        if goal is not None and goal.started and t >= goal.end_ns:
-            final = goal.trajectory.final_sample
-            self.hold_traj = hold(final.position, final.quaternion)
-            self._finish(goal, SUCCEEDED, 'final waypoint reached', t)
-            self.active = None
+        if goal is self.pending:
+            self.pending = None
 
     def _finish(self, goal: _ActiveGoal, state: str, reason: str, t: int,
                 level=DiagnosticStatus.OK) -> None:
@@ -356,7 +358,11 @@ class TrajectoryGenerator(Node):
         digest = goal_digest(goal)
         now = self.last_tick_ns if self.last_tick_ns is not None else 0
         self._parse_state()
-        if not self._state_known() or self.hold_traj is None:
+        if self._tipped:
+            verdict = Verdict(code=Code.ROBOT_TIPPED, reason='the plant reports the robot '
+                              f'tipped ({self._tipped}): no goal is accepted',
+                              problems=[Problem(Code.ROBOT_TIPPED, 'tipped')])
+        elif not self._state_known() or self.hold_traj is None:
             verdict = Verdict(code=Code.NO_STATE, reason='no /joint_states and /odom received '
                               'yet: the current end-effector pose is unknown',
                               problems=[Problem(Code.NO_STATE, 'no state')])
@@ -380,6 +386,7 @@ class TrajectoryGenerator(Node):
                                f'{new.start_ns / 1e9:.6f} s')
         self._status(ACCEPTED, new, Code.OK, verdict.reason, stamp_ns=now)
         self.pending = new
+        self._publish_plan(new)
         self._publish_path(new.trajectory, new.start_ns)
 
     # -- outputs ----------------------------------------------------------------------------
@@ -405,6 +412,28 @@ class TrajectoryGenerator(Node):
         arr.header.stamp = ns_to_stamp(stamp_ns)
         arr.status = [st]
         self.pub_status.publish(arr)
+
+    def _publish_plan(self, goal: _ActiveGoal) -> None:
+        samples = sample_plan(goal.trajectory, self._plan_spacing)
+        msg = MultiDOFJointTrajectory()
+        msg.header.stamp = ns_to_stamp(goal.start_ns)
+        msg.header.frame_id = 'odom'
+        msg.joint_names = ['ee_link']
+        for i, t in enumerate(samples.times.tolist()):
+            pt = MultiDOFJointTrajectoryPoint()
+            tf, vel, acc = Transform(), Twist(), Twist()
+            _set_vec(tf.translation, samples.positions[i])
+            (tf.rotation.x, tf.rotation.y, tf.rotation.z,
+             tf.rotation.w) = (float(c) for c in samples.quaternions[i])
+            _set_vec(vel.linear, samples.linear_velocities[i])
+            _set_vec(vel.angular, samples.angular_velocities[i])
+            _set_vec(acc.linear, samples.linear_accelerations[i])
+            _set_vec(acc.angular, samples.angular_accelerations[i])
+            pt.transforms, pt.velocities, pt.accelerations = [tf], [vel], [acc]
+            ns = int(round(t * 1e9))
+            pt.time_from_start.sec, pt.time_from_start.nanosec = ns // 10**9, ns % 10**9
+            msg.points.append(pt)
+        self.pub_plan.publish(msg)
 
     def _publish_path(self, traj: Trajectory, start_ns: int) -> None:
         n = max(int(math.ceil(traj.duration / self._path_dt)), 0) + 1
