@@ -1,0 +1,52 @@
+"""Goals beyond the paper's speed, in-process, against the plant's ground truth: lines forward,
+backward, sideways and diagonal at 0.5-1.0 m/s and 1.5-3 m/s^2, a closed loop at the
+generator's default limits that turns the base around (config/scenarios/fast_*.yaml,
+brisk_forward.yaml, curve_around.yaml). With the default controller (ZMP shaping, reach loops,
+speed scaling) each goal completes, the plant never reports a tip, the true CoP stays inside the
+support polygon at every tick, and the tool stays within 1 mm of the (scaled) reference while
+it accelerates. Without the authority (the paper's controller with no speed scaling) some of
+them are lost: test_ablation counts.
+"""
+import time
+
+import numpy as np
+import pytest
+
+from zmp_mm_control.sim.scenario import first_tip, load_scenario, run_in_process
+
+SCENARIOS = ['fast_forward', 'fast_backward', 'fast_sideways', 'fast_sideways_right',
+             'fast_diagonal', 'brisk_forward', 'curve_around']
+MARGIN_FLOOR = 0.02     # [m] true CoP at least this far inside (measured: >= 38 mm)
+TOOL_BOUND = 1e-3       # [m] the issue's bound while accelerating (measured: <= 0.5 mm)
+
+
+def _run(name, **kwargs):
+    start = time.perf_counter()
+    loop, log = run_in_process(load_scenario(name), hold=2.0, tail=1.0, **kwargs)
+    loop.close()
+    a = log.arrays()
+    goal = a['t'] >= loop.goal_start
+    err = np.linalg.norm(a['ee_position'] - a['ref_position'], axis=1)
+    accel = np.linalg.norm(a['ref_acceleration'], axis=1) > 0.05
+    f = a['speed_scaling']
+    return dict(tip=first_tip(log), margin=float(np.nanmin(a['margin'][goal])),
+                cop_finite=bool(np.all(np.isfinite(a['cop_base'][goal]))),
+                err_accel=float(err[goal & accel].max()) if np.any(goal & accel) else 0.0,
+                err_max=float(err[goal].max()), done=loop.follower.done,
+                duration=loop.trajectory.duration, f_min=float(f.min()),
+                time_lost=float(np.sum(1.0 - f) * loop.dt), wall=time.perf_counter() - start)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', SCENARIOS)
+def test_the_default_controller_survives(name):
+    r = _run(name)
+    print(f"\n{name}: tip {r['tip']}, least true margin {r['margin'] * 1e3:.1f} mm, tool "
+          f"{r['err_accel'] * 1e3:.3f} mm accelerating ({r['err_max'] * 1e3:.3f} max), plan "
+          f"{r['duration']:.2f} s + {r['time_lost']:.2f} s lost to scaling (f >= "
+          f"{r['f_min']:.2f}); wall {r['wall']:.0f} s")
+    assert r['tip'] is None
+    assert r['cop_finite'], 'a wheel left the ground (no contact CoP)'
+    assert r['margin'] > MARGIN_FLOOR
+    assert r['err_accel'] < TOOL_BOUND
+    assert r['done'], 'the plan did not complete'
