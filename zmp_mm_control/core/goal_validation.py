@@ -3,6 +3,8 @@
 No exception leaves :func:`validate_goal`: every problem is a :class:`Problem` with a code and a
 one-line reason naming the culprit (point index, field, value, limit). The checks, in order:
 
+0. size: at most :data:`MAX_GOAL_POINTS` points and :data:`MAX_GOAL_BYTES` of serialized
+   message (``GOAL_TOO_LARGE``; the bytes are checked by the node, which has them);
 1. structure: points present, ``joint_names == ['ee_link']``, frame ``odom`` (or empty), one
    transform per point, at most one velocity / acceleration per point;
 2. numbers: every float finite; every quaternion unit (``| |q| - 1 | <= tolerance``, a zero
@@ -33,6 +35,11 @@ from .trajectory import InfeasibleTiming, Limits, ReferenceSample, Trajectory, W
 
 EE_JOINT = 'ee_link'
 GOAL_FRAMES = ('odom', '')
+# The largest goal taken (docs/trajectory.md, "Goal size"). Planning time grows with the square
+# of the points (plan() checks the limits over every component so far): 100 points 0.6 s,
+# 1000 points 42 s on this 2-core machine; the generator answers nothing meanwhile.
+MAX_GOAL_POINTS = 100
+MAX_GOAL_BYTES = 65536      # [bytes] serialized (CDR) /goal_trajectory message
 
 
 class Code(IntEnum):
@@ -52,6 +59,7 @@ class Code(IntEnum):
     STAMP_IN_PAST = 12
     NO_STATE = 13
     INVALID_GOAL = 14
+    GOAL_TOO_LARGE = 15
 
 
 @dataclass(frozen=True)
@@ -164,8 +172,22 @@ def _finite(values) -> bool:
     return all(isinstance(x, (int, float)) and math.isfinite(x) for x in values)
 
 
+def check_size(n_points: int, n_bytes: int | None = None) -> Problem | None:
+    """Check 0 above: ``GOAL_TOO_LARGE`` naming the count and the maximum, or None."""
+    if n_bytes is not None and n_bytes > MAX_GOAL_BYTES:
+        return Problem(Code.GOAL_TOO_LARGE, f'goal message is {n_bytes} bytes, more than the '
+                       f'maximum {MAX_GOAL_BYTES} (at most {MAX_GOAL_POINTS} points)')
+    if n_points > MAX_GOAL_POINTS:
+        return Problem(Code.GOAL_TOO_LARGE, f'goal has {n_points} points, more than the '
+                       f'maximum {MAX_GOAL_POINTS}')
+    return None
+
+
 def check_structure(goal: Goal, quaternion_tolerance: float) -> list[Problem]:
-    """Structural and numeric checks (1 and 2 above): every problem found, in order."""
+    """Structural and numeric checks (0, 1 and 2 above): every problem found, in order."""
+    too_large = check_size(len(goal.points))
+    if too_large:
+        return [too_large]
     out: list[Problem] = []
     if not goal.points:
         return [Problem(Code.NO_POINTS, 'goal has no points')]

@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from ..core.goal_validation import (Code, Context, Goal, GoalPoint, Problem, Verdict,
-                                    Workspace, goal_digest, validate_goal)
+                                    Workspace, check_size, goal_digest, validate_goal)
 from ..core.model import ARM_JOINTS, RobotModel, yaw_from_quaternion
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
 from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
@@ -192,8 +192,8 @@ class TrajectoryGenerator(Node):
                                  STATE_QOS, raw=True)
         self.create_subscription(Odometry, 'odom', lambda data: self._on_raw_state('odom', data),
                                  STATE_QOS, raw=True)
-        self.create_subscription(MultiDOFJointTrajectory, 'goal_trajectory', self._on_goal,
-                                 GOAL_QOS)
+        self.create_subscription(MultiDOFJointTrajectory, 'goal_trajectory', self._on_raw_goal,
+                                 GOAL_QOS, raw=True)
         self.get_logger().info(
             f'ready: limits {self._limits}, workspace: shoulder '
             f'{self._workspace.shoulder_height:.3f} m high, reach {self._workspace.reach:.3f} m')
@@ -349,6 +349,19 @@ class TrajectoryGenerator(Node):
         self._status(state, goal, Code.OK, reason, level=level, stamp_ns=t)
 
     # -- goals ------------------------------------------------------------------------------
+    def _on_raw_goal(self, data: bytes) -> None:
+        """A goal over MAX_GOAL_BYTES is refused before it is deserialized (no digest)."""
+        too_large = check_size(0, len(data))
+        if too_large is None:
+            self._on_goal(deserialize_message(data, MultiDOFJointTrajectory))
+            return
+        self.goal_count += 1
+        self.get_logger().error(f'goal {self.goal_count} rejected: {too_large.code.name}: '
+                                f'{too_large.reason}')
+        self._status(REJECTED, None, too_large.code, too_large.reason,
+                     level=DiagnosticStatus.ERROR, stamp_ns=self.last_tick_ns or 0,
+                     goal_id=str(self.goal_count))
+
     def _on_goal(self, msg: MultiDOFJointTrajectory) -> None:
         self.goal_count += 1
         goal_id = str(self.goal_count)
