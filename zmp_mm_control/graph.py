@@ -18,6 +18,26 @@ COMPOSED = 'composed'    # the executable (zmp_mm_control.nodes.composed) of a c
 # can add them back with --record-all.
 RECORD_EXCLUDE = r'^/(markers|parameter_events|rosout)$'
 
+# What each node of the graph publishes and subscribes to (its own topics; /rosout and
+# /parameter_events aside): the lockstep start gate waits for these subscriptions, and for the
+# recorder's to every published topic it records (test/system/test_complete_bags.py checks the
+# bag's topics against PUBLISHES).
+PUBLISHES = {
+    'plant': ('/clock', '/joint_states', '/odom', '/ground_truth/ee_pose', '/ground_truth/cop',
+              '/plant/status', '/robot_description'),
+    'zmp_observer': ('/zmp', '/zmp/classic', '/com', '/stability', '/markers',
+                     '/support_polygon', '/zmp_observer/status'),
+    'trajectory_generator': ('/reference', '/planned_path', '/trajectory_status'),
+    'controller': ('/joint_commands', '/controller/ee_pose', '/controller/ee_twist',
+                   '/controller/base_command', '/controller/status'),
+}
+SUBSCRIBES = {
+    'plant': ('/joint_commands',),
+    'zmp_observer': ('/joint_states', '/odom'),
+    'trajectory_generator': ('/clock', '/joint_states', '/odom', '/goal_trajectory'),
+    'controller': ('/joint_states', '/odom', '/reference', '/zmp', '/com'),
+}
+
 
 @dataclass
 class GraphOptions:
@@ -63,14 +83,51 @@ def node_specs(options: GraphOptions) -> list[NodeSpec]:
         if not options.record_all:
             recorder['exclude_regex'] = RECORD_EXCLUDE
         table.insert(0, ('recorder', recorder))
-        if mode == 'lockstep':     # the bag holds the run from its first state
-            plant['start_after_subscribers'] = 'recorder'
+    if mode == 'lockstep' and options.record:     # the bag holds the run from its first state
+        plant['start_gate'] = ' '.join(f'{node}:{topic}' for node, topic
+                                       in start_gate(options, [n for n, _ in table]))
     specs = []
     for name, params in table:
         params = {**params, **options.extra.get(name, {})}
         path = config_path(f'{name}.yaml')
         specs.append(NodeSpec(name, params, (path,) if path.exists() else ()))
     return specs
+
+
+def recorded_topics(options: GraphOptions) -> list[str]:
+    """The topics of the graph the recorder of `options` records (PUBLISHES less the
+    excluded ones)."""
+    import re
+    exclude = None if options.record_all else re.compile(RECORD_EXCLUDE)
+    return [t for node in PUBLISHES for t in PUBLISHES[node]
+            if exclude is None or not exclude.search(t)]
+
+
+def start_gate(options: GraphOptions, nodes: list[str]) -> list[tuple[str, str]]:
+    """(node, topic) subscriptions the lockstep plant waits for before its first state: every
+    other node of the graph to its inputs, the recorder to every topic it records."""
+    pairs = [(n, t) for n in nodes if n not in ('plant', 'recorder')
+             for t in SUBSCRIBES.get(n, ()) if t != '/goal_trajectory']
+    if 'recorder' in nodes:
+        pairs += [('recorder', t) for t in recorded_topics(options)]
+    return pairs
+
+
+def gate_without(specs: list[NodeSpec], late: tuple) -> list[NodeSpec]:
+    """`specs` with the plant's start gate not waiting for the nodes `late` (started later by
+    a test, after the first state) nor for the recorder on the topics only they publish."""
+    theirs = {t for n in late for t in PUBLISHES.get(n, ())}
+    theirs -= {t for n in PUBLISHES if n not in late for t in PUBLISHES[n]}
+    out = []
+    for spec in specs:
+        if spec.executable == 'plant' and spec.params.get('start_gate'):
+            kept = [item for item in spec.params['start_gate'].split()
+                    if item.partition(':')[0] not in late
+                    and not (item.startswith('recorder:') and item.partition(':')[2] in theirs)]
+            spec = NodeSpec(spec.executable, {**spec.params, 'start_gate': ' '.join(kept)},
+                            spec.params_files)
+        out.append(spec)
+    return out
 
 
 def composed_args(specs: list[NodeSpec]) -> list[str]:

@@ -20,7 +20,7 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from zmp_mm_control.bag.reader import BagReader
-from zmp_mm_control.graph import GraphOptions, node_specs
+from zmp_mm_control.graph import GraphOptions, gate_without, node_specs
 from zmp_mm_control.launch import DomainLease, ProcessGraph
 from zmp_mm_control.ros.common import stamp_to_ns
 
@@ -61,8 +61,8 @@ def recorded_run(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp('recorded_run')
     bag = tmp / 'bag'
-    specs = {s.executable: s for s in node_specs(
-        GraphOptions(scenario='paper', record=str(bag), duration=DURATION))}
+    specs = {s.executable: s for s in gate_without(node_specs(
+        GraphOptions(scenario='paper', record=str(bag), duration=DURATION)), ('controller',))}
     lease = DomainLease()
     graph = ProcessGraph(lease.domain_id, tmp / 'logs')
     probe = RosProbe(lease.domain_id, name=f'record_probe_{os.getpid()}')

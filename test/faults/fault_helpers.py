@@ -19,7 +19,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from zmp_mm_control.graph import GraphOptions, node_specs
+from zmp_mm_control.graph import GraphOptions, gate_without, node_specs
 from zmp_mm_control.ros.common import stamp_to_ns
 
 DT_NS = 1_000_000          # [ns] the plant's default step
@@ -45,7 +45,7 @@ def start_run(graph, realtime: bool, extra: dict | None = None, skip=(), record=
         extra.setdefault('plant', {}).setdefault('realtime_factor', RT_FACTOR)
     opts = GraphOptions(realtime=realtime, extra=extra, record=record, **options)
     specs = node_specs(opts)
-    for spec in specs:
+    for spec in gate_without(specs, tuple(skip)):
         if spec.executable in skip:
             continue
         graph.start(spec.executable, params=spec.params, params_files=spec.params_files,

@@ -27,89 +27,11 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from zmp_mm_control.cli.watch import GraphWatcher
 from zmp_mm_control.graph import GraphOptions, start_graph
 from zmp_mm_control.launch import DomainLease, ProcessGraph, ros_environment
 
 TAIL = 1.0    # [s sim time] recorded after the goal ends
-
-
-class _Watcher:
-    """A probe node in this process: newest /clock, /plant/status, /trajectory_status, first
-    and newest /ground_truth/ee_pose, how many /reference."""
-
-    def __init__(self, domain_id: int):
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import PoseStamped
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rosgraph_msgs.msg import Clock
-
-        from zmp_mm_control.ros.common import CLOCK_QOS, STATE_QOS
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id, args=[])
-        self.node = rclpy.create_node('demo_watcher', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.sim_ns = None
-        self.first = self.last = None     # (sim ns, wall s) of the first / newest tick
-        self.status: dict | None = None
-        self.ee_first = self.ee_last = None
-        self.node.create_subscription(Clock, 'clock', self._on_clock, CLOCK_QOS)
-        self.node.create_subscription(DiagnosticArray, 'plant/status', self._on_status, 10)
-        self.node.create_subscription(PoseStamped, 'ground_truth/ee_pose', self._on_ee,
-                                      STATE_QOS)
-        from zmp_mm_control.ros.common import LATCHED_QOS
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
-        self.trajectory: dict | None = None
-        self.references = 0
-        self.node.create_subscription(DiagnosticArray, 'trajectory_status',
-                                      self._on_trajectory, LATCHED_QOS)
-        self.node.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
-                                      STATE_QOS)
-
-    def _on_clock(self, msg) -> None:
-        ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
-        if self.sim_ns is None or ns > self.sim_ns:
-            now = time.monotonic()
-            if self.first is None:
-                self.first = (ns, now)
-            self.last = (ns, now)
-        self.sim_ns = ns
-
-    def real_time_factor(self) -> float:
-        """Sim time / wall time between the first and the newest /clock seen [-]."""
-        if self.first is None or self.last[1] <= self.first[1]:
-            return float('nan')
-        return (self.last[0] - self.first[0]) * 1e-9 / (self.last[1] - self.first[1])
-
-    def _on_status(self, msg) -> None:
-        if msg.status:
-            self.status = {kv.key: kv.value for kv in msg.status[0].values}
-
-    def _on_trajectory(self, msg) -> None:
-        if msg.status:
-            self.trajectory = {kv.key: kv.value for kv in msg.status[0].values}
-
-    def _on_reference(self, _msg) -> None:
-        self.references += 1
-
-    def _on_ee(self, msg) -> None:
-        p = msg.pose.position
-        self.ee_last = (p.x, p.y, p.z)
-        if self.ee_first is None:
-            self.ee_first = self.ee_last
-
-    def spin(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=max(0.0, min(0.05, deadline - time.monotonic())))
-
-    def close(self) -> None:
-        import rclpy
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -197,7 +119,7 @@ def main(argv=None) -> int:
               f'{", composed in one process" if args.composed else ""}; '
               f'ROS_DOMAIN_ID={lease.domain_id}; output {out}', flush=True)
         graph = ProcessGraph(lease.domain_id, out / 'logs')
-        watcher = _Watcher(lease.domain_id)
+        watcher = GraphWatcher(lease.domain_id)
         sender = None
         wall_start = time.monotonic()
         last_print = 0.0

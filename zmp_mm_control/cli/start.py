@@ -12,9 +12,19 @@ Plant, ZMP observer, trajectory generator and controller (and the recorder with 
 ``zmp_mm_control/graph.py`` defines them: every node gets its ``config/<node>.yaml`` and the
 options below as parameter overrides. The domain is ``ROS_DOMAIN_ID`` (0 when unset, like ROS itself) unless
 ``--lease-domain``; discovery is localhost-only unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says
-otherwise. Node output goes to ``LOG_DIR/<node>.log`` and is echoed here with the node's name.
-If a node exits on its own, everything is stopped and the exit status is non-zero. With
-``--composed`` the same nodes, parameters and topics run in one process (log ``composed.log``).
+otherwise. Node output goes to ``LOG_DIR/<node>.log`` and is echoed here with the node's name;
+every ``--progress`` seconds a line gives the sim time, the real-time factor and the goal's state.
+
+A node that exits is reported with its status and the tail of its log, and the others run on
+(as with ``ros2 launch``): the plant brakes on its watchdog (realtime) or waits (lockstep), the
+recorder keeps recording. ``--respawn`` starts a controller, ZMP observer or trajectory
+generator that exited again with the same parameters (at most 5 times each); in realtime a
+respawned controller comes with a new trajectory generator, which holds the pose where the
+plant braked (the goal in flight is dropped), so that the controller takes over from hold. The
+graph stops on Ctrl-C (SIGINT, SIGTERM), when the plant reaches ``--duration`` or when the
+plant (``--composed``: the one process) exits; the exit status is non-zero if any node exited
+on its own. With ``--composed`` the same nodes, parameters and topics run in one process (log
+``composed.log``).
 """
 from __future__ import annotations
 
@@ -26,8 +36,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from zmp_mm_control.graph import GraphOptions, node_specs, start_composed, start_spec
-from zmp_mm_control.launch import DomainLease, ProcessGraph
+from zmp_mm_control.graph import (COMPOSED, GraphOptions, NodeSpec, node_specs, start_composed,
+                                  start_spec)
+from zmp_mm_control.launch import DomainLease, NodeProcess, ProcessGraph
+
+RESPAWNABLE = ('controller', 'zmp_observer', 'trajectory_generator')
+RESPAWN_LIMIT = 5       # respawns per node: a node that cannot start is not retried forever
+TAIL_LINES = 12         # lines of a dead node's log shown
 
 
 def parser() -> argparse.ArgumentParser:
@@ -51,8 +66,17 @@ def parser() -> argparse.ArgumentParser:
                     help='the plant steps on the wall clock (default: lockstep)')
     ap.add_argument('--gui', action='store_true', help='PyBullet GUI (needs a display)')
     ap.add_argument('--duration', type=float, default=None, metavar='S',
-                    help='the plant stops stepping at this sim time [s] (braked); '
-                         'default: forever')
+                    help='the plant stops stepping at this sim time [s] (braked) and the run '
+                         'ends; default: until Ctrl-C')
+    ap.add_argument('--realtime-factor', type=float, default=None, metavar='F',
+                    help="realtime: sim time per wall time the plant aims at (the plant's "
+                         'realtime_factor, default 1.0); its watchdog counts sim time')
+    ap.add_argument('--respawn', action='store_true',
+                    help='start a controller, ZMP observer or trajectory generator that exits '
+                         'again (see below)')
+    ap.add_argument('--progress', type=float, default=5.0, metavar='S',
+                    help='a progress line every S seconds of wall time (sim time, real-time '
+                         'factor, goal state); 0: none (default: 5)')
     ap.add_argument('--composed', action='store_true',
                     help='every node in one process with one executor (same topics, same '
                          'results, faster; zmp_mm_control/nodes/composed.py)')
@@ -86,6 +110,91 @@ class _LogFollower:
                     print(f'[{name}] {line}', flush=True)
 
 
+class Supervisor:
+    """Watches the graph's processes: reports one that exits, respawns it if asked, and says
+    when the graph must stop (the plant, or the composed process, exited)."""
+
+    def __init__(self, graph: ProcessGraph, specs: list[NodeSpec], respawn: bool,
+                 realtime: bool):
+        self.graph = graph
+        self.specs = {s.executable: s for s in specs}
+        self.respawn = respawn
+        self.realtime = realtime
+        self.current: dict[str, NodeProcess] = {}     # executable -> its running process
+        self.respawns: dict[str, int] = {}
+        self.exited = 0                               # processes that exited on their own
+
+    def started(self, executable: str, node: NodeProcess) -> None:
+        self.current[executable] = node
+
+    def check(self) -> str | None:
+        """Handle every process that exited since the last call; the reason to stop, or None."""
+        for executable, node in list(self.current.items()):
+            if node.alive():
+                continue
+            del self.current[executable]
+            self.exited += 1
+            code = node.popen.returncode
+            tail = node.log_text().splitlines()[-TAIL_LINES:]
+            print(f'[start] {node.name} (pid {node.pid}) exited with status {code}; the last '
+                  f'lines of {node.log_path}:', file=sys.stderr, flush=True)
+            for line in tail:
+                print(f'[start]   | {line}', file=sys.stderr, flush=True)
+            if executable in ('plant', COMPOSED):
+                return f'{node.name} exited with status {code}'
+            if executable == 'recorder':
+                print('[start] the graph runs on without a recorder; the bag holds what was '
+                      'flushed (scripts/bag repair closes it)', file=sys.stderr, flush=True)
+            elif self.respawn and executable in RESPAWNABLE:
+                self._respawn(executable)
+            else:
+                print(f'[start] the graph runs on without {executable}'
+                      + (' (the plant brakes on its watchdog)' if self.realtime
+                         and executable == 'controller' else '')
+                      + ('' if self.respawn else '; --respawn restarts it'),
+                      file=sys.stderr, flush=True)
+        return None
+
+    def _respawn(self, executable: str) -> None:
+        n = self.respawns.get(executable, 0)
+        if n >= RESPAWN_LIMIT:
+            print(f'[start] {executable} exited {n + 1} times: not respawned again',
+                  file=sys.stderr, flush=True)
+            return
+        restart = [executable]
+        generator = self.current.get('trajectory_generator')
+        if executable == 'controller' and self.realtime and generator is not None:
+            # the generator's reference went on while the plant braked: a new one holds the
+            # braked pose and the new controller takes over from there
+            print(f'[start] stopping {generator.name} (pid {generator.pid}) too: its '
+                  'successor holds the pose the plant braked at (the goal in flight is dropped)',
+                  file=sys.stderr, flush=True)
+            generator.stop(timeout=5.0)
+            del self.current['trajectory_generator']
+            restart = ['trajectory_generator', executable]
+        for name in restart:
+            count = self.respawns[name] = self.respawns.get(name, 0) + 1
+            spec = self.specs[name]
+            node = self.graph.start(spec.executable, params=spec.params,
+                                    params_files=spec.params_files,
+                                    name=f'{name}_{count + 1}')
+            self.current[name] = node
+            print(f'[start] respawned {name} as {node.name} (pid {node.pid}, log '
+                  f'{node.log_path})', file=sys.stderr, flush=True)
+
+
+def _progress_line(watcher) -> str:
+    sim = watcher.sim_ns * 1e-9 if watcher.sim_ns is not None else float('nan')
+    status = watcher.status or {}
+    plant = ('tipped' if status.get('tipped') == 'true' else
+             'braking' if status.get('braking') == 'true' else 'running')
+    traj = watcher.trajectory or {}
+    goal = (f"goal {traj.get('goal_id') or '-'} {traj.get('state')}" if traj.get('state')
+            else 'no goal yet')
+    return (f'[start] sim time {sim:.2f} s, real-time factor {watcher.real_time_factor():.2f}, '
+            f'plant {plant}, {goal}')
+
+
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     if args.scenario.lower() in ('none', ''):
@@ -99,6 +208,13 @@ def main(argv=None) -> int:
             return 2
     if args.duration is not None and not args.duration >= 0:
         print('scripts/start: --duration must be >= 0 [s]', file=sys.stderr)
+        return 2
+    if args.realtime_factor is not None and not (args.realtime_factor > 0
+                                                 and args.realtime_factor < float('inf')):
+        print('scripts/start: --realtime-factor must be a finite number > 0', file=sys.stderr)
+        return 2
+    if not args.progress >= 0:
+        print('scripts/start: --progress must be >= 0 [s]', file=sys.stderr)
         return 2
 
     lease = None
@@ -125,15 +241,22 @@ def main(argv=None) -> int:
 
     graph = ProcessGraph(domain_id, log_dir)
     follower = None if args.quiet else _LogFollower(graph)
+    watcher = None
     code = 0
+    why = 'interrupted'
     try:
+        extra = {}
+        if args.realtime_factor is not None:
+            extra['plant'] = {'realtime_factor': float(args.realtime_factor)}
         options = GraphOptions(scenario=args.scenario, realtime=args.realtime, gui=args.gui,
                                stability=not args.no_stability, dob=not args.no_dob,
-                               zmp_shaping=not args.no_shaping, duration=args.duration, record=args.record,
-                               composed=args.composed)
+                               zmp_shaping=not args.no_shaping, duration=args.duration,
+                               record=args.record, composed=args.composed, extra=extra)
         specs = node_specs(options)
+        supervisor = Supervisor(graph, specs, args.respawn, args.realtime)
         if options.composed:
             node = start_composed(graph, specs)
+            supervisor.started(COMPOSED, node)
             print(f'started {", ".join(s.executable for s in specs)} composed in one process '
                   f'(pid {node.pid})', flush=True)
         for spec in specs:
@@ -142,27 +265,40 @@ def main(argv=None) -> int:
                 print(f'  {spec.executable}: {shown}', flush=True)
                 continue
             node = start_spec(graph, spec)
+            supervisor.started(spec.executable, node)
             print(f'started {spec.executable} (pid {node.pid}) {shown}', flush=True)
         print(f'ROS_DOMAIN_ID={domain_id} (discovery {discovery}); logs in {log_dir}; '
               'Ctrl-C stops everything', flush=True)
+        from zmp_mm_control.cli.watch import GraphWatcher
+        watcher = GraphWatcher(domain_id, name=f'start_watcher_{os.getpid()}', streams=False)
+        last_progress = time.monotonic()
         while stop['signal'] is None:
+            watcher.spin(0.2)
             if follower:
                 follower.poll()
-            dead = graph.dead()
-            if dead:
-                for node in dead:
-                    print(f'{node.name} exited with status {node.popen.returncode}; stopping '
-                          f'the graph (log: {node.log_path})', file=sys.stderr, flush=True)
-                code = 1
+            reason = supervisor.check()
+            if reason:
+                why, code = reason, 1
                 break
-            time.sleep(0.2)
+            if (watcher.status or {}).get('finished') == 'true':
+                why = f'the plant reached --duration {args.duration:g} s'
+                break
+            now = time.monotonic()
+            if args.progress and now - last_progress >= args.progress:
+                print(_progress_line(watcher), flush=True)
+                last_progress = now
+        if supervisor.exited and code == 0:
+            code = 1
     finally:
+        if watcher is not None:
+            watcher.close()
         codes = graph.stop(timeout=5.0)
         if follower:
             follower.poll()
         if lease is not None:
             lease.release()
-    print('stopped: ' + ', '.join(f'{n} (exit {c})' for n, c in codes.items()), flush=True)
+    print(f'stopped ({why}): ' + ', '.join(f'{n} (exit {c})' for n, c in codes.items()),
+          flush=True)
     return code
 
 

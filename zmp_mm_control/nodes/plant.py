@@ -48,6 +48,8 @@ from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, Par
 NODE_NAME = 'plant'
 N_JOINTS = len(JOINT_NAMES)
 GATE_PERIOD = 0.02          # [s wall] start gate: look for the awaited subscribers this often
+GATE_SETTLE = 0.2           # [s wall] start gate: held this long once all are there, so that
+                            # the other publishers match the readers the plant already sees
 REPUBLISH_PERIOD = 0.5      # [s wall] lockstep: re-publish the waiting state this often
 MAX_CATCH_UP = 20           # [steps] realtime: most steps taken in one timer callback
 LOG_THROTTLE = 1.0          # [s wall] at most one rejection / stale log line this often
@@ -87,6 +89,27 @@ def _dt_check(v) -> str | None:
     return None
 
 
+def parse_gate(text: str) -> list[tuple[str, str]]:
+    """'recorder:/zmp controller:/odom' -> [('recorder', '/zmp'), ('controller', '/odom')]."""
+    pairs = []
+    for item in text.split():
+        node, sep, topic = item.partition(':')
+        if not (sep and node and topic.startswith('/')):
+            raise ValueError(f"entry {item!r} is not 'node:/topic'")
+        pairs.append((node, topic))
+    return pairs
+
+
+def _gate_check(v) -> str | None:
+    if not isinstance(v, str):
+        return 'must be a string'
+    try:
+        parse_gate(v)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
 def _int_at_least_one(v) -> str | None:
     return None if isinstance(v, int) and not isinstance(v, bool) and v >= 1 \
         else 'must be an integer >= 1'
@@ -123,6 +146,11 @@ def parameter_specs() -> list[ParameterSpec]:
                       "names) subscribe to /joint_states, so that a viewer or a test probe "
                       "sees the run from t = 0; '' = start at once [-]", _is_str,
                       read_only=True),
+        ParameterSpec('start_gate', '',
+                      "lockstep: hold the first state back until each 'node:/topic' of this "
+                      "space-separated list subscribes (graph.py: every node of the graph to "
+                      "its inputs, the recorder to every topic of the graph); '' = no gate [-]",
+                      _gate_check, read_only=True),
         ParameterSpec('duration', 0.0,
                       'stop stepping (braked, final status) at this sim time; 0 = forever '
                       '[s sim time]', non_negative, read_only=True),
@@ -340,14 +368,19 @@ class PlantNode(Node):
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p['status_period'], self.publish_status, clock=self._wall)
         self._step_timer = None
-        self._awaited = [n.strip() for n in p['start_after_subscribers'].split(',')
-                         if n.strip()] if self.lockstep else []
+        awaited = [n.strip() for n in p['start_after_subscribers'].split(',') if n.strip()]
+        # the start gate: (node, topic) subscriptions that must exist before the first state
+        self._awaited = ([(n, self.pub_joints.topic_name) for n in awaited]
+                         + parse_gate(p['start_gate'])) if self.lockstep else []
+        self._gate_since: float | None = None
         if self.lockstep:
             self._last_published_steps = -1
             self.create_timer(REPUBLISH_PERIOD, self._republish, clock=self._wall)
         else:
             self._start_step_timer()
-        self._missing = list(self._awaited)   # the start gate is open when this is empty
+        self._missing = list(self._awaited)   # awaited subscriptions not seen yet
+        self._gate_topics = sorted({t for _, t in self._awaited})
+        self._gate_open = not self._missing
         if self._missing:
             self._gate_timer = self.create_timer(GATE_PERIOD, self._open_gate, clock=self._wall)
         else:
@@ -495,9 +528,12 @@ class PlantNode(Node):
             st.level, st.message = DiagnosticStatus.OK, 'finished: duration reached'
         elif self.braking:
             st.level, st.message = DiagnosticStatus.WARN, f'braking: {self.braking_reason}'
-        elif self._missing:
+        elif not self._gate_open:
+            shown = ', '.join(f'{n}:{t}' for n, t in self._missing[:5])
+            more = len(self._missing) - 5
             st.level, st.message = (DiagnosticStatus.OK, 'waiting for subscribers: '
-                                    + ', '.join(self._missing))
+                                    + (shown or 'all there, settling')
+                                    + (f' and {more} more' if more > 0 else ''))
         elif self.lockstep and self.accepted == 0:
             st.level, st.message = DiagnosticStatus.OK, 'waiting for the first command'
         else:
@@ -568,7 +604,7 @@ class PlantNode(Node):
         if self.finished:
             return
         if self.lockstep:
-            if self._missing:
+            if not self._gate_open:
                 self._stale('the start gate is closed (no state published yet)')
                 return
             if ns != self._t_ns:
@@ -589,21 +625,32 @@ class PlantNode(Node):
         self._cmd_ns = ns
 
     def _open_gate(self) -> None:
-        """lockstep start gate: publish the first state once every awaited node subscribes."""
-        present = {i.node_name for i in self.get_subscriptions_info_by_topic(
-            self.pub_joints.topic_name)}
-        self._missing = [n for n in self._awaited if n not in present]
+        """lockstep start gate: publish the first state once every awaited (node, topic)
+        subscription exists and GATE_SETTLE has passed since."""
+        present = set()
+        for topic in self._gate_topics:
+            present.update((i.node_name, topic)
+                           for i in self.get_subscriptions_info_by_topic(topic))
+        self._missing = [a for a in self._awaited if a not in present]
         if self._missing:
+            self._gate_since = None
+            return
+        now = time.monotonic()
+        if self._gate_since is None:
+            self._gate_since = now
+        if now - self._gate_since < GATE_SETTLE:
             return
         self.destroy_timer(self._gate_timer)
-        self.get_logger().info(f"start gate open: {', '.join(self._awaited)} subscribed to "
-                               f'{self.pub_joints.topic_name}')
+        self._gate_open = True
+        nodes = sorted({n for n, _ in self._awaited})
+        self.get_logger().info(f"start gate open: {', '.join(nodes)} subscribed to "
+                               f'{len(self._awaited)} awaited (node, topic) pairs')
         self.publish_state()
         self._last_published_steps = self._steps
 
     def _republish(self) -> None:
         """lockstep: while waiting for the command of t_k, say t_k again (same stamp)."""
-        if self._missing:
+        if not self._gate_open:
             return      # the start gate is still closed
         if self._steps == self._last_published_steps:
             self.publish_state()
