@@ -1,0 +1,183 @@
+"""Faults through ``scripts/start`` itself (a subprocess on the test's leased domain): a node
+that dies is reported, the plant and the recorder run on, ``--respawn`` brings it back.
+
+Realtime at RT_FACTOR (0.05: the watchdogs count sim time, see fault_helpers.py). Everything
+measured in sim time, from the bag the run recorded and /plant/status.
+"""
+import os
+import re
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from fault_helpers import (DT_NS, RT_FACTOR, arrays, first_braked_state, goal_msg,
+                           status_values, watchdog_command_stamp)
+from zmp_mm_control.bag.reader import BagReader
+from zmp_mm_control.core.controller import ControllerConfig
+
+ROOT = Path(__file__).resolve().parents[2]
+WATCHDOG_NS = 20_000_000      # [ns sim] the plant's default watchdog_timeout
+KILL_AFTER_NS = 120_000_000   # [ns sim] after the goal is accepted (test_controller_killed.py)
+
+
+class Start:
+    """scripts/start as a subprocess, its output in a file; the pids it printed."""
+
+    def __init__(self, tmp: Path, domain_id: int, *args):
+        self.out_path = tmp / 'start.out'
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+        self.proc = subprocess.Popen(
+            [str(ROOT / 'scripts' / 'start'), '--progress', '2', '--quiet',
+             '--log-dir', str(tmp / 'logs'), *args], cwd=ROOT, env=env,
+            stdout=open(self.out_path, 'w'), stderr=subprocess.STDOUT,
+            start_new_session=True)
+
+    def text(self) -> str:
+        return self.out_path.read_text(errors='replace')
+
+    def pid(self, name: str) -> int:
+        found = re.findall(rf'started {name} \(pid (\d+)\)', self.text())
+        assert found, self.text()[-3000:]
+        return int(found[-1])
+
+    def stop(self, timeout: float = 60.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        return self.proc.wait(timeout=timeout)
+
+
+def plant_sim_ns(probe) -> int:
+    msgs = probe.messages['/plant/status']
+    return int(round(float(status_values(msgs[-1])['sim_time']) * 1e9)) if msgs else 0
+
+
+def wait_plant(probe, start: Start, predicate, timeout: float, what: str) -> dict:
+    def ok():
+        msgs = probe.messages['/plant/status']
+        return (bool(msgs) and predicate(status_values(msgs[-1]))) or start.proc.poll() is not None
+    assert probe.spin_until(ok, timeout) and start.proc.poll() is None, \
+        f'{what}: {probe.messages["/plant/status"][-1:]}\n{start.text()[-3000:]}'
+    return status_values(probe.messages['/plant/status'][-1])
+
+
+def bag_messages(bag: Path, topic: str, msg_type) -> list:
+    reader = BagReader(bag)
+    return [deserialize_message(data, msg_type)
+            for _, _, data, _ in reader.raw_messages([topic])]
+
+
+def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
+        ros_domain, probe, tmp_path):
+    bag = tmp_path / 'bag'
+    probe.subscribe('/plant/status', DiagnosticArray, depth=10000)
+    probe.subscribe('/reference', MultiDOFJointTrajectory, depth=10)
+    probe.subscribe('/trajectory_status', DiagnosticArray, depth=100, latched=True)
+    pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
+    start = Start(tmp_path, ros_domain, '--realtime', '--realtime-factor', str(RT_FACTOR),
+                  '--record', str(bag), '--respawn')
+    try:
+        wait_plant(probe, start, lambda s: s['braking'] == 'false', 180, 'brake released')
+        assert probe.spin_until(lambda: probe.messages['/reference']
+                                and pub.get_subscription_count() > 0, 60)
+        probe.spin_for(0.3)
+        seen = len(probe.messages['/trajectory_status'])
+        hold = probe.messages['/reference'][-1].points[0].transforms[0]
+        pub.publish(goal_msg(hold, (0.15, 0.0, 0.0)))
+        assert probe.spin_until(lambda: any(
+            status_values(m)['state'] == 'accepted'
+            for m in probe.messages['/trajectory_status'][seen:]), 60), start.text()[-2000:]
+        t_goal = plant_sim_ns(probe)
+        wait_plant(probe, start, lambda s: float(s['sim_time']) * 1e9 >= t_goal + KILL_AFTER_NS,
+                   120, 'moving')
+        controller = start.pid('controller')
+        os.kill(controller, signal.SIGKILL)
+        t_kill = plant_sim_ns(probe)
+        braked = wait_plant(probe, start, lambda s: s['braking'] == 'true'
+                            and 'watchdog' in s['braking_reason'], 60, 'watchdog brake')
+        # start reports it, respawns generator + controller; the new controller releases the
+        # brake, and runs 0.5 s of sim
+        assert probe.spin_until(lambda: 'respawned controller' in start.text(), 60), \
+            start.text()[-3000:]
+        t_respawn = plant_sim_ns(probe)
+        wait_plant(probe, start, lambda s: s['braking'] == 'false', 180, 'brake released again')
+        t_free = plant_sim_ns(probe)
+        wait_plant(probe, start, lambda s: float(s['sim_time']) * 1e9 >= t_free + 500_000_000,
+                   120, 'after the respawn')
+        assert start.proc.poll() is None, start.text()[-3000:]     # the graph ran on
+    finally:
+        code = start.stop()
+    out = start.text()
+    assert f'controller (pid {controller}) exited with status -9' in out, out[-3000:]
+    assert 'respawned trajectory_generator' in out and 'respawned controller' in out, out
+    assert code == 1, out[-3000:]         # a node exited on its own during the run
+
+    # the plant braked within its watchdog plus one step after its last command (the bag)
+    t_cmd = watchdog_command_stamp(braked['braking_reason'])
+    c_stamps, c_eff = arrays(bag_messages(bag, '/joint_commands', JointState), 'effort')
+    s_stamps, s_eff = arrays(bag_messages(bag, '/joint_states', JointState), 'effort')
+    first_braked = first_braked_state(s_stamps, s_eff, t_cmd)
+    latency = (first_braked - DT_NS) - t_cmd
+    # the bag is complete across the kill and the respawn: a state every step, none twice
+    gaps = np.diff(s_stamps)
+    # the hand-over: the new controller's commands change by at most its torque rate limit
+    # per tick, and so does the effort the plant applies from the brake to them
+    new = c_stamps > t_cmd + WATCHDOG_NS
+    step = ControllerConfig().torque_rate_limit * DT_NS * 1e-9      # [N m] per tick
+    d_cmd = np.abs(np.diff(c_eff[new], axis=0)) / (np.diff(c_stamps[new])[:, None] / DT_NS)
+    sel = s_stamps > t_cmd + WATCHDOG_NS
+    d_applied = np.abs(np.diff(s_eff[sel], axis=0)).max(axis=1)
+    k = np.searchsorted(s_stamps[sel], c_stamps[new][0])
+    window = d_applied[max(k - 5, 0):k + 50]
+    print(f'controller SIGKILLed at sim {t_kill * 1e-9:.3f} s; plant: {braked["braking_reason"]}; '
+          f'brake latency {latency * 1e-6:.1f} ms sim after the last command (watchdog '
+          f'{WATCHDOG_NS * 1e-6:.0f} ms + 1 step); respawn seen at {t_respawn * 1e-9:.3f} s, '
+          f'brake released at {t_free * 1e-9:.3f} s; bag /joint_states {s_stamps[0] * 1e-9:.3f}'
+          f'..{s_stamps[-1] * 1e-9:.3f} s, {len(s_stamps)} states, largest gap '
+          f'{gaps.max() * 1e-6:.0f} ms; new controller: {new.sum()} commands, max change '
+          f'{d_cmd.max():.3f} N m per tick (limit {step:.1f}); applied effort across the '
+          f'hand-over max step {window.max():.3f} N m')
+    assert WATCHDOG_NS <= latency <= WATCHDOG_NS + DT_NS
+    assert np.all(gaps == DT_NS)
+    assert s_stamps[-1] >= t_free + 500_000_000 - 200_000_000
+    assert new.sum() > 100
+    assert d_cmd.max() <= step + 1e-9
+    assert window.max() <= step + 1e-6
+    tipped = [s for s in (status_values(m) for m in probe.messages['/plant/status'])
+              if s['tipped'] == 'true']
+    assert not tipped, tipped[0]
+
+
+def test_recorder_sigkill_the_graph_runs_to_its_duration(ros_domain, probe, tmp_path):
+    probe.subscribe('/plant/status', DiagnosticArray, depth=10000)
+    start = Start(tmp_path, ros_domain, '--record', str(tmp_path / 'bag'), '--duration', '1.0')
+    try:
+        # after the recorder's first flush (0.5 s of log time)
+        wait_plant(probe, start, lambda s: float(s['sim_time']) >= 0.7, 180, 'running')
+        os.kill(start.pid('recorder'), signal.SIGKILL)
+        t_kill = plant_sim_ns(probe)
+        assert probe.spin_until(lambda: start.proc.poll() is not None, 300), start.text()[-3000:]
+        code = start.proc.returncode
+    finally:
+        start.stop()
+    out = start.text()
+    last = status_values(probe.messages['/plant/status'][-1])
+    print(f'recorder SIGKILLed at sim {t_kill * 1e-9:.3f} s; the plant went on to '
+          f'{last["sim_time"]} s (finished {last["finished"]}); scripts/start exit {code}')
+    assert re.search(r'recorder \(pid \d+\) exited with status -9', out), out[-3000:]
+    assert 'the graph runs on without a recorder' in out
+    assert 'the plant reached --duration 1 s' in out, out[-3000:]
+    assert last['finished'] == 'true' and float(last['sim_time']) >= 1.0 - 1e-9
+    assert t_kill < 1_000_000_000
+    assert code == 1
+    kept = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+            for m in bag_messages(tmp_path / 'bag', '/joint_states', JointState)]
+    print(f'the bag as the kill left it: /joint_states {kept[0] * 1e-9:.3f}..'
+          f'{kept[-1] * 1e-9:.3f} s' if kept else 'the bag is empty')
+    assert kept and kept[0] == 0
