@@ -13,6 +13,9 @@ from .launch import NodeProcess, ProcessGraph, ros_args
 from .paths import config_path
 
 COMPOSED = 'composed'    # the executable (zmp_mm_control.nodes.composed) of a composed run
+# Nodes a supervisor may start again after they exit (scripts/start --respawn, the launch file's
+# respawn:=true): they hold no state a new process could not rebuild from the topics.
+RESPAWNABLE = ('controller', 'zmp_observer', 'trajectory_generator')
 
 # Topics the recorder leaves out by default: high-rate and only of use to Foxglove users, who
 # can add them back with --record-all.

@@ -28,7 +28,7 @@ from datetime import datetime
 from pathlib import Path
 
 from zmp_mm_control.cli.watch import GraphWatcher
-from zmp_mm_control.graph import GraphOptions, start_graph
+from zmp_mm_control.graph import COMPOSED, GraphOptions, start_graph
 from zmp_mm_control.launch import DomainLease, ProcessGraph, ros_environment
 
 TAIL = 1.0    # [s sim time] recorded after the goal ends
@@ -67,6 +67,9 @@ def parser() -> argparse.ArgumentParser:
                          'results, faster; zmp_mm_control/nodes/composed.py)')
     ap.add_argument('--gui', action='store_true', help='PyBullet GUI (needs a display)')
     ap.add_argument('--no-analysis', action='store_true', help='record only')
+    ap.add_argument('--respawn', action='store_true',
+                    help='restart a controller, ZMP observer or trajectory generator that exits '
+                         '(as scripts/start --respawn); without it such an exit ends the run')
     return ap
 
 
@@ -124,16 +127,21 @@ def main(argv=None) -> int:
         wall_start = time.monotonic()
         last_print = 0.0
         try:
-            start_graph(graph, options)
+            from zmp_mm_control.cli.start import Supervisor
+            specs = start_graph(graph, options)
+            supervisor = Supervisor(graph, specs, args.respawn, args.realtime)
+            for name, node in graph.nodes.items():
+                supervisor.started(COMPOSED if args.composed else name, node)
             while failure is None:
                 watcher.spin(0.1)
                 now = time.monotonic()
                 if interrupted['sig'] is not None:
                     failure = 'interrupted'
-                elif graph.dead():
-                    node = graph.dead()[0]
-                    failure = (f'{node.name} exited with status {node.popen.returncode}; its '
-                               f'log:\n{node.log_text()[-2000:]}')
+                elif supervisor.check():      # the plant (or the composed process) exited
+                    failure = 'the plant exited (its log above)'
+                elif supervisor.exited and not args.respawn:
+                    # the run cannot complete: lockstep waits for the node, realtime brakes
+                    failure = 'a node exited (its log above); --respawn restarts it'
                 elif (sender is None and watcher.references > 200 and watcher.sim_ns is not None
                       and watcher.sim_ns >= args.settle * 1e9):
                     sender = subprocess.Popen(

@@ -36,11 +36,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from zmp_mm_control.graph import (COMPOSED, GraphOptions, NodeSpec, node_specs, start_composed,
-                                  start_spec)
+from zmp_mm_control.graph import (COMPOSED, RESPAWNABLE, GraphOptions, NodeSpec, node_specs,
+                                  start_composed, start_spec)
 from zmp_mm_control.launch import DomainLease, NodeProcess, ProcessGraph
 
-RESPAWNABLE = ('controller', 'zmp_observer', 'trajectory_generator')
 RESPAWN_LIMIT = 5       # respawns per node: a node that cannot start is not retried forever
 TAIL_LINES = 12         # lines of a dead node's log shown
 
