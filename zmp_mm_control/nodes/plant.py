@@ -529,7 +529,8 @@ class PlantNode(Node):
         elif self.braking:
             st.level, st.message = DiagnosticStatus.WARN, f'braking: {self.braking_reason}'
         elif not self._gate_open:
-            shown = ', '.join(f'{n}:{t}' for n, t in self._missing[:5])
+            shown = ', '.join(n if t == self.pub_joints.topic_name else f'{n}:{t}'
+                              for n, t in self._missing[:5])
             more = len(self._missing) - 5
             st.level, st.message = (DiagnosticStatus.OK, 'waiting for subscribers: '
                                     + (shown or 'all there, settling')
