@@ -8,7 +8,6 @@ import os
 import re
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -122,8 +121,12 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
     t_cmd = watchdog_command_stamp(braked['braking_reason'])
     c_stamps, c_eff = arrays(bag_messages(bag, '/joint_commands', JointState), 'effort')
     s_stamps, s_eff = arrays(bag_messages(bag, '/joint_states', JointState), 'effort')
+    s_vel = arrays(bag_messages(bag, '/joint_states', JointState), 'velocity')[1]
     first_braked = first_braked_state(s_stamps, s_eff, t_cmd)
     latency = (first_braked - DT_NS) - t_cmd
+    wheels = np.abs(s_vel[:, 7:9]).max(axis=1)         # [rad/s]
+    at_kill = wheels[np.searchsorted(s_stamps, t_cmd)]
+    after = wheels[np.searchsorted(s_stamps, first_braked + 100_000_000)]
     # the bag is complete across the kill and the respawn: a state every step, none twice
     gaps = np.diff(s_stamps)
     # the hand-over: the new controller's commands change by at most its torque rate limit
@@ -137,13 +140,15 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
     window = d_applied[max(k - 5, 0):k + 50]
     print(f'controller SIGKILLed at sim {t_kill * 1e-9:.3f} s; plant: {braked["braking_reason"]}; '
           f'brake latency {latency * 1e-6:.1f} ms sim after the last command (watchdog '
-          f'{WATCHDOG_NS * 1e-6:.0f} ms + 1 step); respawn seen at {t_respawn * 1e-9:.3f} s, '
-          f'brake released at {t_free * 1e-9:.3f} s; bag /joint_states {s_stamps[0] * 1e-9:.3f}'
-          f'..{s_stamps[-1] * 1e-9:.3f} s, {len(s_stamps)} states, largest gap '
-          f'{gaps.max() * 1e-6:.0f} ms; new controller: {new.sum()} commands, max change '
-          f'{d_cmd.max():.3f} N m per tick (limit {step:.1f}); applied effort across the '
-          f'hand-over max step {window.max():.3f} N m')
+          f'{WATCHDOG_NS * 1e-6:.0f} ms + 1 step); wheels {at_kill:.2f} rad/s at the last '
+          f'command, {after:.3f} rad/s 100 ms after the brake; respawn seen at '
+          f'{t_respawn * 1e-9:.3f} s, brake released at {t_free * 1e-9:.3f} s; bag '
+          f'/joint_states {s_stamps[0] * 1e-9:.3f}..{s_stamps[-1] * 1e-9:.3f} s, '
+          f'{len(s_stamps)} states, largest gap {gaps.max() * 1e-6:.0f} ms; new controller: '
+          f'{new.sum()} commands, max change {d_cmd.max():.3f} N m per tick (limit '
+          f'{step:.1f}); applied effort across the hand-over max step {window.max():.3f} N m')
     assert WATCHDOG_NS <= latency <= WATCHDOG_NS + DT_NS
+    assert at_kill > 0.1 and after < 0.1 * at_kill      # it was moving; the brake held it
     assert np.all(gaps == DT_NS)
     assert s_stamps[-1] >= t_free + 500_000_000 - 200_000_000
     assert new.sum() > 100

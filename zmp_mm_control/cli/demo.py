@@ -11,7 +11,8 @@ processes (``--composed``: all in one process, one executor) on a ROS domain of 
 (leased, printed; localhost discovery), sends the scenario's goal (as scripts/send_goal
 does), shows progress (sim time of the total, real-time factor), stops every process cleanly
 once the goal has ended (plus one second) or ``--duration`` of sim time has passed, then
-analyses the bag (scripts/analyse): the metric table beside the paper's numbers, the figures, an HTML report. It prints where they are.
+analyses the bag (scripts/analyse): the metric table beside the paper's numbers, the figures,
+an HTML report. It prints where they are.
 Exit status: 0 when the run completed and the robot stood; 1 if it tipped, the goal was not
 accepted or a node failed; 2 on bad options; 130 when interrupted (Ctrl-C), after stopping
 every process.

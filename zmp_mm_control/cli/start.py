@@ -10,10 +10,11 @@
 
 Plant, ZMP observer, trajectory generator and controller (and the recorder with --record), as
 ``zmp_mm_control/graph.py`` defines them: every node gets its ``config/<node>.yaml`` and the
-options below as parameter overrides. The domain is ``ROS_DOMAIN_ID`` (0 when unset, like ROS itself) unless
-``--lease-domain``; discovery is localhost-only unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says
-otherwise. Node output goes to ``LOG_DIR/<node>.log`` and is echoed here with the node's name;
-every ``--progress`` seconds a line gives the sim time, the real-time factor and the goal's state.
+options below as parameter overrides. The domain is ``ROS_DOMAIN_ID`` (0 when unset, like ROS
+itself) unless ``--lease-domain``; discovery is localhost-only unless
+``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise. Node output goes to ``LOG_DIR/<node>.log``
+and is echoed here with the node's name; every ``--progress`` seconds a line gives the sim
+time, the real-time factor and the goal's state.
 
 A node that exits is reported with its status and the tail of its log, and the others run on
 (as with ``ros2 launch``): the plant brakes on its watchdog (realtime) or waits (lockstep), the
@@ -183,8 +184,10 @@ class Supervisor:
 
 
 def _progress_line(watcher) -> str:
+    if watcher.status is None:
+        return '[start] waiting for the plant (no /plant/status yet)'
     sim = watcher.sim_ns * 1e-9 if watcher.sim_ns is not None else float('nan')
-    status = watcher.status or {}
+    status = watcher.status
     plant = ('tipped' if status.get('tipped') == 'true' else
              'braking' if status.get('braking') == 'true' else 'running')
     traj = watcher.trajectory or {}
