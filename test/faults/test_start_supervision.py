@@ -186,3 +186,62 @@ def test_recorder_sigkill_the_graph_runs_to_its_duration(ros_domain, probe, tmp_
     print(f'the bag as the kill left it: /joint_states {kept[0] * 1e-9:.3f}..'
           f'{kept[-1] * 1e-9:.3f} s' if kept else 'the bag is empty')
     assert kept and kept[0] == 0
+
+
+def controller_statuses(probe, since_ns: int) -> list[dict]:
+    return [status_values(m) for m in probe.messages['/controller/status']
+            if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec > since_ns]
+
+
+def test_observer_and_generator_sigkill_respawned_the_controller_carries_on(
+        ros_domain, probe, tmp_path):
+    """Realtime at a fiftieth of real time (the 20 ms watchdogs are 1 s of wall). The plant's
+    brakes are counted, not asserted: a respawned node's start-up (imports, ~2 s of CPU on 2
+    shared cores) can starve the controller past the plant's watchdog; seen once, 1 s of wall
+    without a /reference while the observer restarted."""
+    probe.subscribe('/plant/status', DiagnosticArray, depth=10000)
+    probe.subscribe('/controller/status', DiagnosticArray, depth=10000)
+    start = Start(tmp_path, ros_domain, '--realtime', '--realtime-factor', '0.02', '--respawn')
+    try:
+        wait_plant(probe, start, lambda s: s['braking'] == 'false', 180, 'brake released')
+        t_released = plant_sim_ns(probe)
+        report = []
+        controller_log = tmp_path / 'logs' / 'controller.log'
+        for name, stale in (('zmp_observer', 'zmp'), ('trajectory_generator', 'ref')):
+            os.kill(start.pid(name), signal.SIGKILL)
+            t_kill = plant_sim_ns(probe)
+            assert probe.spin_until(lambda: f'respawned {name}' in start.text(), 120), \
+                start.text()[-3000:]
+            t_respawn = plant_sim_ns(probe)
+            # the respawned node's input is fresh again: the controller tracks with it
+            assert probe.spin_until(lambda: any(
+                s['stale_inputs'] == 'none' and s['mode'] == 'tracking'
+                for s in controller_statuses(probe, t_respawn)), 180), \
+                (name, t_respawn, [(s.get('mode'), s.get('stale_inputs'), s.get('reason'))
+                                   for s in controller_statuses(probe, 0)[-4:]])
+            # what the controller saw meanwhile (its status comes every 0.1 s of sim and can
+            # miss a short outage; its log has every /reference one)
+            seen = sorted({s['stale_inputs'] for s in controller_statuses(probe, t_kill)})
+            report.append(f'{name} SIGKILLed at {t_kill * 1e-9:.3f} s, respawned at '
+                          f'{t_respawn * 1e-9:.3f} s, controller tracking with fresh inputs by '
+                          f'{plant_sim_ns(probe) * 1e-9:.3f} s (stale inputs in its statuses '
+                          f'since the kill: {seen})')
+        log = controller_log.read_text()
+        stale_at = [float(t) for t in re.findall(r'/reference stale at t = ([0-9.]+) s', log)]
+        fresh_at = [float(t) for t in re.findall(r'fresh /reference at t = ([0-9.]+) s', log)]
+        report.append(f'controller log: /reference stale at {stale_at}, fresh at {fresh_at}')
+        assert stale_at and fresh_at and fresh_at[-1] > stale_at[-1] >= t_kill * 1e-9 - 0.05, \
+            log
+        assert start.proc.poll() is None, start.text()[-3000:]
+    finally:
+        code = start.stop()
+    out = start.text()
+    statuses = [status_values(m) for m in probe.messages['/plant/status']]
+    braked = [s for s in statuses if float(s['sim_time']) * 1e9 > t_released
+              and s['braking'] == 'true']
+    print('; '.join(report) + f'; plant braked in {len(braked)} statuses after the release')
+    for name in ('zmp_observer', 'trajectory_generator'):
+        assert re.search(rf'{name} \(pid \d+\) exited with status -9', out), out[-3000:]
+    assert 'respawned controller' not in out
+    assert not [s for s in statuses if s['tipped'] == 'true']
+    assert code == 1
