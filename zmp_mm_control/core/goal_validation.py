@@ -35,7 +35,7 @@ from .trajectory import InfeasibleTiming, Limits, ReferenceSample, Trajectory, W
 
 EE_JOINT = 'ee_link'
 GOAL_FRAMES = ('odom', '')
-# The largest goal taken (docs/trajectory.md, "Goal size"). Planning time grows with the square
+# The largest goal taken (docs/trajectory.md, GOAL_TOO_LARGE). Planning time grows with the square
 # of the points (plan() checks the limits over every component so far): 100 points 0.6 s,
 # 1000 points 42 s on this 2-core machine; the generator answers nothing meanwhile.
 MAX_GOAL_POINTS = 100
