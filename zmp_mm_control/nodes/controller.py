@@ -141,6 +141,9 @@ class ControllerNode(Node):
             ParameterSpec('stop_angular_deceleration', 2.0, '[rad/s^2] realtime: angular '
                           'deceleration of the base to a stop when /zmp goes stale',
                           positive),
+            ParameterSpec('plan_max_lateness', 0.5, '[s sim time] a plan whose start is older '
+                          'than this when it arrives is not followed (a restarted controller)',
+                          positive),
             ParameterSpec('tip_response', 'hold', "the plant reports tipped: wheels braked and "
                           "the arm 'hold' (gravity-compensated, damped) or 'limp' (damped only)",
                           one_of('hold', 'limp')),
@@ -359,6 +362,14 @@ class ControllerNode(Node):
             self.get_logger().error('/planned_trajectory ignored: the robot tipped')
             return
         start = stamp_to_ns(msg.header.stamp)
+        now = self._latest['state'][0] if 'state' in self._latest else None
+        lateness = int(self.values['plan_max_lateness'] * 1e9)
+        if now is not None and start + lateness < now:
+            # a plan that began long before (a restarted controller reading the latched plan)
+            # is not resumed from its start: the tool holds
+            self.get_logger().warning(f'/planned_trajectory from t = {start * 1e-9:.3f} s is '
+                                      f'{(now - start) * 1e-9:.3f} s old: not followed, holding')
+            return
         self.plan_executor.receive(plan, start)
         self.get_logger().info(f'plan of {len(msg.points)} samples, {plan.duration:.3f} s, '
                                f'from t = {start * 1e-9:.3f} s')

@@ -26,7 +26,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from ..core.goal_validation import (Code, Context, Goal, GoalPoint, Problem, Verdict,
-                                    Workspace, goal_digest, validate_goal)
+                                    Workspace, check_size, goal_digest, validate_goal)
 from ..core.model import ARM_JOINTS, RobotModel, yaw_from_quaternion
 from ..core.sampled_trajectory import sample_plan
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
@@ -162,8 +162,8 @@ class TrajectoryGenerator(Node):
         self.create_subscription(DiagnosticArray, 'controller/status', self._on_controller,
                                  10)
         self.create_subscription(DiagnosticArray, 'plant/status', self._on_plant, 10)
-        self.create_subscription(MultiDOFJointTrajectory, 'goal_trajectory', self._on_goal,
-                                 GOAL_QOS)
+        self.create_subscription(MultiDOFJointTrajectory, 'goal_trajectory', self._on_raw_goal,
+                                 GOAL_QOS, raw=True)
         self._raw_reference: bytes | None = None
         self.get_logger().info(
             f'ready: limits {self._limits}, workspace: shoulder '
@@ -298,10 +298,17 @@ class TrajectoryGenerator(Node):
         """The plan's progress as the controller reports it -> the goal's status."""
         for status in msg.status:
             v = {kv.key: kv.value for kv in status.values}
-            if not v.get('plan_start'):
+            t = stamp_to_ns(msg.header.stamp)
+            start = int(v['plan_start']) if v.get('plan_start') else None
+            active = self.active
+            if active is not None and active.started and start != active.start_ns and \
+                    (self.pending is None or start != self.pending.start_ns):
+                # a controller that restarted does not resume a plan: it holds
+                self._abort(active, 'the controller no longer follows this plan (it '
+                            'restarted?): holding', t)
+            if start is None:
                 continue
-            start, state, t = int(v['plan_start']), v.get('plan_state', ''), \
-                stamp_to_ns(msg.header.stamp)
+            state = v.get('plan_state', '')
             goal = self._goal_starting_at(start)
             if goal is None:
                 continue
@@ -351,6 +358,19 @@ class TrajectoryGenerator(Node):
         self._status(state, goal, Code.OK, reason, level=level, stamp_ns=t)
 
     # -- goals ------------------------------------------------------------------------------
+    def _on_raw_goal(self, data: bytes) -> None:
+        """A goal over MAX_GOAL_BYTES is refused before it is deserialized (no digest)."""
+        too_large = check_size(0, len(data))
+        if too_large is None:
+            self._on_goal(deserialize_message(data, MultiDOFJointTrajectory))
+            return
+        self.goal_count += 1
+        self.get_logger().error(f'goal {self.goal_count} rejected: {too_large.code.name}: '
+                                f'{too_large.reason}')
+        self._status(REJECTED, None, too_large.code, too_large.reason,
+                     level=DiagnosticStatus.ERROR, stamp_ns=self.last_tick_ns or 0,
+                     goal_id=str(self.goal_count))
+
     def _on_goal(self, msg: MultiDOFJointTrajectory) -> None:
         self.goal_count += 1
         goal_id = str(self.goal_count)
