@@ -103,6 +103,7 @@ class ControllerConfig:
     bearing_deadband: float = 0.15     # [rad]
     reach_stiffness: float = 30.0      # [1/s^2] base acceleration per unit beyond the band
     reach_damping: float = 10.0        # [1/s] ... per unit rate beyond it
+    reach_damping_ramp: float = 0.3    # [-] share of the deadband over which the damping fades in
     reach_deceleration: float = 2.0    # [m/s^2, rad/s^2] the band applies to the change at
                                        # which the present rate could be stopped at this rate
     zmp_band: float = 0.04             # [m] the ZMP target stays this far inside the polygon
@@ -130,7 +131,7 @@ class ControllerConfig:
                 raise ValueError(f'controller parameter {f.name} must be a finite number >= 0, '
                                  f'got {v}')
         for name in ('dob_cutoff', 'torque_rate_limit', 'max_condition', 'kp_position',
-                     'breakaway_velocity', 'reach_deceleration'):
+                     'breakaway_velocity', 'reach_deceleration', 'reach_damping_ramp'):
             if getattr(self, name) <= 0:
                 raise ValueError(f'controller parameter {name} must be > 0')
         if int(self.manipulability_period) < 1:
@@ -761,7 +762,10 @@ def _reach_acceleration(projected: float, rate: float, deadband: float,
     excess = projected - min(max(projected, -deadband), deadband)
     if excess == 0.0:
         return 0.0
-    return cfg.reach_stiffness * excess + cfg.reach_damping * rate
+    # the damping fades in over the first reach_damping_ramp of the excess: a step in the
+    # commanded acceleration at the band's edge would be a jerk that moves the ZMP
+    fade = min(1.0, abs(excess) / (cfg.reach_damping_ramp * deadband))
+    return cfg.reach_stiffness * excess + fade * cfg.reach_damping * rate
 
 
 def _band_box(vertices: np.ndarray, band: float) -> tuple[float, float, float, float]:
