@@ -43,6 +43,7 @@ from ..core.stop_profile import StopProfile, extrapolate
 from ..ros import cdr
 from ..ros.common import (STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
                       non_negative, one_of, positive, run_node, stamp_to_ns)
+from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'controller'
 _CDR_ERRORS = (cdr.CdrError, struct.error, ValueError)
@@ -139,6 +140,7 @@ class ControllerNode(Node):
         self.pub_twist = self.create_publisher(TwistStamped, 'controller/ee_twist', STATE_QOS)
         self.pub_base = self.create_publisher(TwistStamped, 'controller/base_command', STATE_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'controller/status', 10)
+        self.diagnostics = Diagnostics(self, 'control loop', 'zmp_mm_control')
         # Every input is taken serialized and read with ros/cdr.py (no Python message objects
         # every tick); _on_state, _on_odom, ... take message objects (the fallback for a
         # buffer cdr.py does not read).
@@ -604,6 +606,7 @@ class ControllerNode(Node):
         arr.header.stamp = header_stamp
         arr.status = [status]
         self.pub_status.publish(arr)
+        self.diagnostics.publish(arr)
 
 
 def _vec(v) -> np.ndarray:

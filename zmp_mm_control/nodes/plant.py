@@ -44,6 +44,7 @@ from ..sim.world import CASTER_LINKS, WHEEL_LINKS, PlantConfig, PlantState, Worl
 from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
                       declare_parameters, non_negative, ns_to_stamp, one_of, positive,
                       run_node, stamp_to_ns)
+from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'plant'
 N_JOINTS = len(JOINT_NAMES)
@@ -332,6 +333,7 @@ class PlantNode(Node):
         self.pub_ee = self.create_publisher(PoseStamped, 'ground_truth/ee_pose', STATE_QOS)
         self.pub_cop = self.create_publisher(PointStamped, 'ground_truth/cop', STATE_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'plant/status', STATUS_QOS)
+        self.diagnostics = Diagnostics(self, 'physics', 'pybullet')
         self.pub_description = self.create_publisher(String, 'robot_description', LATCHED_QOS)
         self._make_messages()
         self.pub_description.publish(String(data=nominal))
@@ -504,6 +506,7 @@ class PlantNode(Node):
             st.level, st.message = DiagnosticStatus.OK, 'running'
         self._status_msg.header.stamp = ns_to_stamp(self._t_ns)
         self.pub_status.publish(self._status_msg)
+        self.diagnostics.publish(self._status_msg)
 
     # --- stepping ----------------------------------------------------------------------
     def _step(self, effort: np.ndarray | None) -> None:

@@ -42,6 +42,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from zmp_mm_control.bag.types import UnknownMessageType, message_class, qos_to_dict, type_hash
 from zmp_mm_control.bag.writer import BagExistsError, BagWriter
 from zmp_mm_control.ros.common import ParameterError
+from zmp_mm_control.ros.diagnostics import Diagnostics
 
 STATUS_TOPIC = '/recorder/status'
 
@@ -125,6 +126,7 @@ class Recorder(Node):
             from diagnostic_msgs.msg import DiagnosticArray
             self._diag_type = DiagnosticArray
             self._status_pub = self.create_publisher(DiagnosticArray, STATUS_TOPIC, 10)
+            self._diagnostics = Diagnostics(self, 'recording', 'zmp_mm_control')
             self.create_timer(self.status_period, self._publish_status, clock=self._wall)
         self.create_timer(self.discovery_period, self._discover, clock=self._wall)
         self.create_timer(max(self.flush_interval, 0.1), self._flush_if_idle, clock=self._wall)
@@ -302,6 +304,7 @@ class Recorder(Node):
         msg = self._diag_type(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._status_pub.publish(msg)
+        self._diagnostics.publish(msg)
 
     def close(self) -> dict | None:
         """Close the bag (idempotent); returns its metadata."""

@@ -30,6 +30,7 @@ from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
 from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
                       declare_parameters, in_range, non_negative, ns_to_stamp, positive,
                       run_node, stamp_to_ns)
+from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'trajectory_generator'
 # Deep enough that a burst of goals is queued, not dropped unseen: a KEEP_LAST reader that is
@@ -183,6 +184,7 @@ class TrajectoryGenerator(Node):
         self.pub_path = self.create_publisher(Path, 'planned_path', LATCHED_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'trajectory_status',
                                                 LATCHED_QOS)
+        self.diagnostics = Diagnostics(self, 'goal', 'ee_link')
         self.create_subscription(Clock, 'clock', self._on_clock, CLOCK_QOS)
         # The state is needed only to capture the pose to hold (at start, after time went back)
         # and to validate a goal: taken serialized (no message objects built every tick) and
@@ -405,6 +407,7 @@ class TrajectoryGenerator(Node):
         arr.header.stamp = ns_to_stamp(stamp_ns)
         arr.status = [st]
         self.pub_status.publish(arr)
+        self.diagnostics.publish(arr)
 
     def _publish_path(self, traj: Trajectory, start_ns: int) -> None:
         n = max(int(math.ceil(traj.duration / self._path_dt)), 0) + 1

@@ -40,6 +40,7 @@ from ..core.zmp_dob import ZMP_FORMS, ZmpObserver, ZmpObserverParams
 from ..ros import cdr
 from ..ros.common import (LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
                       non_negative, ns_to_stamp, one_of, positive, run_node, stamp_to_ns)
+from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'zmp_observer'
 BASE_FRAME = 'base_link'
@@ -169,6 +170,7 @@ class ZmpObserverNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, 'markers', STATE_QOS)
         self.pub_polygon = self.create_publisher(PolygonStamped, 'support_polygon', LATCHED_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, '~/status', STATE_QOS)
+        self.diagnostics = Diagnostics(self, 'input', 'zmp_observer')
         self._zmp_msg, self._classic_msg, self._com_msg = (self._point(TimeMsg(), (0, 0, 0))
                                                            for _ in range(3))
         self._stability_out = self.stability_msg(TimeMsg(), None)
@@ -485,6 +487,7 @@ class ZmpObserverNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = [st]
         self.pub_status.publish(msg)
+        self.diagnostics.publish(msg)
 
 
 def _fill_point(msg: PointStamped, sec: int, nanosec: int, p) -> PointStamped:
