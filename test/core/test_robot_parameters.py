@@ -1,17 +1,26 @@
-"""config/robot.yaml (the README's Table I) agrees with the URDF the model loads."""
+"""The robot's facts come from the URDF (RobotModel): they agree with the README's Table I."""
 import numpy as np
 import pytest
-import yaml
 
 from zmp_mm_control.core.model import RobotModel
 from zmp_mm_control.core.robot_parameters import ARM_HOME, RobotParameters
-from zmp_mm_control.paths import config_path
+
+# The README's Table I and arm dimensions, written down independently of the URDF [SI].
+TABLE_I = {
+    'wheel_gauge': 0.5, 'wheel_radius': 0.1, 'total_mass': 44.4, 'wheel_inertia': 0.01,
+    'yaw_inertia': 3.2883, 'base_mass': 27.0, 'arm_mass': 17.4,
+    'link_masses': {'arm_link_1': 4.0, 'arm_link_2': 4.0, 'arm_link_3': 3.0,
+                    'arm_link_4': 2.5, 'arm_link_5': 2.0, 'arm_link_6': 1.2, 'arm_link_7': 0.7},
+    'shoulder_height': 0.6, 'upper_arm_length': 0.4, 'forearm_length': 0.4,
+    'wrist_length': 0.15,
+}
 
 
-def test_config_matches_urdf():
+def test_urdf_matches_table_i():
     computed = RobotParameters.from_model(RobotModel.from_urdf()).as_dict()
-    written = yaml.safe_load(config_path('robot.yaml').read_text())['robot']
-    np.testing.assert_allclose(written['arm_home'], ARM_HOME)
+    written = TABLE_I
+    assert set(computed) == set(written)
+    np.testing.assert_allclose(ARM_HOME, [0.0, 0.5, 0.0, -1.2, 0.0, 0.7, 0.0])
     for key, value in computed.items():
         if isinstance(value, dict):
             for k, v in value.items():
@@ -22,14 +31,9 @@ def test_config_matches_urdf():
 
 def test_support_polygon_holds_desired_zmp_with_room():
     """Wheels at the axle, casters ahead: (0.2, 0) is at least 0.15 m inside every edge."""
-    import xml.etree.ElementTree as ET
-    root = ET.fromstring(RobotModel.from_urdf().urdf_text)
-    points = []
-    for j in root.findall('joint'):
-        if j.get('name') in ('left_wheel_joint', 'right_wheel_joint', 'caster_1_joint',
-                             'caster_2_joint'):
-            x, y, _ = (float(v) for v in j.find('origin').get('xyz').split())
-            points.append((x, y))
+    urdf = RobotModel.from_urdf().urdf
+    points = [urdf.joint(n).xyz[:2] for n in ('left_wheel_joint', 'right_wheel_joint',
+                                               'caster_1_joint', 'caster_2_joint')]
     pts = np.array(points)
     centre = pts.mean(axis=0)
     order = np.argsort(np.arctan2(pts[:, 1] - centre[1], pts[:, 0] - centre[0]))

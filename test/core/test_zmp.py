@@ -10,18 +10,20 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from zmp_mm_control.core.model import RobotModel
+from zmp_mm_control.core.robot_parameters import ARM_HOME, RobotParameters
 from zmp_mm_control.core.support_polygon import (SupportPolygon, force_angle,
                                                  force_angle_from_zmp, polygon_from_points,
                                                  support_polygon_from_urdf)
 from zmp_mm_control.core.zmp import (AccelerationEstimator, ZmpCalculator, to_base_frame,
                                      to_odom_frame, wheel_momentum_rate)
 from zmp_mm_control.core.zmp_dob import ZmpObserver
-from zmp_mm_control.paths import config_path, scenario_path
+from zmp_mm_control.paths import scenario_path
 from zmp_mm_control.sim.world import PlantConfig, World
 
 MODEL = RobotModel.from_urdf()
 CALC = ZmpCalculator(MODEL)
-ROBOT = yaml.safe_load(config_path('robot.yaml').read_text())['robot']
+ROBOT = {**RobotParameters.from_model(MODEL).as_dict(),
+         'arm_home': list(ARM_HOME)}
 PAPER_HOME = yaml.safe_load(scenario_path('paper').read_text())['plant']['initial_arm_positions']
 
 

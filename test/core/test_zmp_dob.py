@@ -13,17 +13,18 @@ import pytest
 import yaml
 
 from zmp_mm_control.core.model import RobotModel
+from zmp_mm_control.core.robot_parameters import RobotParameters
 from zmp_mm_control.core.zmp import ZmpSums, to_base_frame
 from zmp_mm_control.core.zmp_dob import (ZmpObserver, ZmpObserverParams,
                                          corrected_zmp, tool_wrench)
-from zmp_mm_control.paths import config_path, scenario_path
+from zmp_mm_control.paths import scenario_path
 from zmp_mm_control.sim.model_errors import ModelErrors, apply_model_errors
 from zmp_mm_control.sim.world import PlantConfig, World
 
 MODEL = RobotModel.from_urdf()
 HOME = np.array(yaml.safe_load(scenario_path('paper').read_text())['plant']
                 ['initial_arm_positions'])
-ROBOT = yaml.safe_load(config_path('robot.yaml').read_text())['robot']
+ROBOT = RobotParameters.from_model(MODEL).as_dict()
 SETTLE = 300          # [steps] DOB settling before errors are counted (its cut-off is 100 rad/s)
 
 

@@ -5,7 +5,6 @@ Plus two in-process checks: the command validator on plain data, and two PlantNo
 in one process (composable, no globals) giving identical states for identical commands.
 """
 import math
-import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
@@ -18,7 +17,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from zmp_mm_control.core.model import JOINT_NAMES
+from zmp_mm_control.core.model import JOINT_NAMES, parse_urdf
 from zmp_mm_control.ros.common import ns_to_stamp, stamp_to_ns
 from zmp_mm_control.paths import urdf_path
 
@@ -27,9 +26,8 @@ UP_TIMEOUT = 30.0            # [s wall] generous: shared machines; never a pass/
 
 
 def effort_limits() -> dict:
-    root = ET.fromstring(urdf_path().read_text())
-    return {j.get('name'): float(j.find('limit').get('effort'))
-            for j in root.findall('joint') if j.get('name') in JOINT_NAMES}
+    urdf = parse_urdf(urdf_path().read_text())
+    return {name: urdf.joint(name).effort for name in JOINT_NAMES}
 
 
 def status_dict(msg: DiagnosticArray) -> dict:

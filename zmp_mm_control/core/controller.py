@@ -658,12 +658,7 @@ def _rotation(quaternion) -> np.ndarray:
 
 
 def _wheel_effort_limit(model: RobotModel) -> float:
-    import xml.etree.ElementTree as ET
-    root = ET.fromstring(model.urdf_text)
-    for joint in root.findall('joint'):
-        if joint.get('name') == 'left_wheel_joint':
-            return float(joint.find('limit').get('effort'))
-    raise ValueError('URDF lacks left_wheel_joint')
+    return model.wheel_effort_limit
 
 
 _OBSERVATION_FIELDS = ('arm_position', 'arm_velocity', 'wheel_velocity', 'base_pose',

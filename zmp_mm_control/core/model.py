@@ -7,6 +7,9 @@ of the base, see ``diffdrive.py``. Velocities ``v = dq/dt`` with the same layout
 """
 from __future__ import annotations
 
+import functools
+import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +24,97 @@ BASE = slice(0, 3)
 ARM = slice(3, 10)
 EE_FRAME = 'ee_link'
 BASE_FRAME = 'base_link'
+
+
+
+
+@dataclass(frozen=True)
+class ArmFriction:
+    """The arm joints' Coulomb friction as identified on the robot (the plant's true friction by
+    default, the observer's and the controller's model of it)."""
+
+    static: float = 0.5                 # [N m] a joint at rest holds up to this
+    dynamic: float = 0.3                # [N m] a moving joint
+    stiction_velocity: float = 1e-3     # [rad/s] slower = at rest
+
+
+ARM_FRICTION = ArmFriction()
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """One URDF joint: origin in its parent link [m, rad]; limits (inf when absent)."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    xyz: tuple[float, float, float]
+    rpy: tuple[float, float, float]
+    lower: float
+    upper: float
+    effort: float
+    velocity: float
+
+
+@dataclass(frozen=True)
+class UrdfFacts:
+    """What the package reads from a URDF besides pinocchio's model: joints and the origin of
+    each link's first collision geometry (xyz, rpy), by name."""
+
+    joints: dict[str, UrdfJoint]
+    collision_origins: dict[str, tuple[tuple[float, ...], tuple[float, ...]]]
+
+    def joint(self, name: str) -> UrdfJoint:
+        """The joint called `name`; ValueError naming it when the URDF lacks it."""
+        if name not in self.joints:
+            raise ValueError(f'URDF lacks joint {name!r}')
+        return self.joints[name]
+
+    @property
+    def wheel_gauge(self) -> float:
+        """W [m]: distance between the driven wheels' axle origins."""
+        left, right = (self.joint(n).xyz for n in WHEEL_JOINTS)
+        return math.dist(left, right)
+
+    @property
+    def wheel_axle_height(self) -> float:
+        """[m] the wheels' axle above the base origin (on the ground): the wheel radius."""
+        return self.joint(WHEEL_JOINTS[0]).xyz[2]
+
+    @property
+    def wheel_effort_limit(self) -> float:
+        """[N m] a driven wheel's torque limit."""
+        return self.joint(WHEEL_JOINTS[0]).effort
+
+
+def _xyz_rpy(elem) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    origin = elem.find('origin') if elem is not None else None
+    if origin is None:
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    return (tuple(float(v) for v in origin.get('xyz', '0 0 0').split()),
+            tuple(float(v) for v in origin.get('rpy', '0 0 0').split()))
+
+
+@functools.lru_cache(maxsize=8)
+def parse_urdf(urdf_text: str) -> UrdfFacts:
+    """The URDF's joints and collision origins (parsed once per text)."""
+    root = ET.fromstring(urdf_text)
+    joints = {}
+    for j in root.findall('joint'):
+        xyz, rpy = _xyz_rpy(j)
+        limit = j.find('limit')
+
+        def lim(key, limit=limit):
+            return float(limit.get(key, 'inf' if key != 'lower' else '-inf')) \
+                if limit is not None else (-math.inf if key == 'lower' else math.inf)
+        joints[j.get('name')] = UrdfJoint(
+            name=j.get('name'), type=j.get('type'), parent=j.find('parent').get('link'),
+            child=j.find('child').get('link'), xyz=xyz, rpy=rpy, lower=lim('lower'),
+            upper=lim('upper'), effort=lim('effort'), velocity=lim('velocity'))
+    collisions = {link.get('name'): _xyz_rpy(link.find('collision'))
+                  for link in root.findall('link') if link.find('collision') is not None}
+    return UrdfFacts(joints=joints, collision_origins=collisions)
 
 
 def _planar_root() -> pin.JointModelComposite:
@@ -49,6 +143,10 @@ class RobotModel:
 
     def __init__(self, urdf_text: str):
         self.urdf_text = urdf_text
+        self.urdf = parse_urdf(urdf_text)
+        self.wheel_radius = self.urdf.wheel_axle_height        # [m]
+        self.wheel_gauge = self.urdf.wheel_gauge               # [m]
+        self.wheel_effort_limit = self.urdf.wheel_effort_limit  # [N m]
         full = pin.buildModelFromXML(urdf_text, _planar_root())
         wheel_ids = [full.getJointId(name) for name in WHEEL_JOINTS]
         self.wheel_axle_inertia = float(np.mean(

@@ -1,4 +1,4 @@
-"""The paper's Table I, computed from the nominal model (and checked against config/robot.yaml)."""
+"""The paper's Table I, computed from the nominal model (the URDF is the source)."""
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
@@ -29,14 +29,6 @@ class RobotParameters:
 
     @classmethod
     def from_model(cls, model: RobotModel) -> 'RobotParameters':
-        import xml.etree.ElementTree as ET
-        root = ET.fromstring(model.urdf_text)
-        joints = {j.get('name'): j for j in root.findall('joint')}
-
-        def origin(name):
-            return np.array([float(x) for x in joints[name].find('origin').get('xyz').split()])
-
-        left, right = origin('left_wheel_joint'), origin('right_wheel_joint')
         q_home = np.concatenate([[0.0, 0.0, 0.0], ARM_HOME])
         links = {}
         for j in range(1, model.model.njoints):
@@ -47,7 +39,7 @@ class RobotParameters:
         p4 = model.frame_placement(q0, 'arm_link_4').translation
         p6 = model.frame_placement(q0, 'arm_link_6').translation
         pe = model.ee_placement(q0).translation
-        return cls(wheel_gauge=float(left[1] - right[1]), wheel_radius=float(left[2]),
+        return cls(wheel_gauge=model.wheel_gauge, wheel_radius=model.wheel_radius,
                    total_mass=model.total_mass, wheel_inertia=model.wheel_axle_inertia,
                    yaw_inertia=float(model.mass_matrix(q_home)[2, 2]),
                    base_mass=model.total_mass - arm_mass, arm_mass=arm_mass,

@@ -23,10 +23,11 @@
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
+
+from .model import parse_urdf
 
 WHEEL_LINKS = ('left_wheel_link', 'right_wheel_link')
 CASTER_LINKS = ('caster_1_link', 'caster_2_link')
@@ -112,35 +113,26 @@ def _rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
                      [-sp, cp * sr, cp * cr]])
 
 
-def _origin(elem) -> tuple[np.ndarray, np.ndarray]:
-    o = elem.find('origin') if elem is not None else None
-    xyz = np.zeros(3) if o is None else np.array([float(s) for s in o.get('xyz', '0 0 0').split()])
-    rpy = (0.0, 0.0, 0.0) if o is None else tuple(float(s) for s in o.get('rpy', '0 0 0').split())
-    return _rpy_matrix(*rpy), xyz
-
-
 def contact_points_from_urdf(urdf_text: str, links=SUPPORT_LINKS) -> dict[str, np.ndarray]:
     """Ground contact point (x, y, 0) [m] in base_link of each support link at the neutral pose:
     the ground under the centre of its (first) collision geometry, i.e. under a wheel's axle
     and under a caster's sphere."""
-    root = ET.fromstring(urdf_text)
-    parent_of = {}
-    for joint in root.findall('joint'):
-        child = joint.find('child').get('link')
-        parent_of[child] = (joint.find('parent').get('link'), *_origin(joint))
-    link_elems = {link.get('name'): link for link in root.findall('link')}
+    urdf = parse_urdf(urdf_text)
+    parent_of = {j.child: j for j in urdf.joints.values()}
     out = {}
     for name in links:
-        if name not in link_elems:
-            raise ValueError(f'URDF lacks support link {name!r}')
-        R, p = _origin(link_elems[name].find('collision'))
+        if name not in urdf.collision_origins:
+            raise ValueError(f'URDF lacks support link {name!r} (with a collision geometry)')
+        xyz, rpy = urdf.collision_origins[name]
+        R, p = _rpy_matrix(*rpy), np.array(xyz)
         link = name
         while link != BASE_LINK:
             if link not in parent_of:
                 raise ValueError(f'support link {name!r} is not below {BASE_LINK!r}')
-            parent, Rj, pj = parent_of[link]
-            R, p = Rj @ R, Rj @ p + pj
-            link = parent
+            joint = parent_of[link]
+            Rj = _rpy_matrix(*joint.rpy)
+            R, p = Rj @ R, Rj @ p + np.array(joint.xyz)
+            link = joint.parent
         out[name] = np.array([p[0], p[1], 0.0])
     return out
 

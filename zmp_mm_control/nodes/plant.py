@@ -36,7 +36,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from ..core.model import JOINT_NAMES
+from ..core.model import JOINT_NAMES, parse_urdf
 from ..paths import urdf_path
 from ..sim.model_errors import ModelErrors, apply_model_errors
 from ..sim.plant_conditions import PlantConditions, load_plant_conditions
@@ -136,14 +136,8 @@ def parameter_specs() -> list[ParameterSpec]:
 
 
 def _arm_limits(urdf_text: str) -> tuple[np.ndarray, np.ndarray]:
-    import xml.etree.ElementTree as ET
-    joints = {j.get('name'): j for j in ET.fromstring(urdf_text).findall('joint')}
-    lower, upper = [], []
-    for name in JOINT_NAMES[:7]:
-        limit = joints[name].find('limit')
-        lower.append(float(limit.get('lower', '-inf')))
-        upper.append(float(limit.get('upper', 'inf')))
-    return np.array(lower), np.array(upper)
+    joints = [parse_urdf(urdf_text).joint(name) for name in JOINT_NAMES[:7]]
+    return np.array([j.lower for j in joints]), np.array([j.upper for j in joints])
 
 
 # --- command validation --------------------------------------------------------------------

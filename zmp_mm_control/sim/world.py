@@ -18,7 +18,7 @@ import numpy as np
 import pybullet as p
 
 from ..core.small_arrays import all_finite, floats
-from ..core.model import ARM_JOINTS, JOINT_NAMES, WHEEL_JOINTS
+from ..core.model import ARM_JOINTS, JOINT_NAMES, WHEEL_JOINTS, parse_urdf
 
 N_JOINTS = len(JOINT_NAMES)
 WHEEL_LINKS = ('left_wheel_link', 'right_wheel_link')
@@ -321,12 +321,7 @@ def _point_velocity(v_ref, omega, point, ref) -> np.ndarray:
 
 
 def _wheel_axle_height(urdf_text: str) -> float:
-    import xml.etree.ElementTree as ET
-    root = ET.fromstring(urdf_text)
-    for joint in root.findall('joint'):
-        if joint.get('name') == WHEEL_JOINTS[0]:
-            return float(joint.find('origin').get('xyz').split()[2])
-    raise ValueError(f'URDF lacks {WHEEL_JOINTS[0]}')
+    return parse_urdf(urdf_text).wheel_axle_height
 
 
 __all__ = ['World', 'PlantConfig', 'PlantState', 'JOINT_NAMES', 'ARM_JOINTS', 'WHEEL_JOINTS']
