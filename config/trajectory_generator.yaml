@@ -1,19 +1,5 @@
-# trajectory_generator: goal validation and the jerk-limited end-effector reference.
-# Units in the comments; every value is validated at start and on change (docs/trajectory.md).
+# trajectory_generator: what a deployment changes from the declared defaults (limits,
+# workspace, blending). Every parameter, its default, unit and range: docs/parameters.md.
 trajectory_generator:
   ros__parameters:
     use_sim_time: true              # lockstep: stamps come from /clock
-    limits:                         # on the norms of the end-effector motion in odom
-      linear_velocity: 0.25         # [m/s]      (0, 5]
-      linear_acceleration: 1.0      # [m/s^2]    (0, 50]
-      linear_jerk: 50.0             # [m/s^3]    (0, 1e4]
-      angular_velocity: 0.5         # [rad/s]    (0, 10]
-      angular_acceleration: 2.0     # [rad/s^2]  (0, 100]
-      angular_jerk: 50.0            # [rad/s^3]  (0, 1e4]
-    workspace:
-      min_height: 0.05              # [m] lowest tool-point height of a waypoint, [0, 1]
-      reach_margin: 0.05            # [m] kept off the stretched arm's reach, [0, 0.5]
-    quaternion_tolerance: 0.001     # [-] accepted | |q| - 1 | of goal orientations
-    blend: true                     # [-] blend pass-through waypoints (false: stop at each)
-    control_period: 0.0             # [s] answer ticks whose stamp is a multiple of it; 0 = all
-    path_resolution: 0.1            # [s] time between poses of /planned_path

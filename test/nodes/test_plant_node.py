@@ -373,18 +373,6 @@ def test_two_plants_in_one_process_give_identical_states(ros_domain):
         rclpy.try_shutdown(context=context)
 
 
-def test_config_file_lists_every_parameter_with_its_default():
-    """config/plant.yaml (the documented params file) matches the declared parameters."""
-    import yaml
-    from zmp_mm_control.nodes.plant import parameter_specs
-    from zmp_mm_control.paths import config_path
-    values = yaml.safe_load(config_path('plant.yaml').read_text())['plant']['ros__parameters']
-    specs = {s.name: s.default for s in parameter_specs()}
-    assert set(values) == set(specs)
-    for name, default in specs.items():
-        assert values[name] == default and type(values[name]) is type(default), name
-
-
 def test_parameter_changes_are_validated(ros_domain):
     from rclpy.parameter import Parameter
 

@@ -59,7 +59,7 @@ import pinocchio as pin
 
 from .dob import JointDisturbanceObserver
 from .small_arrays import all_finite
-from .model import ARM, NQ, RobotModel
+from .model import ARM, ARM_FRICTION, NQ, RobotModel
 from .zmp import (AccelerationEstimator, PlanarPose, ZmpCalculator, ZmpSums, xyz_floats,
                   vector_to_base_frame, wheel_momentum_rate)
 
@@ -72,8 +72,8 @@ class ZmpObserverParams:
     dob_cutoff: float = 400.0                  # [rad/s] joint DOB low-pass cut-off (100: the
                                                # payload's shift in a 0.1 s pulse lagged, the
                                                # shaped ZMP missed the CoP by ~3 mm)
-    coulomb_friction: float = 0.3              # [N m] identified arm-joint friction, moving
-    friction_velocity_threshold: float = 1e-3  # [rad/s] below it a joint is at rest
+    coulomb_friction: float = ARM_FRICTION.dynamic  # [N m] identified arm-joint friction
+    friction_velocity_threshold: float = ARM_FRICTION.stiction_velocity  # [rad/s] at rest below
     acceleration_cutoff: float = 0.0          # [rad/s] low-pass on the differenced v; 0 = none
     wrench_damping: float = 1e-3               # [-] lambda of the damped pseudo-inverse
     wheel_spin: bool = True                    # add the wheels' spin momentum rate
@@ -86,7 +86,7 @@ class ZmpObserverParams:
                                                # it was (4 time constants of 400 rad/s)
     wrench_hold: float = 0.03                  # [m] pull toward the last wrench of what the
                                                # moving joints cannot see
-    static_friction_band: float = 0.5          # [N m] a stuck joint's friction is within +-this
+    static_friction_band: float = ARM_FRICTION.static  # [N m] stuck joint's friction within +-
 
     def validate(self) -> None:
         checks = (

@@ -39,36 +39,17 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ..core.controller import (BaseCommand, Command, ControllerConfig, Observation, Reference,
                                WholeBodyController)
 from ..core.model import JOINT_NAMES, RobotModel, yaw_from_quaternion
+from ..core.parameter_tables import CONTROLLER
 from ..core.stop_profile import StopProfile, extrapolate
 from ..ros import cdr
-from ..ros.common import (STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
-                      non_negative, one_of, positive, run_node, stamp_to_ns)
+from ..ros.common import (STATE_QOS, ParameterError, ParameterSpec, dataclass_specs,
+                      declare_parameters, is_bool, non_negative, one_of, positive, run_node,
+                      stamp_to_ns)
 from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'controller'
 _CDR_ERRORS = (cdr.CdrError, struct.error, ValueError)
 PENDING_LIMIT = 200   # [stamps] inputs kept while waiting for the rest of a tick
-
-_UNITS = {
-    'task': "'pose' (6-dof) or 'position' (3-dof) end-effector task",
-    'kp_position': '[1/s^2] K_Pr of eq. 20', 'kd_position': '[1/s] K_Dr of eq. 20',
-    'kp_orientation': '[1/s^2] orientation stiffness', 'kd_orientation': '[1/s]',
-    'base_share': "'consistent' (null-space inertia) or 'paper' (B_n of eq. 26)",
-    'wheel_velocity_gain': '[1/s] K_v of eq. 27',
-    'manipulability_p': '[1/s^2] P of eq. 40', 'manipulability_d': '[1/s] D of eq. 40',
-    'manipulability_period': '[ticks] between manipulability observer updates',
-    'joint_damping': '[1/s] arm damping in the last null space',
-    'dob_enabled': 'joint disturbance observer on every coordinate',
-    'dob_cutoff': '[rad/s] DOB cut-off', 'torque_rate_limit': '[N m/s] torque rate limit',
-    'max_condition': '[-] task singularity threshold',
-    'brake_arm_damping': '[N m s/rad] arm damping in the safe brake',
-    'brake_wheel_damping': '[N m s/rad] wheel damping in the safe brake',
-    'breakaway_friction': '[N m] identified friction given at once to an arm joint at rest '
-                          'that is to accelerate; 0 = off',
-    'breakaway_acceleration': '[rad/s^2] commanded joint acceleration that counts for it',
-    'breakaway_velocity': '[rad/s] slower = at rest',
-}
-
 
 def _check_config_field(name):
     def check(value):
@@ -80,27 +61,21 @@ def _check_config_field(name):
     return check
 
 
-def _is_bool(v):
-    return None if isinstance(v, bool) else 'must be a boolean'
-
-
 class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        defaults = ControllerConfig()
-        specs = [ParameterSpec(f.name, getattr(defaults, f.name), _UNITS.get(f.name, f.name),
-                               _check_config_field(f.name)) for f in fields(ControllerConfig)]
+        specs = dataclass_specs(ControllerConfig, CONTROLLER, check=_check_config_field)
         specs += [
             ParameterSpec('mode', 'lockstep', 'lockstep or realtime (docs/conventions.md)',
                           one_of('lockstep', 'realtime'), read_only=True),
             ParameterSpec('dt', 0.001, '[s] control period (the plant step, or a multiple)',
                           positive, read_only=True),
             ParameterSpec('use_reference', True, 'wait for /reference (false: hold in place)',
-                          _is_bool, read_only=True),
+                          is_bool, read_only=True),
             ParameterSpec('use_zmp', False, 'wait for /zmp and /com and steer the base with the '
-                          'stability controller (eqs. 28-31)', _is_bool, read_only=True),
+                          'stability controller (eqs. 28-31)', is_bool, read_only=True),
             ParameterSpec('stability_enabled', True, 'stability controller on (false: the '
-                          "reference's feed-forward only, the paper's ablation)", _is_bool),
+                          "reference's feed-forward only, the paper's ablation)", is_bool),
             ParameterSpec('watchdog_timeout', 0.02, '[s sim time] realtime: inputs older than '
                           'this are stale', positive),
             ParameterSpec('status_period', 0.1, '[s sim time] /controller/status period',

@@ -42,8 +42,8 @@ from ..sim.model_errors import ModelErrors, apply_model_errors
 from ..sim.plant_conditions import PlantConditions, load_plant_conditions
 from ..sim.world import CASTER_LINKS, WHEEL_LINKS, PlantConfig, PlantState, World
 from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
-                      declare_parameters, non_negative, ns_to_stamp, one_of, positive,
-                      run_node, stamp_to_ns)
+                      dataclass_specs, dataclass_values, declare_parameters, is_bool,
+                      non_negative, ns_to_stamp, one_of, positive, run_node, stamp_to_ns)
 from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'plant'
@@ -55,23 +55,8 @@ LOG_THROTTLE = 1.0          # [s wall] at most one rejection / stale log line th
 TIMING_WINDOW = 1000        # [steps] ring buffer of step timings for the status medians
 STATUS_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
 
-# PlantConfig fields exposed as parameters (same names): unit, description.
-_PHYSICS = {
-    'gravity': ('m/s^2', 'gravitational acceleration'),
-    'static_friction': ('N m', 'arm joint Coulomb friction below stiction_velocity'),
-    'dynamic_friction': ('N m', 'arm joint Coulomb friction when moving (<= static_friction)'),
-    'stiction_velocity': ('rad/s', 'arm joint speed below which static friction holds'),
-    'rolling_resistance': ('-', 'wheel rolling resistance coefficient c_rr (torque c_rr N R)'),
-    'wheel_friction': ('-', 'wheel-ground Coulomb friction coefficient'),
-    'tilt_limit': ('rad', 'base tilt from vertical reported as tipped'),
-    'lift_time': ('s sim time', 'a wheel off the ground this long is reported as tipped'),
-    'settle_time': ('s sim time', 'braked settling on the ground at start (before t = 0)'),
-    'solver_iterations': ('-', 'PyBullet constraint solver iterations (>= 1)'),
-}
-
-
-def _is_bool(v) -> str | None:
-    return None if isinstance(v, bool) else 'must be a boolean'
+# PlantConfig fields that are no plant parameter (gui is one of the node's, below).
+_NOT_PARAMETERS = ('contact_stiffness', 'contact_damping', 'gui')
 
 
 def _is_str(v) -> str | None:
@@ -88,22 +73,14 @@ def _dt_check(v) -> str | None:
     return None
 
 
-def _int_at_least_one(v) -> str | None:
-    return None if isinstance(v, int) and not isinstance(v, bool) and v >= 1 \
-        else 'must be an integer >= 1'
-
-
 def parameter_specs() -> list[ParameterSpec]:
     """Every plant parameter: name, default, description with its unit, check."""
-    defaults = PlantConfig()
     specs = [
         ParameterSpec('mode', 'lockstep',
                       'lockstep: step on each command stamped with the current sim time; '
                       'realtime: step on the wall clock with the newest command [-]',
                       one_of('lockstep', 'realtime'), read_only=True),
-        ParameterSpec('dt', defaults.dt, 'physics step, one tick of sim time [s]', _dt_check,
-                      read_only=True),
-        ParameterSpec('gui', False, 'open the PyBullet GUI (needs a display) [-]', _is_bool,
+        ParameterSpec('gui', False, 'open the PyBullet GUI (needs a display) [-]', is_bool,
                       read_only=True),
         ParameterSpec('scenario', '',
                       "scenario whose 'plant:' section sets model errors and the initial pose: "
@@ -128,10 +105,9 @@ def parameter_specs() -> list[ParameterSpec]:
                       'stop stepping (braked, final status) at this sim time; 0 = forever '
                       '[s sim time]', non_negative, read_only=True),
     ]
-    for name, (unit, text) in _PHYSICS.items():
-        check = _int_at_least_one if name == 'solver_iterations' else non_negative
-        specs.append(ParameterSpec(name, getattr(defaults, name), f'{text} [{unit}]', check,
-                                   read_only=True))
+    specs += [s for s in dataclass_specs(PlantConfig, check=lambda name: _dt_check
+                                         if name == 'dt' else None)
+              if s.name not in _NOT_PARAMETERS]
     return specs
 
 
@@ -250,9 +226,7 @@ class PlantNode(Node):
         self.mode = p['mode']
         self.lockstep = self.mode == 'lockstep'
         try:
-            config = PlantConfig(dt=float(p['dt']), gui=bool(p['gui']),
-                                 **{k: (int(p[k]) if k == 'solver_iterations' else float(p[k]))
-                                    for k in _PHYSICS})
+            config = dataclass_values(PlantConfig, p, gui=bool(p['gui']))
             config.validate()
         except ValueError as exc:   # PlantConfig's cross checks name the parameter
             raise ParameterError(str(exc)) from None

@@ -36,10 +36,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.model import ARM_JOINTS, WHEEL_JOINTS, RobotModel, yaw_from_quaternion
 from ..core.support_polygon import force_angle_from_zmp, support_polygon_from_urdf
-from ..core.zmp_dob import ZMP_FORMS, ZmpObserver, ZmpObserverParams
+from ..core.parameter_tables import ZMP_OBSERVER
+from ..core.zmp_dob import ZmpObserver, ZmpObserverParams
 from ..ros import cdr
-from ..ros.common import (LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec, declare_parameters,
-                      non_negative, ns_to_stamp, one_of, positive, run_node, stamp_to_ns)
+from ..ros.common import (LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
+                      dataclass_specs, dataclass_values, declare_parameters, non_negative,
+                      ns_to_stamp, run_node, stamp_to_ns)
 from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'zmp_observer'
@@ -64,47 +66,10 @@ STABILITY_FIELDS = (
 )
 
 
-def _bool_check(v):
-    return None if isinstance(v, bool) else 'must be a boolean'
-
-
 def parameter_specs() -> list[ParameterSpec]:
-    return [
-        ParameterSpec('dob_cutoff', 400.0, 'joint disturbance observer cut-off [rad/s]',
-                      positive),
-        ParameterSpec('friction.coulomb', 0.3,
-                      'identified Coulomb friction of the arm joints when moving [N m]',
-                      non_negative),
-        ParameterSpec('friction.velocity_threshold', 1e-3,
-                      'below this joint speed the static friction is unknown and taken as 0 '
-                      '[rad/s]', positive),
-        ParameterSpec('friction.static_band', 0.5,
-                      "a stuck joint's friction is within +- this; of its disturbance only "
-                      'what lies beyond it is the wrench\'s (eq. 15) [N m]', non_negative),
-        ParameterSpec('stuck_joint_weight', 0.0,
-                      "a joint at rest's weight in eq. 15's least squares; 1 with "
-                      "wrench_hold 0 = the paper's pseudo-inverse [-]",
-                      lambda v: None if isinstance(v, (int, float)) and not isinstance(v, bool)
-                      and 0 <= v <= 1 else 'must be a number in [0, 1]'),
-        ParameterSpec('stuck_memory', 0.01,
-                      'a joint counts as at rest this long after it last was [s]',
-                      non_negative),
-        ParameterSpec('wrench_hold', 0.03,
-                      'pull toward the last wrench of what the moving joints cannot see [m]',
-                      non_negative),
-        ParameterSpec('acceleration_cutoff', 0.0,
-                      'low-pass on the differenced velocities; 0 = none [rad/s]', non_negative),
-        ParameterSpec('wrench_damping', 1e-3,
-                      'damping of the pseudo-inverse of J^T (eq. 15); 0 = exact [-]',
-                      non_negative),
-        ParameterSpec('wheel_spin', True, "add the wheels' spin momentum rate [-]", _bool_check),
-        ParameterSpec('zmp_form', 'exact',
-                      "which DOB form /zmp publishes: 'exact' (single fraction) or 'paper' "
-                      '(eqs. 16-19 additive) [-]', one_of(*ZMP_FORMS)),
+    return dataclass_specs(ZmpObserverParams, ZMP_OBSERVER) + [
         ParameterSpec('marker_rate', 20.0, '/markers per second of sim time; 0 = off [Hz]',
                       non_negative),
-        ParameterSpec('max_dt', 0.1, 'a longer gap between states restarts the observer [s]',
-                      positive),
         ParameterSpec('pairing_window', 200,
                       'unpaired messages kept per topic while waiting for a partner [-]',
                       lambda v: None if isinstance(v, int) and not isinstance(v, bool)
@@ -113,15 +78,7 @@ def parameter_specs() -> list[ParameterSpec]:
 
 
 def observer_params(p: dict) -> ZmpObserverParams:
-    return ZmpObserverParams(
-        dob_cutoff=float(p['dob_cutoff']), coulomb_friction=float(p['friction.coulomb']),
-        friction_velocity_threshold=float(p['friction.velocity_threshold']),
-        acceleration_cutoff=float(p['acceleration_cutoff']),
-        wrench_damping=float(p['wrench_damping']), wheel_spin=bool(p['wheel_spin']),
-        zmp_form=str(p['zmp_form']), max_dt=float(p['max_dt']),
-        static_friction_band=float(p['friction.static_band']),
-        stuck_joint_weight=float(p['stuck_joint_weight']),
-        stuck_memory=float(p['stuck_memory']), wrench_hold=float(p['wrench_hold']))
+    return dataclass_values(ZmpObserverParams, p, ZMP_OBSERVER)
 
 
 class BadInput(ValueError):

@@ -4,7 +4,8 @@ Small interface, no rclpy: ``World(config, urdf_text)``, ``reset(...)``, ``step(
 ``state()``. Joints in ``JOINT_NAMES`` order (7 arm joints, left wheel, right wheel).
 
 Friction is PyBullet's velocity motor with ``targetVelocity = 0`` and a force limit: a Coulomb
-friction that also sticks (static 0.5 N m below ``stiction_velocity``, dynamic 0.3 N m above).
+friction that also sticks (``static_friction`` below ``stiction_velocity``, ``dynamic_friction``
+above; by default the robot's ``ARM_FRICTION``).
 The wheels get rolling resistance the same way, ``c_rr * N * R`` with N the wheel's normal force.
 """
 from __future__ import annotations
@@ -18,7 +19,8 @@ import numpy as np
 import pybullet as p
 
 from ..core.small_arrays import all_finite, floats
-from ..core.model import ARM_JOINTS, JOINT_NAMES, WHEEL_JOINTS, parse_urdf
+from ..core.model import ARM_FRICTION, ARM_JOINTS, JOINT_NAMES, WHEEL_JOINTS, parse_urdf
+from ..core.parameters import param
 
 N_JOINTS = len(JOINT_NAMES)
 WHEEL_LINKS = ('left_wheel_link', 'right_wheel_link')
@@ -27,23 +29,51 @@ CASTER_LINKS = ('caster_1_link', 'caster_2_link')
 
 @dataclass(frozen=True)
 class PlantConfig:
-    """Physics settings; units in brackets. Validated by ``validate()``."""
-    dt: float = 1e-3                       # [s] physics step (1 kHz)
-    gravity: float = 9.81                  # [m/s^2]
-    static_friction: float = 0.5           # [N m] arm joints, below stiction_velocity
-    dynamic_friction: float = 0.3          # [N m] arm joints, moving
-    stiction_velocity: float = 1e-3        # [rad/s]
-    rolling_resistance: float = 0.01       # [-] wheel rolling resistance coefficient
-    wheel_friction: float = 1.0            # [-] wheel-ground Coulomb coefficient
-    contact_stiffness: float = 1e7         # [N/m] wheel and caster contacts (tyre compliance)
-    contact_damping: float = 2e4           # [N s/m] (about critical for the robot's mass)
-    tilt_limit: float = 0.1                # [rad] base tilt reported as tipped
-    lift_time: float = 0.1                 # [s] a wheel off the ground this long is tipped
-                                           # (compliant contacts unload a light wheel for
-                                           # some ms in a bounce: that is not a tip)
-    settle_time: float = 0.3               # [s] braked settling on the ground at reset
-    solver_iterations: int = 100           # [-] PyBullet constraint solver iterations
-    gui: bool = False
+    """Physics settings (unit, description and bounds in each field's metadata).
+
+    Validated by ``validate()``. Exposed as the plant node's parameters of the same names
+    except ``contact_stiffness``, ``contact_damping`` and ``gui`` (a node parameter itself).
+    """
+
+    dt: float = field(default=1e-3, metadata=param(
+        's', 'physics step, one tick of sim time', minimum=0, exclusive_minimum=True,
+        maximum=0.01, read_only=True))
+    gravity: float = field(default=9.81, metadata=param(
+        'm/s^2', 'gravitational acceleration', minimum=0, exclusive_minimum=True,
+        read_only=True))
+    static_friction: float = field(default=ARM_FRICTION.static, metadata=param(
+        'N m', 'arm joint Coulomb friction below stiction_velocity', minimum=0, read_only=True))
+    dynamic_friction: float = field(default=ARM_FRICTION.dynamic, metadata=param(
+        'N m', 'arm joint Coulomb friction when moving (<= static_friction)', minimum=0,
+        read_only=True))
+    stiction_velocity: float = field(default=ARM_FRICTION.stiction_velocity, metadata=param(
+        'rad/s', 'arm joint speed below which static friction holds', minimum=0,
+        exclusive_minimum=True, read_only=True))
+    rolling_resistance: float = field(default=0.01, metadata=param(
+        '-', 'wheel rolling resistance coefficient c_rr (torque c_rr N R)', minimum=0,
+        read_only=True))
+    wheel_friction: float = field(default=1.0, metadata=param(
+        '-', 'wheel-ground Coulomb friction coefficient', minimum=0, read_only=True))
+    contact_stiffness: float = field(default=1e7, metadata=param(
+        'N/m', 'wheel and caster contact stiffness (tyre compliance)', minimum=0,
+        exclusive_minimum=True))
+    contact_damping: float = field(default=2e4, metadata=param(
+        'N s/m', 'wheel and caster contact damping (about critical for the robot)', minimum=0,
+        exclusive_minimum=True))
+    tilt_limit: float = field(default=0.1, metadata=param(
+        'rad', 'base tilt from vertical reported as tipped', minimum=0, exclusive_minimum=True,
+        read_only=True))
+    lift_time: float = field(default=0.1, metadata=param(
+        's sim time', 'a wheel off the ground this long is reported as tipped (a bounce '
+        'unloads a light wheel for milliseconds)', minimum=0, exclusive_minimum=True,
+        read_only=True))
+    settle_time: float = field(default=0.3, metadata=param(
+        's sim time', 'braked settling on the ground at start (before t = 0)', minimum=0,
+        read_only=True))
+    solver_iterations: int = field(default=100, metadata=param(
+        '-', 'PyBullet constraint solver iterations', minimum=1, integer=True,
+        read_only=True))
+    gui: bool = field(default=False, metadata=param('-', 'open the PyBullet GUI'))
 
     def validate(self) -> None:
         positive = ('dt', 'gravity', 'stiction_velocity', 'tilt_limit', 'lift_time',
