@@ -90,10 +90,12 @@ def link(name, m=None, com=None, diag=None, visual=None, collision=None):
     if visual is not None:
         origin, geom, material = visual
         mat = f'\n      <material name="{material}"/>' if material else ''
-        s += f'    <visual>\n      {origin}\n      <geometry>{geom}</geometry>{mat}\n    </visual>\n'
+        s += (f'    <visual>\n      {origin}\n      <geometry>{geom}</geometry>{mat}\n'
+              '    </visual>\n')
     if collision is not None:
         origin, geom, _ = collision
-        s += f'    <collision>\n      {origin}\n      <geometry>{geom}</geometry>\n    </collision>\n'
+        s += (f'    <collision>\n      {origin}\n      <geometry>{geom}</geometry>\n'
+              '    </collision>\n')
     return s + '  </link>\n'
 
 

@@ -39,7 +39,7 @@ def test_support_polygon_holds_desired_zmp_with_room():
     order = np.argsort(np.arctan2(pts[:, 1] - centre[1], pts[:, 0] - centre[0]))
     poly = pts[order]
     zmp = np.array([0.2, 0.0])
-    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+    for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
         edge = b - a
         normal = np.array([edge[1], -edge[0]]) / np.linalg.norm(edge)   # outward for CCW
         assert (a - zmp) @ normal > 0.15

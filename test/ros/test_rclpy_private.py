@@ -37,8 +37,7 @@ def test_qos_event_handlers_are_waitables_of_the_node(ros_domain):
     import rclpy
     from std_msgs.msg import String
 
-    from zmp_mm_control.ros.qos_events import (drop_qos_event_handlers,
-                                               restore_qos_event_handlers)
+    from zmp_mm_control.ros.qos_events import drop_qos_event_handlers, restore_qos_event_handlers
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=ros_domain)
     try:

@@ -28,8 +28,8 @@ class JointDisturbanceObserver:
         self.n = n
         self.cutoff = float(cutoff)
         self.estimate = np.zeros(n)      # dhat [N, N m]
-        self._momentum = None
-        self._h = None
+        self._momentum: np.ndarray | None = None
+        self._h: np.ndarray | None = None
 
     def reset(self) -> None:
         self.estimate = np.zeros(self.n)

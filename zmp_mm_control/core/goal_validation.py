@@ -23,9 +23,9 @@ from __future__ import annotations
 import hashlib
 import math
 import struct
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -99,7 +99,7 @@ class Workspace:
     margin: float = 0.05        # [m] kept off the fully stretched (singular) arm
 
     @classmethod
-    def from_model(cls, model, min_height: float = 0.05, margin: float = 0.05) -> 'Workspace':
+    def from_model(cls, model, min_height: float = 0.05, margin: float = 0.05) -> Workspace:
         q0 = np.zeros(model.model.nq)
         shoulder = model.frame_placement(q0, 'arm_link_2').translation
         tool = model.ee_placement(q0).translation
@@ -292,20 +292,21 @@ def validate_goal(goal: Goal, context: Context, limits: Limits, workspace: Works
         start_ns = stamp if stamp > now else now
         late = (now - stamp) / 1e9 if 0 < stamp < now else 0.0      # [s]
         if timed and late > 0:
-            last = waypoints[-1].time_from_start
+            times = [t for t in (w.time_from_start for w in waypoints) if t is not None]
+            last = times[-1]                  # timed: every point has its time
             if last <= late:
                 return _reject([Problem(
                     Code.STAMP_IN_PAST,
                     f'header.stamp is {late:.4g} s in the past: the whole trajectory '
                     f'({last:.4g} s) lies in the past')])
-            due = [i for i, w in enumerate(waypoints) if w.time_from_start <= late]
+            due = [i for i, t in enumerate(times) if t <= late]
             if due:
                 return _reject([Problem(
                     Code.INFEASIBLE_TIMING,
                     f'header.stamp is {late:.4g} s in the past: point {due[-1]} was due '
-                    f'{late - waypoints[due[-1]].time_from_start:.4g} s ago')])
-            waypoints = [Waypoint(w.position, w.quaternion, w.stop, w.time_from_start - late)
-                         for w in waypoints]
+                    f'{late - times[due[-1]]:.4g} s ago')])
+            waypoints = [Waypoint(w.position, w.quaternion, w.stop, t - late)
+                         for w, t in zip(waypoints, times, strict=True)]
         start = context.state_at(start_ns)
         problems = check_workspace(waypoints, start.position, context.base_pose, workspace)
         if problems:

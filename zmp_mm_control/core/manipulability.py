@@ -93,6 +93,10 @@ class ManipulabilityObserver:
         self.q_star = None
         self._stages_left = 0
 
+    def forget(self) -> None:
+        """Drop q* (the next update starts from the given configuration)."""
+        self.q_star = None
+
     def arm_jacobian(self, q: np.ndarray, rows: int | None = None) -> np.ndarray:
         """The arm's columns of the tool Jacobian (odom axes), task rows by default."""
         return self.model.ee_jacobian(q)[:rows or self.config.task_dims, ARM]
@@ -153,6 +157,7 @@ class ManipulabilityObserver:
         arm = None
         for _ in range(self.config.iterations):
             arm = self.iterate(q, target, arm)
+        assert arm is not None, 'ManipulabilityConfig.iterations must be >= 1'
         self.q_star = arm.copy()
         self._stages_left = 0
         return self.q_star
@@ -180,12 +185,13 @@ class ManipulabilityObserver:
         self._stages_left -= 1
         if self._stages_left > 0:
             return False
+        assert self._arm is not None
         self.q_star = self._arm.copy()
         return True
 
     # --- one iteration in two halves -----------------------------------------------------
     def _linearise(self, q: np.ndarray, target: pin.SE3, arm: np.ndarray | None
-                   ) -> '_Linearisation':
+                   ) -> _Linearisation:
         """The tool Jacobian at the iterate, its SVD and the Gauss-Newton step on the task."""
         qs = q.copy()
         if arm is not None:
@@ -205,7 +211,7 @@ class ManipulabilityObserver:
         return _Linearisation(arm=qs[ARM], J_arm=J_arm, vt=vt, kept=kept, step=step,
                               barrier_gradient=self._barrier_gradient(qs[ARM]))
 
-    def _ascend(self, lin: '_Linearisation') -> np.ndarray:
+    def _ascend(self, lin: _Linearisation) -> np.ndarray:
         """The linearisation's Gauss-Newton step plus the null-space ascent, within limits."""
         # (the barrier's part was computed with the linearisation: it balances the halves)
         gradient = (_log_manipulability_gradient(lin.J_arm, self.config.measure_rows)
@@ -230,15 +236,17 @@ class ManipulabilityObserver:
                 null = np.eye(7) - np.linalg.pinv(J) @ J
                 start[ARM] = np.clip(start[ARM] + spread * null @ rng.normal(size=7),
                                      self._lo, self._hi)
-            self.q_star = None
+            self.forget()
             for _ in range(iterations):
                 self.update(start, target)
             candidate = start.copy()
             candidate[ARM] = self.q_star
             value = self.objective(candidate)
             if np.linalg.norm(self._task_error(candidate, target)) < 1e-6 and value > best_value:
+                assert self.q_star is not None
                 best, best_value = self.q_star.copy(), value
         self.q_star = best if best is not None else self.q_star
+        assert self.q_star is not None
         return self.q_star
 
 

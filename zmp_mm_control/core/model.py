@@ -63,7 +63,7 @@ class UrdfFacts:
     each link's first collision geometry (xyz, rpy), by name."""
 
     joints: dict[str, UrdfJoint]
-    collision_origins: dict[str, tuple[tuple[float, ...], tuple[float, ...]]]
+    collision_origins: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]]
 
     def joint(self, name: str) -> UrdfJoint:
         """The joint called `name`; ValueError naming it when the URDF lacks it."""
@@ -88,12 +88,28 @@ class UrdfFacts:
         return self.joint(WHEEL_JOINTS[0]).effort
 
 
-def _xyz_rpy(elem) -> tuple[tuple[float, ...], tuple[float, ...]]:
+def _triple(text: str | None) -> tuple[float, float, float]:
+    x, y, z = (float(v) for v in (text or '0 0 0').split())
+    return x, y, z
+
+
+def _xyz_rpy(elem) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     origin = elem.find('origin') if elem is not None else None
     if origin is None:
         return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-    return (tuple(float(v) for v in origin.get('xyz', '0 0 0').split()),
-            tuple(float(v) for v in origin.get('rpy', '0 0 0').split()))
+    return _triple(origin.get('xyz')), _triple(origin.get('rpy'))
+
+
+def _limit(limit, key: str) -> float:
+    default = -math.inf if key == 'lower' else math.inf
+    return default if limit is None or limit.get(key) is None else float(limit.get(key))
+
+
+def _link(joint, tag: str) -> str:
+    elem = joint.find(tag)
+    if elem is None or not elem.get('link'):
+        raise ValueError(f"URDF joint {joint.get('name')!r} lacks its {tag}")
+    return str(elem.get('link'))
 
 
 @functools.lru_cache(maxsize=8)
@@ -104,15 +120,13 @@ def parse_urdf(urdf_text: str) -> UrdfFacts:
     for j in root.findall('joint'):
         xyz, rpy = _xyz_rpy(j)
         limit = j.find('limit')
-
-        def lim(key, limit=limit):
-            return float(limit.get(key, 'inf' if key != 'lower' else '-inf')) \
-                if limit is not None else (-math.inf if key == 'lower' else math.inf)
-        joints[j.get('name')] = UrdfJoint(
-            name=j.get('name'), type=j.get('type'), parent=j.find('parent').get('link'),
-            child=j.find('child').get('link'), xyz=xyz, rpy=rpy, lower=lim('lower'),
-            upper=lim('upper'), effort=lim('effort'), velocity=lim('velocity'))
-    collisions = {link.get('name'): _xyz_rpy(link.find('collision'))
+        name = str(j.get('name'))
+        joints[name] = UrdfJoint(
+            name=name, type=str(j.get('type')), parent=_link(j, 'parent'),
+            child=_link(j, 'child'), xyz=xyz, rpy=rpy, lower=_limit(limit, 'lower'),
+            upper=_limit(limit, 'upper'), effort=_limit(limit, 'effort'),
+            velocity=_limit(limit, 'velocity'))
+    collisions = {str(link.get('name')): _xyz_rpy(link.find('collision'))
                   for link in root.findall('link') if link.find('collision') is not None}
     return UrdfFacts(joints=joints, collision_origins=collisions)
 
@@ -167,7 +181,7 @@ class RobotModel:
         self.gravity = float(-self.model.gravity.linear[2])   # [m/s^2]
 
     @classmethod
-    def from_urdf(cls, path: str | Path | None = None) -> 'RobotModel':
+    def from_urdf(cls, path: str | Path | None = None) -> RobotModel:
         if path is None:
             from ..paths import urdf_path  # the package's nominal robot
             path = urdf_path()
@@ -197,7 +211,7 @@ class RobotModel:
         return pin.SE3(self.data.oMf[self.model.getFrameId(frame)])
 
     def ee_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """6 x 10 Jacobian of the end-effector [linear; angular] in odom axes (at the tool point)."""
+        """6 x 10 Jacobian of the tool [linear; angular] in odom axes (at the tool point)."""
         return pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id,
                                         pin.LOCAL_WORLD_ALIGNED).copy()
 

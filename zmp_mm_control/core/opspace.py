@@ -97,6 +97,7 @@ def _inverse_2x2_if_well_conditioned(A: np.ndarray, max_condition: float
         raise SingularTaskError('task inertia is not finite', float('inf'))
     inverse, condition = _inverse_2x2(a, b, c, d)
     _check_condition(condition, max_condition)
+    assert inverse is not None           # _check_condition raised on an infinite condition
     (p, q), (r, t) = inverse
     off = 0.5 * (q + r)            # 0.5 (A^-1 + A^-T): the diagonal stays, the rest averages
     return np.array([[p, off], [off, t]]), condition

@@ -28,7 +28,7 @@ class RobotParameters:
     wrist_length: float         # [m] arm_joint_6 to the tool point
 
     @classmethod
-    def from_model(cls, model: RobotModel) -> 'RobotParameters':
+    def from_model(cls, model: RobotModel) -> RobotParameters:
         q_home = np.concatenate([[0.0, 0.0, 0.0], ARM_HOME])
         links = {}
         for j in range(1, model.model.njoints):

@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from .controller import Reference
-from .controller import _rotation as rotation   # (x, y, z, w), normalised first
+from .controller import _rotation as rotation  # (x, y, z, w), normalised first
 
 
 def extrapolate(ref: Reference, tau: float) -> Reference:

@@ -23,7 +23,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -40,6 +40,8 @@ class SupportPolygon:
     """Convex, counter-clockwise vertices (n, 2) [m] in base_link and the links they come from."""
     vertices: np.ndarray
     names: tuple
+    _p0: np.ndarray = field(init=False, repr=False, compare=False)    # edge start points
+    _dir: np.ndarray = field(init=False, repr=False, compare=False)   # unit edge directions
 
     def __post_init__(self):
         v = np.asarray(self.vertices, float)
@@ -87,7 +89,8 @@ def convex_hull(points: np.ndarray) -> list[int]:
     def cross(o, a, b):
         return ((pts[a, 0] - pts[o, 0]) * (pts[b, 1] - pts[o, 1])
                 - (pts[a, 1] - pts[o, 1]) * (pts[b, 0] - pts[o, 0]))
-    lower, upper = [], []
+    lower: list[int] = []
+    upper: list[int] = []
     for i in order:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], i) <= 1e-12:
             lower.pop()

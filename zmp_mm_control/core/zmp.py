@@ -81,7 +81,7 @@ class ZmpSums:
             return np.array([math.nan, math.nan, 0.0])
         return np.array([self.num_x / self.den, self.num_y / self.den, 0.0])
 
-    def plus_angular(self, kdot: np.ndarray) -> 'ZmpSums':
+    def plus_angular(self, kdot: np.ndarray) -> ZmpSums:
         """The sums with an extra angular momentum rate kdot [N m] (odom axes) on the robot."""
         kdot = np.asarray(kdot, float)
         rate = self.momentum_rate.copy()
@@ -145,8 +145,8 @@ class ZmpCalculator:
             a_c = acc.linear + np.cross(acc.angular, c_local) + np.cross(w, v_c)  # classical
             x = oMi.act(c_local)                       # COM in odom
             xdd = R @ a_c
-            I = inertia.inertia                        # about the COM, local axes
-            kdot = R @ (I @ acc.angular + np.cross(w, I @ w))
+            inertia_c = inertia.inertia                # about the COM, local axes
+            kdot = R @ (inertia_c @ acc.angular + np.cross(w, inertia_c @ w))
             num_x += m * x[0] * (xdd[2] + g) - m * xdd[0] * x[2] - kdot[1]
             num_y += m * x[1] * (xdd[2] + g) - m * xdd[1] * x[2] + kdot[0]
             den += m * (xdd[2] + g)
@@ -205,9 +205,9 @@ class AccelerationEstimator:
         self.reset()
 
     def reset(self) -> None:
-        self._q = None
-        self._v = None
-        self._a = None
+        self._q: np.ndarray | None = None
+        self._v: np.ndarray | None = None
+        self._a: np.ndarray | None = None
 
     def update(self, q: np.ndarray, v: np.ndarray, dt: float):
         out = None

@@ -1,4 +1,4 @@
-"""composed: every node of a run in ONE process, spun by one executor (same topics, same results).
+r"""composed: every node of a run in ONE process, spun by one executor (same topics, same results).
 
     python -m zmp_mm_control.nodes.composed [--executor lean|single|events] \\
         --node plant --ros-args --params-file config/plant.yaml -p scenario:=paper \\
@@ -176,8 +176,7 @@ def main(argv=None) -> int:
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
-    from ..ros.common import (ParameterError, attach_timing, drop_qos_event_handlers,
-                          spin_profiled)
+    from ..ros.common import ParameterError, attach_timing, drop_qos_event_handlers, spin_profiled
 
     rclpy.init(args=['composed', *global_args])
     built, timings = [], []

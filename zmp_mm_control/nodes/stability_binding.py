@@ -13,8 +13,14 @@ from ..core.controller import BaseCommand, Reference
 from ..core.parameter_tables import STABILITY
 from ..core.stability import StabilityController, StabilityGains
 from ..core.support_polygon import support_polygon_from_urdf
-from ..ros.common import (ParameterError, ParameterSpec, dataclass_specs, dataclass_values,
-                          declare_parameters, is_bool)
+from ..ros.common import (
+    ParameterError,
+    ParameterSpec,
+    dataclass_specs,
+    dataclass_values,
+    declare_parameters,
+    is_bool,
+)
 
 
 class StabilityBinding:

@@ -4,9 +4,19 @@ qos.py (QoS profiles), stamps.py (stamps <-> ns), params.py (declared parameters
 runtime.py (executor, main runner), profiling.py (opt-in timing), qos_events.py (rclpy's QoS
 event handlers), diagnostics.py (/diagnostics).
 """
-from .params import (ParameterError, ParameterSpec, dataclass_specs, dataclass_values,
-                     declare_parameters, finite, in_range, is_bool, non_negative, one_of,
-                     positive)
+from .params import (
+                     ParameterError,
+                     ParameterSpec,
+                     dataclass_specs,
+                     dataclass_values,
+                     declare_parameters,
+                     finite,
+                     in_range,
+                     is_bool,
+                     non_negative,
+                     one_of,
+                     positive,
+)
 from .profiling import CallbackTiming, attach_timing, spin_profiled
 from .qos import CLOCK_QOS, LATCHED_QOS, STATE_QOS
 from .qos_events import drop_qos_event_handlers, restore_qos_event_handlers

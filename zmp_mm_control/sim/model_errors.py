@@ -33,11 +33,11 @@ class ModelErrors:
     payload_radius: float = 0.05
 
     @classmethod
-    def none(cls) -> 'ModelErrors':
+    def none(cls) -> ModelErrors:
         return cls()
 
     @classmethod
-    def default(cls) -> 'ModelErrors':
+    def default(cls) -> ModelErrors:
         """Errors that matter: ~1-2 cm COM offsets, +-10 % masses, +20 % inertias, a 1.5 kg
         payload 5 cm beyond the tool point (all on the arm: the base's own errors cannot be seen
         by joint observers and the paper's DOB does not claim them)."""
@@ -51,7 +51,7 @@ class ModelErrors:
             payload_mass=1.5, payload_offset=(0.0, 0.0, 0.05), payload_radius=0.05)
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> 'ModelErrors':
+    def from_dict(cls, d: dict | None) -> ModelErrors:
         """From a scenario's ``plant: model_errors:`` section (``default``/``none`` allowed)."""
         if d is None or d == 'default':
             return cls.default()
@@ -82,7 +82,8 @@ class ModelErrors:
                 if not (math.isfinite(s) and s > 0):
                     raise ValueError(f'model_errors.{label}[{name}] must be > 0, got {s}')
         if not (math.isfinite(self.payload_mass) and self.payload_mass >= 0):
-            raise ValueError(f'model_errors.payload_mass must be >= 0 [kg], got {self.payload_mass}')
+            raise ValueError('model_errors.payload_mass must be >= 0 [kg], '
+                             f'got {self.payload_mass}')
         if not (self.payload_radius > 0):
             raise ValueError('model_errors.payload_radius must be > 0 [m]')
 

@@ -21,7 +21,8 @@ import numpy as np
 from ..core.goal_spec import GoalSpec, GoalSpecError, goal_spec_from_dict
 from ..core.goal_validation import Context, Goal, GoalPoint, Workspace, validate_goal
 from ..core.stability import StabilityGains
-from ..core.trajectory import Limits, Trajectory, hold as hold_trajectory
+from ..core.trajectory import Limits, Trajectory
+from ..core.trajectory import hold as hold_trajectory
 from ..core.zmp_dob import ZmpObserverParams
 from ..paths import scenario_path
 from .closed_loop import ClosedLoop, LoopLog
@@ -110,7 +111,7 @@ def goal_of(spec: GoalSpec, position, quaternion) -> Goal:
     for wp in spec.waypoints:
         pos = wp.position
         if spec.relative:
-            pos = tuple(float(c) + d for c, d in zip(position, wp.position))
+            pos = tuple(float(c) + d for c, d in zip(position, wp.position, strict=True))
         if wp.orientation is not None:
             orientation = wp.orientation
         zero = ((0.0,) * 6,) if wp.stop else ()

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from ..core.small_arrays import all_finite, floats
 from ..core.model import ARM_FRICTION, ARM_JOINTS, JOINT_NAMES, WHEEL_JOINTS, parse_urdf
 from ..core.parameters import param
+from ..core.small_arrays import all_finite, floats
 
 N_JOINTS = len(JOINT_NAMES)
 WHEEL_LINKS = ('left_wheel_link', 'right_wheel_link')
@@ -201,7 +201,7 @@ class World:
         com_pos, com_orn = p.multiplyTransforms([x, y, 0.0], orn, *self._com_in_base)
         p.resetBasePositionAndOrientation(self.robot, com_pos, com_orn, physicsClientId=c)
         p.resetBaseVelocity(self.robot, [0, 0, 0], [0, 0, 0], physicsClientId=c)
-        for j, q in zip(self.arm_indices, arm):
+        for j, q in zip(self.arm_indices, arm, strict=True):
             p.resetJointState(self.robot, j, q, 0.0, physicsClientId=c)
         for j in self.wheel_indices:
             p.resetJointState(self.robot, j, 0.0, 0.0, physicsClientId=c)
