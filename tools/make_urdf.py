@@ -2,7 +2,7 @@
 """Generate urdf/mobile_manipulator.urdf: the nominal robot, inertias computed from geometry.
 
 Run from the repository root: ``python3 tools/make_urdf.py``. The URDF is committed; this
-script is how it was made, so that every inertia tensor is the one of its link's solid shape
+script makes it, so that every inertia tensor is the one of its link's solid shape
 (positive definite, triangle inequality) and a change of a dimension changes them all.
 
 Geometry (REP 103: x forward, y left, z up; metres, kilograms, radians):
@@ -164,6 +164,9 @@ def build() -> str:
 
 
 if __name__ == '__main__':
+    import argparse
+    argparse.ArgumentParser(description='Write urdf/mobile_manipulator.urdf from the geometry '
+                            'in this script (inertias of the link shapes).').parse_args()
     target = Path(__file__).resolve().parent.parent / 'urdf' / 'mobile_manipulator.urdf'
     target.write_text(build())
     print(f'wrote {target}')

@@ -131,8 +131,7 @@ class ManipulabilityObserver:
 
     def _barrier_gradient(self, qa: np.ndarray) -> np.ndarray:
         """The barrier is a sum of one-joint terms: its forward difference along each joint
-        is the difference of that joint's term, all seven at once (as the per-joint loop of
-        finite differences of the objective did)."""
+        is the difference of that joint's term, all seven at once."""
         at, ahead = self._log_inside(qa + self._at_and_ahead)
         return self.config.limit_barrier * ((ahead - at) / self.config.finite_difference)
 

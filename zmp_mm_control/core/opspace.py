@@ -69,9 +69,8 @@ def _inverse_if_well_conditioned(A: np.ndarray, max_condition: float
     """(the symmetrised A^-1, cond(A)) of a nearly symmetric A (J M^-1 J^T up to rounding).
 
     SingularTaskError if A is not finite, and unless 0 < cond < max_condition, the exact
-    condition number from the eigenvalues of A's symmetric part as before (the brake decision
-    must not move). 2 x 2 (the base task) in closed form. (An eigendecomposition giving the
-    inverse too was tried: no faster at 6 x 6, J Jtilde = I less exact.)
+    condition number from the eigenvalues of A's symmetric part (the brake decision depends on
+    it). 2 x 2 (the base task) in closed form.
     """
     if A.shape == (2, 2):
         return _inverse_2x2_if_well_conditioned(A, max_condition)

@@ -7,18 +7,8 @@
 * ``edge_distances(point)``: signed distance [m] of a ground point to each edge's line,
   positive inside; ``margin(point)``: the smallest one and its edge (the least-stable edge).
   Edge i runs from vertex i to vertex i + 1.
-* ``force_angle(...)``: the force-angle stability measure of Papadopoulos and Rey (ICRA 1996).
-  For each edge (tip-over axis) with unit direction a (counter-clockwise), l the perpendicular
-  from the COM to the axis, f_r and n_r the net force on the robot at its COM and the net moment
-  about its COM *without the support reactions* (gravity, inertia, external wrench):
-  ``f = (I - a a^T) f_r``, ``n = (a a^T) n_r``, ``f* = f + (l^ x n) / |l|`` (the moment as an
-  equivalent force couple), ``theta = sigma acos(f*^ . l^)`` with ``sigma = +1`` when f* points
-  to the inside of l (``(l^ x f*^) . a > 0`` for a counter-clockwise polygon; Papadopoulos
-  number clockwise and write the test the other way), ``d = -l + (l . f*^) f*^`` the shortest
-  vector from the axis to the line of f*, and ``beta = theta |d| |f*|`` [rad N m]. beta < 0 on
-  an edge: tipping about it. From the ZMP estimate: the ground reaction F_g acts at the ZMP (plus
-  a free moment about z, which has no component along a ground edge), so ``f_r = -F_g`` and
-  ``n_r = -(zmp - com) x F_g``.
+* ``force_angle(...)``: the force-angle stability measure of Papadopoulos and Rey (ICRA 1996),
+  per edge; beta < 0 on an edge: tipping about it (definition: docs/zmp.md, "Force-angle").
 """
 from __future__ import annotations
 

@@ -1,58 +1,12 @@
 """The multi-body zero moment point (eqs. 9-10) and the centre of mass (eq. 32), nominal model.
 
-Ground plane z = 0; odom axes; g = the model's gravity [m/s^2]. Everything is written as the two
-sums of eqs. 9-10 so that the observer can add its correction either the paper's way (eqs.
-16-19: ``N/D + delta``) or as one fraction (``(N + dN) / (D + dD)``)::
-
-    N_x = sum m_i x_i (zdd_i + g) - sum m_i xdd_i z_i - sum kdot_iy      [N m]
-    N_y = sum m_i y_i (zdd_i + g) - sum m_i ydd_i z_i + sum kdot_ix      [N m]
-    D   = sum m_i (zdd_i + g)                                            [N]
-    ZMP = (N_x / D, N_y / D, 0)
-
-``kdot_i = I_i omegadot_i + omega_i x I_i omega_i`` is the rate of body i's angular momentum
-about its own centre of mass in odom axes: the paper's ``I_iy thetadd_iy`` with the full
-inertia tensor and the gyroscopic term (they coincide for a body turning about one principal
-axis). ``D`` is also the vertical ground reaction, ``N`` the ground reaction's moment about the
-odom origin (up to sign): the sums are the centroidal momentum rate in disguise,
-
-    D = m (cdd_z + g),  N_x = c_x D - c_z m cdd_x - kdot_G,y,  N_y = c_y D - c_z m cdd_y + kdot_G,x
-
-with c the whole-body COM and kdot_G pinocchio's centroidal angular momentum rate
-(``computeCentroidalMomentumTimeVariation``). Both are implemented (``zmp_sums_multibody``,
-``zmp_sums_centroidal``) and agree to rounding (test/core/test_zmp.py); the centroidal one is
-one pinocchio call and is what the observer uses.
-
-Where the observer's accelerations come from
---------------------------------------------
-``AccelerationEstimator``: the backward difference of the measured velocities,
-``a_k = (v_k - v_{k-1}) / dt``, optionally low-passed (first order, cut-off in rad/s; 0 = none),
-used with the configuration of the *previous* sample. Why:
-
-* The nominal forward dynamics of the applied torque cannot give the base's acceleration: the
-  base is driven through wheel-ground contact forces the model does not have, and for the arm
-  it would return the *nominal* acceleration, hiding exactly the inertia and COM errors the
-  disturbance observer is there to see.
-* The ground reaction over a step is what changes the momentum over that step: the momentum at
-  two samples differenced over dt is the mean external force of the interval. ``(v_k -
-  v_{k-1}) / dt`` at ``q_{k-1}`` is that same momentum difference to first order in dt, for a
-  semi-implicit (symplectic Euler) integrator as a physics engine's exactly the acceleration the
-  contact forces of the step produced, and it is consistent with the joint disturbance
-  observer, whose raw estimate is the momentum difference of the same interval (core/dob.py).
-  So the ZMP stamped t_k is the ZMP of the interval (t_{k-1}, t_k], the one the plant's contact
-  solver reports as the centre of pressure at t_k.
-* No filter by default: a differentiated velocity is noisy on a real robot, but a lag on the
-  acceleration is a lag on the ZMP exactly when it matters (at the acceleration peaks). A
-  velocity that is measured noisily needs the cut-off (parameter ``acceleration_cutoff``).
-
-The wheels are not coordinates of the model (their mass rides on the base), but their spin
-angular momentum ``I_W (thetad_l + thetad_r)`` about the axle is real: at 1 m/s^2 it moves the
-ZMP by about 0.5 mm. ``wheel_momentum_rate`` adds it from the measured wheel rates.
-
-Frames: ``to_base_frame(point_odom, q)`` maps an odom point to ``base_link`` (origin on the
-ground in the middle of the wheel axle, x forward) with the base pose ``q[:3] = (x0, y0, psi0)``;
-z is unchanged (the ground is z = 0 in both). ``PlanarPose`` does the same for many points at one
-pose (one cos/sin), on Python floats: the observer runs at 1 kHz on 3-vectors, where numpy's
-per-call overhead (~1 us) would cost more than the arithmetic.
+Eqs. 9-10 are kept as two sums (``ZmpSums``: ``N_x, N_y, D``, ZMP = N / D) so that the observer
+can add its correction the paper's way or as one fraction; ``sums_centroidal`` computes them
+from pinocchio's centroidal momentum rate (used at run time), ``sums_multibody`` per link (the
+check). ``AccelerationEstimator``: backward-differenced velocities; ``wheel_momentum_rate``:
+the wheels' spin; ``to_base_frame`` / ``PlanarPose``: odom -> base_link on Python floats (1 kHz
+on 3-vectors, where numpy's per-call overhead would cost more than the arithmetic).
+Derivations and why the accelerations are differenced: docs/zmp.md, "Eqs. 9-10 as two sums".
 """
 from __future__ import annotations
 

@@ -3,7 +3,7 @@
 rclpy's SingleThreadedExecutor (7.1.6) rebuilds its wait set from every entity of every node on
 each wait (an ExitStack entry and a ``can_execute`` call per entity), wraps every callback in a
 Task with two guard-condition triggers (each of which wakes the next wait at once) and yields
-one callback per wait. In the lockstep loop that was the largest single cost of the node graph
+one callback per wait. In the lockstep loop that is the largest single cost of the node graph
 (docs/speed.md). This executor keeps the entities' handles entered for as long as the set of
 entities is unchanged, rebuilds only when a node is added or removed or an entity created or
 destroyed (rclpy calls ``executor.wake()`` then), and after each wait runs every ready entity

@@ -15,7 +15,7 @@ RCLPY_VERSION = '7.1.6'
 def drop_qos_event_handlers(node: Node) -> int:
     """Remove the default QoS event handlers rclpy gives every publisher and subscription
     (incompatible QoS / type warnings): the SingleThreadedExecutor rebuilds its wait set from
-    every waitable on every wait, two per endpoint, which was the largest single cost of the
+    every waitable on every wait, two per endpoint, the largest single cost of the
     lockstep loop (docs/speed.md). Returns how many were removed. Only EventHandlers are
     touched; other waitables stay. The composed process and ``run_node`` (one node a process)
     call it unless ZMP_QOS_EVENTS=1 (keep rclpy's incompatible-QoS warnings, e.g. to debug a
