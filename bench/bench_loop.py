@@ -19,7 +19,7 @@ of each, the ratios of wall time per tick (b)/(a) and (c)/(a), the CPU time per 
 run's processes and its ratio to the floor's (the figure to read when other jobs load the
 machine: it does not count time spent waiting for a core), per-node step times (median,
 p99 over ticks of the node's whole callback time for a tick, from ``ZMP_TIMING_DIR``
-instrumentation: ``ros/common.CallbackTiming``) and the CPU share of each process (utime +
+instrumentation: ``ros/profiling.CallbackTiming``) and the CPU share of each process (utime +
 stime from /proc/<pid>/stat over the same wall interval, in % of one core), and the wall time of
 one ``publish()`` of each per-tick topic (median, mean; the same instrumentation: across
 processes Fast DDS delivers inside the call, so this is what a hop costs). ``--profile DIR``
