@@ -63,11 +63,8 @@ def test_with_stability_control_the_robot_stays_upright(scenario):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    'not met: the 2.75 m/s^2 forward dash and hard stop with the 7.5 kg payload: with ZMP '
-    'shaping and break-away friction the plant does not report a tip, but the robot rocks on '
-    'its rear edge after the stop (the true CoP on the rear edge and at both rear corners, '
-    '8.40-8.63 s, least margin -0.99 mm; without break-away friction it tipped there, 8.57-8.67 '
-    's); eqs. 28-30 tip at 6.74 s. See docs/scenarios.md, "tipover_dash".'))
+    'not met: after the dash\'s hard stop the robot rocks on its rear edge (true CoP on it); '
+    'docs/scenarios.md, "tipover_dash"'))
 def test_with_stability_control_the_dash_stays_upright(dash):
     _check_upright(*_run(dash, stability=True))
 

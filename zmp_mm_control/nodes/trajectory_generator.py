@@ -28,8 +28,8 @@ from ..core.goal_validation import (Code, Context, Goal, GoalPoint, Problem, Ver
 from ..core.model import ARM_JOINTS, RobotModel, yaw_from_quaternion
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
 from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
-                      declare_parameters, in_range, non_negative, ns_to_stamp, positive,
-                      run_node, stamp_to_ns)
+                      declare_parameters, in_range, is_bool, non_negative, ns_to_stamp,
+                      positive, run_node, stamp_to_ns)
 from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'trajectory_generator'
@@ -76,7 +76,7 @@ def parameter_specs() -> list[ParameterSpec]:
                       'accepted | |q| - 1 | of goal orientations [-]', in_range(1e-9, 0.1)),
         ParameterSpec('blend', True,
                       'pass-through waypoints are blended (true) or stopped at (false) [-]',
-                      lambda v: None if isinstance(v, bool) else 'must be a boolean'),
+                      is_bool),
         ParameterSpec('control_period', 0.0,
                       'answer /clock ticks whose stamp is a multiple of this; 0 = every '
                       'tick [s]', non_negative),
