@@ -1,6 +1,6 @@
 """The rclpy internals ros/ relies on exist in the installed rclpy, which is the one they were
 written against (ros-jazzy-rclpy 7.1.6): a new rclpy fails here first, naming what to re-check
-(ros/lean_executor.py, ros/qos_events.py)."""
+(ros/lean_executor.py, ros/qos_events.py, ros/time_source.py)."""
 import inspect
 from importlib.metadata import version
 
@@ -30,6 +30,14 @@ def test_private_names_used_by_the_lean_executor_exist():
     assert 'self._callback_type' in inspect.getsource(rclpy.subscription.Subscription)
     assert 'self._futures' in inspect.getsource(rclpy.waitable.Waitable)
     assert hasattr(rclpy_implementation, 'WaitSet')
+
+
+def test_time_source_private_names_exist():
+    """ros/time_source.share_time_source: Node._time_source, TimeSource._clock_sub."""
+    import rclpy.node
+    import rclpy.time_source
+    assert 'self._time_source' in inspect.getsource(rclpy.node.Node)
+    assert 'self._clock_sub' in inspect.getsource(rclpy.time_source.TimeSource)
 
 
 def test_qos_event_handlers_are_waitables_of_the_node(ros_domain):

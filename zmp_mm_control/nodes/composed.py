@@ -111,30 +111,6 @@ def build_nodes(nodes: list[tuple[str, list[str]]], context=None) -> list:
     return built
 
 
-def share_time_source(built: list) -> int:
-    """One /clock subscription for every sim-time node of the process instead of one each.
-
-    rclpy gives every node with ``use_sim_time`` its own TimeSource and /clock subscription;
-    in one process they would all take and convert every /clock message. The first sim-time
-    node's TimeSource keeps its subscription and drives the other nodes' clocks too (the same
-    messages, so the same times); the others' subscriptions are destroyed. Returns how many.
-    """
-    shared = None
-    removed = 0
-    for node in built:
-        source = getattr(node, '_time_source', None)
-        if source is None or not source.ros_time_is_active or source._clock_sub is None:
-            continue
-        if shared is None:
-            shared = source
-            continue
-        node.destroy_subscription(source._clock_sub)
-        source._clock_sub = None
-        shared.attach_clock(node.get_clock())
-        removed += 1
-    return removed
-
-
 def destroy_nodes(built: list) -> None:
     from ..ros.common import restore_qos_event_handlers
     for node in reversed(built):
@@ -177,6 +153,7 @@ def main(argv=None) -> int:
     from rclpy.executors import ExternalShutdownException
 
     from ..ros.common import ParameterError, attach_timing, drop_qos_event_handlers, spin_profiled
+    from ..ros.time_source import share_time_source
 
     rclpy.init(args=['composed', *global_args])
     built, timings = [], []

@@ -2,7 +2,8 @@
 
 qos.py (QoS profiles), stamps.py (stamps <-> ns), params.py (declared parameters),
 runtime.py (executor, main runner), profiling.py (opt-in timing), qos_events.py (rclpy's QoS
-event handlers), diagnostics.py (/diagnostics).
+event handlers), time_source.py (one /clock subscription a process), diagnostics.py
+(/diagnostics).
 """
 from .params import (
                      ParameterError,
