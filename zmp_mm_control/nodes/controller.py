@@ -51,6 +51,7 @@ NODE_NAME = 'controller'
 _CDR_ERRORS = (cdr.CdrError, struct.error, ValueError)
 PENDING_LIMIT = 200   # [stamps] inputs kept while waiting for the rest of a tick
 
+
 def _check_config_field(name):
     def check(value):
         try:
