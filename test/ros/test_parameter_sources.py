@@ -88,10 +88,10 @@ def declared(context):
 
 
 def _same(a, b) -> bool:
+    """Equal values (a declared double array against a YAML list, 400 against 400.0)."""
     if isinstance(a, (list, tuple)) or hasattr(a, 'tolist'):
         return list(a) == list(b)
-    return a == b and type(a) is type(b) or (
-        isinstance(a, float) and isinstance(b, float) and a == b)
+    return a == b
 
 
 @pytest.mark.parametrize('node, cls, table, skip', SOURCES,
@@ -108,7 +108,7 @@ def test_dataclass_fields_are_declared_with_their_default_and_unit(declared, nod
         value, description = declared[node][ros_name]
         default = getattr(defaults, name)
         default = list(default) if isinstance(default, tuple) else default
-        assert _same(value, default) or value == default, \
+        assert _same(value, default), \
             f'{node} declares {ros_name} = {value!r}, {cls.__name__}.{name} = {default!r}'
         assert f'[{meta.unit}]' in description, (ros_name, description)
         checked += 1
@@ -131,7 +131,7 @@ def test_yaml_keys_are_declared_parameters_the_node_accepts(declared, context, n
     values = {**values, **BASE.get(node, {})}
     accepted = _build(node, context, values)        # a refused value raises, naming it
     for key, value in values.items():
-        assert _same(accepted[key][0], value) or accepted[key][0] == value, key
+        assert _same(accepted[key][0], value), key
 
 
 @pytest.mark.parametrize('node', [
@@ -144,7 +144,7 @@ def test_yaml_holds_only_what_a_deployment_changes(declared, node):
     values = yaml_values(node)
     repeated = sorted(k for k, v in values.items()
                       if k in declared[node] and k not in RCLPY_PARAMETERS
-                      and (_same(declared[node][k][0], v) or declared[node][k][0] == v))
+                      and _same(declared[node][k][0], v))
     assert not repeated, f'config/{node}.yaml repeats the declared defaults of {repeated}'
 
 
