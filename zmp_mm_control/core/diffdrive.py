@@ -14,6 +14,7 @@ coordinates is what the wheels can do.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,9 +101,9 @@ class WheelVelocityController:
     params: DiffDriveParameters
     K_v: float
 
-    def reference_acceleration(self, base_velocity_cmd: np.ndarray,
-                               base_acceleration_cmd: np.ndarray,
-                               wheel_velocity: np.ndarray) -> np.ndarray:
+    def reference_acceleration(self, base_velocity_cmd: Sequence[float] | np.ndarray,
+                               base_acceleration_cmd: Sequence[float] | np.ndarray,
+                               wheel_velocity: Sequence[float] | np.ndarray) -> np.ndarray:
         """Commands on [v0, psi0_dot] and their rates; wheel_velocity [thetad_r, thetad_l]."""
         return np.array(self.reference_acceleration_floats(
             base_velocity_cmd, base_acceleration_cmd, wheel_velocity))
