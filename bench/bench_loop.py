@@ -159,7 +159,8 @@ def run_graph(composed: bool, duration: float, work: Path, profile: Path | None,
         if len(us):
             steps[path.stem] = (float(np.median(us)), float(np.percentile(us, 99)), len(us))
         for topic, n, med, mean in zip(data['publish_topics'], data['publish_count'],
-                                       data['publish_median_us'], data['publish_mean_us']):
+                                       data['publish_median_us'], data['publish_mean_us'],
+                                       strict=True):
             if n >= steps.get(path.stem, (0, 0, 0))[2] // 2:      # the per-tick topics
                 publishes[(path.stem, str(topic))] = (float(med), float(mean), int(n))
     return {'name': name, 'wall': wall, 'sim': sim, 'rtf': sim / wall,

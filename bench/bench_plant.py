@@ -46,7 +46,7 @@ def bench_world(steps: int) -> dict:
         world.step(zero)
         times.append(time.perf_counter() - t0)
     world.close()
-    return dict(zip(('median_us', 'p99_us'), _stats(times)))
+    return dict(zip(('median_us', 'p99_us'), _stats(times), strict=True))
 
 
 def bench_node_in_process(steps: int, domain_id: int) -> dict:
@@ -56,8 +56,8 @@ def bench_node_in_process(steps: int, domain_id: int) -> dict:
     from sensor_msgs.msg import JointState
 
     from zmp_mm_control.core.model import JOINT_NAMES
-    from zmp_mm_control.ros.common import ns_to_stamp
     from zmp_mm_control.nodes.plant import PlantNode
+    from zmp_mm_control.ros.common import ns_to_stamp
     context = Context()
     rclpy.init(context=context, domain_id=domain_id, args=[])
     try:
@@ -85,9 +85,9 @@ class _Probe:
 
     def __init__(self, domain_id: int, respond: bool):
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
-        from diagnostic_msgs.msg import DiagnosticArray
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
 

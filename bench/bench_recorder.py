@@ -77,7 +77,8 @@ def main() -> int:
             runs = [run(args.ticks, 0.0, args.ticks, drain, tmp) for _ in range(args.repeat)]
             print(f'burst drain={drain}: {runs[0]["published"]} msgs, median throughput '
                   f'{statistics.median(r["throughput"] for r in runs):.0f} msg/s '
-                  f'(publisher {statistics.median(r["published"] / r["publish_s"] for r in runs):.0f}'
+                  '(publisher '
+                  f'{statistics.median(r["published"] / r["publish_s"] for r in runs):.0f}'
                   f' msg/s), lost {[r["lost"] for r in runs]}')
         runs = [run(2000, 1000.0, 100, 64, tmp) for _ in range(args.repeat)]
         print(f'1 kHz x 9 topics + /clock, publisher depth 100: {runs[0]["published"]} msgs per '

@@ -47,8 +47,7 @@ def motion(steps: int, dt: float = 1e-3):
 
 def bench_core(steps: int) -> dict:
     from zmp_mm_control.core.model import RobotModel
-    from zmp_mm_control.core.support_polygon import (force_angle_from_zmp,
-                                                     support_polygon_from_urdf)
+    from zmp_mm_control.core.support_polygon import force_angle_from_zmp, support_polygon_from_urdf
     from zmp_mm_control.core.zmp import ZmpCalculator
     from zmp_mm_control.core.zmp_dob import ZmpObserver
     model = RobotModel.from_urdf()
@@ -160,7 +159,7 @@ def bench_dds(steps: int, domain_id: int, log_dir: str) -> tuple[float, float]:
                 t0 = time.perf_counter()
                 js_pub.publish(js)
                 od_pub.publish(od)
-                if not probe.spin_until(lambda: t_ns in got, 5.0):
+                if not probe.spin_until(lambda t_ns=t_ns: t_ns in got, 5.0):
                     raise RuntimeError(f'no /zmp for {t_ns} ns')
                 times.append(got[t_ns] - t0)
         finally:

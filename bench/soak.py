@@ -80,7 +80,7 @@ def _slope(xs, ys) -> float:
     sxx = sum((x - mx) ** 2 for x in xs)
     if sxx == 0:
         return float('nan')
-    return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sxx
+    return sum((x - mx) * (y - my) for x, y in zip(xs, ys, strict=True)) / sxx
 
 
 @dataclass
@@ -114,7 +114,7 @@ def check_bag(bag: Path, steps: int) -> BagCheck:
         sec, nsec = unpack(data, 4)          # CDR: 4-byte header, then header.stamp
         stamps.append(sec * 1_000_000_000 + nsec)
     out.messages = len(stamps)
-    out.out_of_order = sum(1 for a, b in zip(stamps, stamps[1:]) if b < a)
+    out.out_of_order = sum(1 for a, b in zip(stamps, stamps[1:], strict=False) if b < a)
     distinct = sorted(set(stamps))
     out.distinct = len(distinct)
     if distinct:
@@ -129,7 +129,7 @@ def check_bag(bag: Path, steps: int) -> BagCheck:
     missing = [m for m in missing if m >= first]
     out.missing = len(missing)
     out.missing_stamps = missing[:10]
-    out.gaps = sum(1 for a, b in zip(distinct, distinct[1:]) if b - a != DT_NS)
+    out.gaps = sum(1 for a, b in zip(distinct, distinct[1:], strict=False) if b - a != DT_NS)
     out.counts = reader.message_counts()
     out.warnings = list(reader.warnings)
     return out
@@ -212,7 +212,8 @@ class SoakResult:
         if b is not None:
             lines += ['', f'/joint_states: plant published {b.published_states} states '
                           f'(0 .. {self.steps} ms); bag {b.messages} messages, {b.distinct} '
-                          f'distinct stamps, lost {b.missing} {[m // DT_NS for m in b.missing_stamps]}, '
+                          f'distinct stamps, lost {b.missing} '
+                          f'{[m // DT_NS for m in b.missing_stamps]}, '
                           f'gaps {b.gaps}, out of order {b.out_of_order}; before the '
                           f'recorder subscribed (start-up): {b.startup}; bag total '
                           f'{sum(b.counts.values())} messages on {len(b.counts)} topics; '

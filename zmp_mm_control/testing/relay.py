@@ -7,9 +7,9 @@ Start the controller with ``-r joint_commands:=joint_commands_raw``: the relay s
 state QoS. ``delay`` [s of SIM time, from /clock] holds each message until the clock has passed
 its arrival time + delay (realtime: the plant's clock runs on); ``wall_delay`` [s wall] holds
 it that long on the wall clock instead (lockstep: the sim clock waits for the command, so a
-sim-time delay would never end); both 0: forward at once; ``drop`` in [0, 1) drops that fraction of the
-messages, chosen by a seeded random generator (reproducible). Counts go to the log every second
-and at exit (``RELAY_DONE forwarded=N dropped=M``). A test helper, not part of the graph.
+sim-time delay would never end); both 0: forward at once; ``drop`` in [0, 1) drops that fraction
+of the messages, chosen by a seeded random generator (reproducible). Counts go to the log every
+second and at exit (``RELAY_DONE forwarded=N dropped=M``). A test helper, not part of the graph.
 """
 from __future__ import annotations
 
@@ -22,8 +22,15 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from ..ros.common import (CLOCK_QOS, STATE_QOS, ParameterSpec,
-                            declare_parameters, non_negative, run_node, stamp_to_ns)
+from ..ros.common import (
+    CLOCK_QOS,
+    STATE_QOS,
+    ParameterSpec,
+    declare_parameters,
+    non_negative,
+    run_node,
+    stamp_to_ns,
+)
 
 
 def _fraction(v):
