@@ -49,8 +49,11 @@ def test_diagnostics_names_levels_throttle_and_repeat(ros_domain):
         diag.publish(own)
         diag.publish(_array(OK))       # same level within the period: held back
         diag.publish(_array(ERROR))    # a level change: at once
-        spin(0.2)
-        assert [a.status[0].level for a in got] == [OK, ERROR]
+        deadline = time.monotonic() + 10
+        while len(got) < 2 and time.monotonic() < deadline:
+            spin(0.02)
+        # the second OK was held back: the ERROR is the second array to arrive
+        assert [a.status[0].level for a in got[:2]] == [OK, ERROR]
         st = got[0].status[0]
         assert st.name == 'diag_node: physics'
         assert st.hardware_id == 'pybullet' and st.message == 'm'
@@ -61,8 +64,11 @@ def test_diagnostics_names_levels_throttle_and_repeat(ros_domain):
         assert len(got) - n >= 2
         assert all(a.status[0].level == ERROR for a in got[n:])
         kept = _array(WARN, name='diag_node: input', hardware_id='observer')
-        diag.publish(kept)
-        spin(0.2)
+        diag.publish(kept)             # WARN after ERROR: a level change, at once
+        deadline = time.monotonic() + 10
+        while got[-1].status[0].level != WARN and time.monotonic() < deadline:
+            spin(0.02)
+        assert got[-1].status[0].level == WARN
         assert got[-1].status[0].name == 'diag_node: input'
         assert got[-1].status[0].hardware_id == 'observer'
         executor.shutdown()
