@@ -30,15 +30,18 @@ PUBLISHES = {
               '/plant/status', '/robot_description'),
     'zmp_observer': ('/zmp', '/zmp/classic', '/com', '/stability', '/markers',
                      '/support_polygon', '/zmp_observer/status'),
-    'trajectory_generator': ('/reference', '/planned_path', '/trajectory_status'),
-    'controller': ('/joint_commands', '/controller/ee_pose', '/controller/ee_twist',
-                   '/controller/base_command', '/controller/status'),
+    'trajectory_generator': ('/planned_trajectory', '/planned_path', '/trajectory_status'),
+    'controller': ('/joint_commands', '/reference', '/controller/ee_pose', '/controller/ee_twist',
+                   '/controller/base_command', '/controller/base_acceleration',
+                   '/controller/status'),
 }
 SUBSCRIBES = {
     'plant': ('/joint_commands',),
     'zmp_observer': ('/joint_states', '/odom'),
-    'trajectory_generator': ('/clock', '/joint_states', '/odom', '/goal_trajectory'),
-    'controller': ('/joint_states', '/odom', '/reference', '/zmp', '/com'),
+    'trajectory_generator': ('/clock', '/joint_states', '/odom', '/goal_trajectory',
+                             '/reference', '/controller/status', '/plant/status'),
+    'controller': ('/joint_states', '/odom', '/planned_trajectory', '/zmp', '/com',
+                   '/plant/status'),
 }
 
 

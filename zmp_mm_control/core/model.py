@@ -7,6 +7,9 @@ of the base, see ``diffdrive.py``. Velocities ``v = dq/dt`` with the same layout
 """
 from __future__ import annotations
 
+import functools
+import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +24,111 @@ BASE = slice(0, 3)
 ARM = slice(3, 10)
 EE_FRAME = 'ee_link'
 BASE_FRAME = 'base_link'
+
+
+
+
+@dataclass(frozen=True)
+class ArmFriction:
+    """The arm joints' Coulomb friction as identified on the robot (the plant's true friction by
+    default, the observer's and the controller's model of it)."""
+
+    static: float = 0.5                 # [N m] a joint at rest holds up to this
+    dynamic: float = 0.3                # [N m] a moving joint
+    stiction_velocity: float = 1e-3     # [rad/s] slower = at rest
+
+
+ARM_FRICTION = ArmFriction()
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """One URDF joint: origin in its parent link [m, rad]; limits (inf when absent)."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    xyz: tuple[float, float, float]
+    rpy: tuple[float, float, float]
+    lower: float
+    upper: float
+    effort: float
+    velocity: float
+
+
+@dataclass(frozen=True)
+class UrdfFacts:
+    """What the package reads from a URDF besides pinocchio's model: joints and the origin of
+    each link's first collision geometry (xyz, rpy), by name."""
+
+    joints: dict[str, UrdfJoint]
+    collision_origins: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]]
+
+    def joint(self, name: str) -> UrdfJoint:
+        """The joint called `name`; ValueError naming it when the URDF lacks it."""
+        if name not in self.joints:
+            raise ValueError(f'URDF lacks joint {name!r}')
+        return self.joints[name]
+
+    @property
+    def wheel_gauge(self) -> float:
+        """W [m]: distance between the driven wheels' axle origins."""
+        left, right = (self.joint(n).xyz for n in WHEEL_JOINTS)
+        return math.dist(left, right)
+
+    @property
+    def wheel_axle_height(self) -> float:
+        """[m] the wheels' axle above the base origin (on the ground): the wheel radius."""
+        return self.joint(WHEEL_JOINTS[0]).xyz[2]
+
+    @property
+    def wheel_effort_limit(self) -> float:
+        """[N m] a driven wheel's torque limit."""
+        return self.joint(WHEEL_JOINTS[0]).effort
+
+
+def _triple(text: str | None) -> tuple[float, float, float]:
+    x, y, z = (float(v) for v in (text or '0 0 0').split())
+    return x, y, z
+
+
+def _xyz_rpy(elem) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    origin = elem.find('origin') if elem is not None else None
+    if origin is None:
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    return _triple(origin.get('xyz')), _triple(origin.get('rpy'))
+
+
+def _limit(limit, key: str) -> float:
+    default = -math.inf if key == 'lower' else math.inf
+    return default if limit is None or limit.get(key) is None else float(limit.get(key))
+
+
+def _link(joint, tag: str) -> str:
+    elem = joint.find(tag)
+    if elem is None or not elem.get('link'):
+        raise ValueError(f"URDF joint {joint.get('name')!r} lacks its {tag}")
+    return str(elem.get('link'))
+
+
+@functools.lru_cache(maxsize=8)
+def parse_urdf(urdf_text: str) -> UrdfFacts:
+    """The URDF's joints and collision origins (parsed once per text)."""
+    root = ET.fromstring(urdf_text)
+    joints = {}
+    for j in root.findall('joint'):
+        xyz, rpy = _xyz_rpy(j)
+        limit = j.find('limit')
+        name = str(j.get('name'))
+        joints[name] = UrdfJoint(
+            name=name, type=str(j.get('type')), parent=_link(j, 'parent'),
+            child=_link(j, 'child'), xyz=xyz, rpy=rpy, lower=_limit(limit, 'lower'),
+            upper=_limit(limit, 'upper'), effort=_limit(limit, 'effort'),
+            velocity=_limit(limit, 'velocity'))
+    collisions = {str(link.get('name')): _xyz_rpy(link.find('collision'))
+                  for link in root.findall('link') if link.find('collision') is not None}
+    return UrdfFacts(joints=joints, collision_origins=collisions)
 
 
 def _planar_root() -> pin.JointModelComposite:
@@ -49,6 +157,10 @@ class RobotModel:
 
     def __init__(self, urdf_text: str):
         self.urdf_text = urdf_text
+        self.urdf = parse_urdf(urdf_text)
+        self.wheel_radius = self.urdf.wheel_axle_height        # [m]
+        self.wheel_gauge = self.urdf.wheel_gauge               # [m]
+        self.wheel_effort_limit = self.urdf.wheel_effort_limit  # [N m]
         full = pin.buildModelFromXML(urdf_text, _planar_root())
         wheel_ids = [full.getJointId(name) for name in WHEEL_JOINTS]
         self.wheel_axle_inertia = float(np.mean(
@@ -69,7 +181,7 @@ class RobotModel:
         self.gravity = float(-self.model.gravity.linear[2])   # [m/s^2]
 
     @classmethod
-    def from_urdf(cls, path: str | Path | None = None) -> 'RobotModel':
+    def from_urdf(cls, path: str | Path | None = None) -> RobotModel:
         if path is None:
             from ..paths import urdf_path  # the package's nominal robot
             path = urdf_path()
@@ -99,7 +211,7 @@ class RobotModel:
         return pin.SE3(self.data.oMf[self.model.getFrameId(frame)])
 
     def ee_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """6 x 10 Jacobian of the end-effector [linear; angular] in odom axes (at the tool point)."""
+        """6 x 10 Jacobian of the tool [linear; angular] in odom axes (at the tool point)."""
         return pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id,
                                         pin.LOCAL_WORLD_ALIGNED).copy()
 

@@ -69,9 +69,8 @@ def _inverse_if_well_conditioned(A: np.ndarray, max_condition: float
     """(the symmetrised A^-1, cond(A)) of a nearly symmetric A (J M^-1 J^T up to rounding).
 
     SingularTaskError if A is not finite, and unless 0 < cond < max_condition, the exact
-    condition number from the eigenvalues of A's symmetric part as before (the brake decision
-    must not move). 2 x 2 (the base task) in closed form. (An eigendecomposition giving the
-    inverse too was tried: no faster at 6 x 6, J Jtilde = I less exact.)
+    condition number from the eigenvalues of A's symmetric part (the brake decision depends on
+    it). 2 x 2 (the base task) in closed form.
     """
     if A.shape == (2, 2):
         return _inverse_2x2_if_well_conditioned(A, max_condition)
@@ -97,6 +96,7 @@ def _inverse_2x2_if_well_conditioned(A: np.ndarray, max_condition: float
         raise SingularTaskError('task inertia is not finite', float('inf'))
     inverse, condition = _inverse_2x2(a, b, c, d)
     _check_condition(condition, max_condition)
+    assert inverse is not None           # _check_condition raised on an infinite condition
     (p, q), (r, t) = inverse
     off = 0.5 * (q + r)            # 0.5 (A^-1 + A^-T): the diagonal stays, the rest averages
     return np.array([[p, off], [off, t]]), condition

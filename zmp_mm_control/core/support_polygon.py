@@ -7,26 +7,17 @@
 * ``edge_distances(point)``: signed distance [m] of a ground point to each edge's line,
   positive inside; ``margin(point)``: the smallest one and its edge (the least-stable edge).
   Edge i runs from vertex i to vertex i + 1.
-* ``force_angle(...)``: the force-angle stability measure of Papadopoulos and Rey (ICRA 1996).
-  For each edge (tip-over axis) with unit direction a (counter-clockwise), l the perpendicular
-  from the COM to the axis, f_r and n_r the net force on the robot at its COM and the net moment
-  about its COM *without the support reactions* (gravity, inertia, external wrench):
-  ``f = (I - a a^T) f_r``, ``n = (a a^T) n_r``, ``f* = f + (l^ x n) / |l|`` (the moment as an
-  equivalent force couple), ``theta = sigma acos(f*^ . l^)`` with ``sigma = +1`` when f* points
-  to the inside of l (``(l^ x f*^) . a > 0`` for a counter-clockwise polygon; Papadopoulos
-  number clockwise and write the test the other way), ``d = -l + (l . f*^) f*^`` the shortest
-  vector from the axis to the line of f*, and ``beta = theta |d| |f*|`` [rad N m]. beta < 0 on
-  an edge: tipping about it. From the ZMP estimate: the ground reaction F_g acts at the ZMP (plus
-  a free moment about z, which has no component along a ground edge), so ``f_r = -F_g`` and
-  ``n_r = -(zmp - com) x F_g``.
+* ``force_angle(...)``: the force-angle stability measure of Papadopoulos and Rey (ICRA 1996),
+  per edge; beta < 0 on an edge: tipping about it (definition: docs/zmp.md, "Force-angle").
 """
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+
+from .model import parse_urdf
 
 WHEEL_LINKS = ('left_wheel_link', 'right_wheel_link')
 CASTER_LINKS = ('caster_1_link', 'caster_2_link')
@@ -39,6 +30,8 @@ class SupportPolygon:
     """Convex, counter-clockwise vertices (n, 2) [m] in base_link and the links they come from."""
     vertices: np.ndarray
     names: tuple
+    _p0: np.ndarray = field(init=False, repr=False, compare=False)    # edge start points
+    _dir: np.ndarray = field(init=False, repr=False, compare=False)   # unit edge directions
 
     def __post_init__(self):
         v = np.asarray(self.vertices, float)
@@ -86,7 +79,8 @@ def convex_hull(points: np.ndarray) -> list[int]:
     def cross(o, a, b):
         return ((pts[a, 0] - pts[o, 0]) * (pts[b, 1] - pts[o, 1])
                 - (pts[a, 1] - pts[o, 1]) * (pts[b, 0] - pts[o, 0]))
-    lower, upper = [], []
+    lower: list[int] = []
+    upper: list[int] = []
     for i in order:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], i) <= 1e-12:
             lower.pop()
@@ -112,35 +106,26 @@ def _rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
                      [-sp, cp * sr, cp * cr]])
 
 
-def _origin(elem) -> tuple[np.ndarray, np.ndarray]:
-    o = elem.find('origin') if elem is not None else None
-    xyz = np.zeros(3) if o is None else np.array([float(s) for s in o.get('xyz', '0 0 0').split()])
-    rpy = (0.0, 0.0, 0.0) if o is None else tuple(float(s) for s in o.get('rpy', '0 0 0').split())
-    return _rpy_matrix(*rpy), xyz
-
-
 def contact_points_from_urdf(urdf_text: str, links=SUPPORT_LINKS) -> dict[str, np.ndarray]:
     """Ground contact point (x, y, 0) [m] in base_link of each support link at the neutral pose:
     the ground under the centre of its (first) collision geometry, i.e. under a wheel's axle
     and under a caster's sphere."""
-    root = ET.fromstring(urdf_text)
-    parent_of = {}
-    for joint in root.findall('joint'):
-        child = joint.find('child').get('link')
-        parent_of[child] = (joint.find('parent').get('link'), *_origin(joint))
-    link_elems = {link.get('name'): link for link in root.findall('link')}
+    urdf = parse_urdf(urdf_text)
+    parent_of = {j.child: j for j in urdf.joints.values()}
     out = {}
     for name in links:
-        if name not in link_elems:
-            raise ValueError(f'URDF lacks support link {name!r}')
-        R, p = _origin(link_elems[name].find('collision'))
+        if name not in urdf.collision_origins:
+            raise ValueError(f'URDF lacks support link {name!r} (with a collision geometry)')
+        xyz, rpy = urdf.collision_origins[name]
+        R, p = _rpy_matrix(*rpy), np.array(xyz)
         link = name
         while link != BASE_LINK:
             if link not in parent_of:
                 raise ValueError(f'support link {name!r} is not below {BASE_LINK!r}')
-            parent, Rj, pj = parent_of[link]
-            R, p = Rj @ R, Rj @ p + pj
-            link = parent
+            joint = parent_of[link]
+            Rj = _rpy_matrix(*joint.rpy)
+            R, p = Rj @ R, Rj @ p + np.array(joint.xyz)
+            link = joint.parent
         out[name] = np.array([p[0], p[1], 0.0])
     return out
 

@@ -39,6 +39,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from ..core.controller import (BaseCommand, Command, ControllerConfig, Observation, Reference,
                                WholeBodyController)
 from ..core.model import JOINT_NAMES, RobotModel, yaw_from_quaternion
+from ..core.parameter_tables import CONTROLLER, SPEED_SCALING
 from ..core.plan_executor import EXECUTING, PlanExecutor
 from ..core.sampled_trajectory import PlanSamples, SampledTrajectory
 from ..core.speed_scaling import SpeedScalingConfig, StabilitySignals
@@ -46,31 +47,13 @@ from ..core.support_polygon import support_polygon_from_urdf
 from ..core.trajectory import ReferenceSample
 from ..ros import cdr
 from ..ros.common import (LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
-                          declare_parameters, one_of, positive, run_node, stamp_to_ns)
+                          dataclass_specs, dataclass_values, declare_parameters, is_bool,
+                          one_of, positive, run_node, stamp_to_ns)
+from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'controller'
 _CDR_ERRORS = (cdr.CdrError, struct.error, ValueError)
 PENDING_LIMIT = 200   # [stamps] inputs kept while waiting for the rest of a tick
-
-_UNITS = {
-    'task': "'pose' (6-dof) or 'position' (3-dof) end-effector task",
-    'kp_position': '[1/s^2] K_Pr of eq. 20', 'kd_position': '[1/s] K_Dr of eq. 20',
-    'kp_orientation': '[1/s^2] orientation stiffness', 'kd_orientation': '[1/s]',
-    'base_share': "'consistent' (null-space inertia) or 'paper' (B_n of eq. 26)",
-    'wheel_velocity_gain': '[1/s] K_v of eq. 27',
-    'manipulability_p': '[1/s^2] P of eq. 40', 'manipulability_d': '[1/s] D of eq. 40',
-    'manipulability_period': '[ticks] between manipulability observer updates',
-    'joint_damping': '[1/s] arm damping in the last null space',
-    'dob_enabled': 'joint disturbance observer on every coordinate',
-    'dob_cutoff': '[rad/s] DOB cut-off', 'torque_rate_limit': '[N m/s] torque rate limit',
-    'max_condition': '[-] task singularity threshold',
-    'brake_arm_damping': '[N m s/rad] arm damping in the safe brake',
-    'brake_wheel_damping': '[N m s/rad] wheel damping in the safe brake',
-    'breakaway_friction': '[N m] identified friction given at once to an arm joint at rest '
-                          'that is to accelerate; 0 = off',
-    'breakaway_acceleration': '[rad/s^2] commanded joint acceleration that counts for it',
-    'breakaway_velocity': '[rad/s] slower = at rest',
-}
 
 
 def _check_config_field(name):
@@ -83,24 +66,6 @@ def _check_config_field(name):
     return check
 
 
-_SCALING_UNITS = {
-    'enabled': 'speed scaling on: stability slows the task (false: the plan at its own pace)',
-    'margin_slow': '[m] ZMP margin below which the task slows', 'margin_stop': '[m] ... stops',
-    'reach_slow': "[m] tool's projected reach change beyond which the task slows",
-    'reach_stop': '[m] ... stops', 'bearing_slow': "[rad] tool's projected bearing change "
-    'beyond which the task slows', 'bearing_stop': '[rad] ... stops',
-    'acceleration_limit': "[m/s^2] the plan's tool acceleration is scaled to at most this",
-    'preview': '[s] plan time looked ahead for that',
-    'preview_rate': '[1/s] largest rate at which the scaling falls for the preview',
-    'fall_rate': '[1/s] largest rate at which the scaling falls',
-    'rise_rate': '[1/s] largest rate at which it recovers',
-    'max_f_acceleration': "[1/s^2] bound on the scaling's second derivative",
-    'time_constant': "[s] the scaling's approach to its target",
-    'stall_timeout': '[s] scaling below stall_level this long aborts the plan',
-    'stall_level': '[-]',
-}
-
-
 def _check_scaling_field(name):
     def check(value):
         try:
@@ -111,27 +76,21 @@ def _check_scaling_field(name):
     return check
 
 
-def _is_bool(v):
-    return None if isinstance(v, bool) else 'must be a boolean'
-
-
 class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        defaults = ControllerConfig()
-        specs = [ParameterSpec(f.name, getattr(defaults, f.name), _UNITS.get(f.name, f.name),
-                               _check_config_field(f.name)) for f in fields(ControllerConfig)]
+        specs = dataclass_specs(ControllerConfig, CONTROLLER, check=_check_config_field)
         specs += [
             ParameterSpec('mode', 'lockstep', 'lockstep or realtime (docs/conventions.md)',
                           one_of('lockstep', 'realtime'), read_only=True),
             ParameterSpec('dt', 0.001, '[s] control period (the plant step, or a multiple)',
                           positive, read_only=True),
             ParameterSpec('use_reference', True, 'follow the plans on /planned_trajectory '
-                          '(false: hold in place)', _is_bool, read_only=True),
+                          '(false: hold in place)', is_bool, read_only=True),
             ParameterSpec('use_zmp', False, 'wait for /zmp and /com and steer the base with the '
-                          'stability controller (eqs. 28-31)', _is_bool, read_only=True),
+                          'stability controller (eqs. 28-31)', is_bool, read_only=True),
             ParameterSpec('stability_enabled', True, 'stability controller on (false: the '
-                          "reference's feed-forward only, the paper's ablation)", _is_bool),
+                          "reference's feed-forward only, the paper's ablation)", is_bool),
             ParameterSpec('watchdog_timeout', 0.02, '[s sim time] realtime: inputs older than '
                           'this are stale', positive),
             ParameterSpec('status_period', 0.1, '[s sim time] /controller/status period',
@@ -148,11 +107,7 @@ class ControllerNode(Node):
                           "the arm 'hold' (gravity-compensated, damped) or 'limp' (damped only)",
                           one_of('hold', 'limp')),
         ]
-        scaling = SpeedScalingConfig()
-        specs += [ParameterSpec(f'speed_scaling.{f.name}', getattr(scaling, f.name),
-                                _SCALING_UNITS.get(f.name, f.name), _check_scaling_field(f.name),
-                                read_only=True)
-                  for f in fields(SpeedScalingConfig)]
+        specs += dataclass_specs(SpeedScalingConfig, SPEED_SCALING, check=_check_scaling_field)
         self.values = declare_parameters(self, specs, on_change=self._on_change)
         self.model = RobotModel.from_urdf()
         self.core = WholeBodyController(self.model, self._config())
@@ -168,8 +123,8 @@ class ControllerNode(Node):
         self._stale = ''
         self._latest = {}
         self._used: dict = {}     # realtime: kind -> (stamp, value) of the last tick's inputs
-        self.plan_executor = PlanExecutor(SpeedScalingConfig(**{
-            f.name: self.values[f'speed_scaling.{f.name}'] for f in fields(SpeedScalingConfig)}))
+        self.plan_executor = PlanExecutor(dataclass_values(SpeedScalingConfig, self.values,
+                                                           SPEED_SCALING))
         self.polygon = support_polygon_from_urdf(self.model.urdf_text)
         self._tipped = ''             # the plant's tip report (latched): safe mode
         self._tracked: ReferenceSample | None = None   # the last tick's reference
@@ -186,6 +141,7 @@ class ControllerNode(Node):
         self.pub_status = self.create_publisher(DiagnosticArray, 'controller/status', 10)
         self.pub_reference = self.create_publisher(MultiDOFJointTrajectory, 'reference',
                                                    STATE_QOS)
+        self.diagnostics = Diagnostics(self, 'control loop', 'zmp_mm_control')
         # Every input is taken serialized and read with ros/cdr.py (no Python message objects
         # every tick); _on_state, _on_odom, ... take message objects (the fallback for a
         # buffer cdr.py does not read).
@@ -683,6 +639,7 @@ class ControllerNode(Node):
         arr.header.stamp = header_stamp
         arr.status = [status]
         self.pub_status.publish(arr)
+        self.diagnostics.publish(arr)
 
 
 def _vec(v) -> np.ndarray:

@@ -36,14 +36,15 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from ..core.model import JOINT_NAMES
+from ..core.model import JOINT_NAMES, parse_urdf
 from ..paths import urdf_path
 from ..sim.model_errors import ModelErrors, apply_model_errors
 from ..sim.plant_conditions import PlantConditions, load_plant_conditions
 from ..sim.world import CASTER_LINKS, WHEEL_LINKS, PlantConfig, PlantState, World
 from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
-                      declare_parameters, non_negative, ns_to_stamp, one_of, positive,
-                      run_node, stamp_to_ns)
+                      dataclass_specs, dataclass_values, declare_parameters, is_bool,
+                      non_negative, ns_to_stamp, one_of, positive, run_node, stamp_to_ns)
+from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'plant'
 N_JOINTS = len(JOINT_NAMES)
@@ -56,23 +57,8 @@ LOG_THROTTLE = 1.0          # [s wall] at most one rejection / stale log line th
 TIMING_WINDOW = 1000        # [steps] ring buffer of step timings for the status medians
 STATUS_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
 
-# PlantConfig fields exposed as parameters (same names): unit, description.
-_PHYSICS = {
-    'gravity': ('m/s^2', 'gravitational acceleration'),
-    'static_friction': ('N m', 'arm joint Coulomb friction below stiction_velocity'),
-    'dynamic_friction': ('N m', 'arm joint Coulomb friction when moving (<= static_friction)'),
-    'stiction_velocity': ('rad/s', 'arm joint speed below which static friction holds'),
-    'rolling_resistance': ('-', 'wheel rolling resistance coefficient c_rr (torque c_rr N R)'),
-    'wheel_friction': ('-', 'wheel-ground Coulomb friction coefficient'),
-    'tilt_limit': ('rad', 'base tilt from vertical reported as tipped'),
-    'lift_time': ('s sim time', 'a wheel off the ground this long is reported as tipped'),
-    'settle_time': ('s sim time', 'braked settling on the ground at start (before t = 0)'),
-    'solver_iterations': ('-', 'PyBullet constraint solver iterations (>= 1)'),
-}
-
-
-def _is_bool(v) -> str | None:
-    return None if isinstance(v, bool) else 'must be a boolean'
+# PlantConfig fields that are no plant parameter (gui is one of the node's, below).
+_NOT_PARAMETERS = ('contact_stiffness', 'contact_damping', 'gui')
 
 
 def _is_str(v) -> str | None:
@@ -110,22 +96,14 @@ def _gate_check(v) -> str | None:
     return None
 
 
-def _int_at_least_one(v) -> str | None:
-    return None if isinstance(v, int) and not isinstance(v, bool) and v >= 1 \
-        else 'must be an integer >= 1'
-
-
 def parameter_specs() -> list[ParameterSpec]:
     """Every plant parameter: name, default, description with its unit, check."""
-    defaults = PlantConfig()
     specs = [
         ParameterSpec('mode', 'lockstep',
                       'lockstep: step on each command stamped with the current sim time; '
                       'realtime: step on the wall clock with the newest command [-]',
                       one_of('lockstep', 'realtime'), read_only=True),
-        ParameterSpec('dt', defaults.dt, 'physics step, one tick of sim time [s]', _dt_check,
-                      read_only=True),
-        ParameterSpec('gui', False, 'open the PyBullet GUI (needs a display) [-]', _is_bool,
+        ParameterSpec('gui', False, 'open the PyBullet GUI (needs a display) [-]', is_bool,
                       read_only=True),
         ParameterSpec('scenario', '',
                       "scenario whose 'plant:' section sets model errors and the initial pose: "
@@ -155,22 +133,15 @@ def parameter_specs() -> list[ParameterSpec]:
                       'stop stepping (braked, final status) at this sim time; 0 = forever '
                       '[s sim time]', non_negative, read_only=True),
     ]
-    for name, (unit, text) in _PHYSICS.items():
-        check = _int_at_least_one if name == 'solver_iterations' else non_negative
-        specs.append(ParameterSpec(name, getattr(defaults, name), f'{text} [{unit}]', check,
-                                   read_only=True))
+    specs += [s for s in dataclass_specs(PlantConfig, check=lambda name: _dt_check
+                                         if name == 'dt' else None)
+              if s.name not in _NOT_PARAMETERS]
     return specs
 
 
 def _arm_limits(urdf_text: str) -> tuple[np.ndarray, np.ndarray]:
-    import xml.etree.ElementTree as ET
-    joints = {j.get('name'): j for j in ET.fromstring(urdf_text).findall('joint')}
-    lower, upper = [], []
-    for name in JOINT_NAMES[:7]:
-        limit = joints[name].find('limit')
-        lower.append(float(limit.get('lower', '-inf')))
-        upper.append(float(limit.get('upper', 'inf')))
-    return np.array(lower), np.array(upper)
+    joints = [parse_urdf(urdf_text).joint(name) for name in JOINT_NAMES[:7]]
+    return np.array([j.lower for j in joints]), np.array([j.upper for j in joints])
 
 
 # --- command validation --------------------------------------------------------------------
@@ -283,9 +254,7 @@ class PlantNode(Node):
         self.mode = p['mode']
         self.lockstep = self.mode == 'lockstep'
         try:
-            config = PlantConfig(dt=float(p['dt']), gui=bool(p['gui']),
-                                 **{k: (int(p[k]) if k == 'solver_iterations' else float(p[k]))
-                                    for k in _PHYSICS})
+            config = dataclass_values(PlantConfig, p, gui=bool(p['gui']))
             config.validate()
         except ValueError as exc:   # PlantConfig's cross checks name the parameter
             raise ParameterError(str(exc)) from None
@@ -360,6 +329,7 @@ class PlantNode(Node):
         self.pub_ee = self.create_publisher(PoseStamped, 'ground_truth/ee_pose', STATE_QOS)
         self.pub_cop = self.create_publisher(PointStamped, 'ground_truth/cop', STATE_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'plant/status', STATUS_QOS)
+        self.diagnostics = Diagnostics(self, 'physics', 'pybullet')
         self.pub_description = self.create_publisher(String, 'robot_description', LATCHED_QOS)
         self._make_messages()
         self.pub_description.publish(String(data=nominal))
@@ -541,6 +511,7 @@ class PlantNode(Node):
             st.level, st.message = DiagnosticStatus.OK, 'running'
         self._status_msg.header.stamp = ns_to_stamp(self._t_ns)
         self.pub_status.publish(self._status_msg)
+        self.diagnostics.publish(self._status_msg)
 
     # --- stepping ----------------------------------------------------------------------
     def _step(self, effort: np.ndarray | None) -> None:

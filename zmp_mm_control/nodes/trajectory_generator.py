@@ -31,8 +31,9 @@ from ..core.model import ARM_JOINTS, RobotModel, yaw_from_quaternion
 from ..core.sampled_trajectory import sample_plan
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
 from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
-                          declare_parameters, in_range, ns_to_stamp, positive, run_node,
-                          stamp_to_ns)
+                          declare_parameters, in_range, is_bool, ns_to_stamp, positive,
+                          run_node, stamp_to_ns)
+from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'trajectory_generator'
 # Deep enough that a burst of goals is queued, not dropped unseen: a KEEP_LAST reader that is
@@ -78,7 +79,7 @@ def parameter_specs() -> list[ParameterSpec]:
                       'accepted | |q| - 1 | of goal orientations [-]', in_range(1e-9, 0.1)),
         ParameterSpec('blend', True,
                       'pass-through waypoints are blended (true) or stopped at (false) [-]',
-                      lambda v: None if isinstance(v, bool) else 'must be a boolean'),
+                      is_bool),
         ParameterSpec('plan_spacing', 0.02,
                       'time between the samples of /planned_trajectory [s] (the controller '
                       'interpolates them exactly to about 1 um)', in_range(0.001, 0.1)),
@@ -149,6 +150,7 @@ class TrajectoryGenerator(Node):
         self.pub_path = self.create_publisher(Path, 'planned_path', LATCHED_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'trajectory_status',
                                                 LATCHED_QOS)
+        self.diagnostics = Diagnostics(self, 'goal', 'ee_link')
         self.create_subscription(Clock, 'clock', self._on_clock, CLOCK_QOS)
         # The state is needed only for the pose to start from before the controller tracks
         # anything, and to validate a goal: taken serialized, deserialized only then.
@@ -432,6 +434,7 @@ class TrajectoryGenerator(Node):
         arr.header.stamp = ns_to_stamp(stamp_ns)
         arr.status = [st]
         self.pub_status.publish(arr)
+        self.diagnostics.publish(arr)
 
     def _publish_plan(self, goal: _ActiveGoal) -> None:
         samples = sample_plan(goal.trajectory, self._plan_spacing)
