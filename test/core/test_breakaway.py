@@ -69,18 +69,29 @@ def test_joints_at_rest_get_the_friction_in_the_commanded_direction(model):
 
 
 def test_the_dob_is_told_the_break_away_torque_is_not_a_disturbance(model):
-    """Next tick, each controller measures the torque it applied: the break-away controller's
-    DOB, told to take its break-away torque out, estimates the same disturbance as the other's."""
-    with_ba = WholeBodyController(model, ControllerConfig(torque_rate_limit=1e9))
+    """Each controller measures the torque it applied: the break-away controller's DOB, told to
+    take its break-away torque out, estimates the same disturbance as the other's. Tick 1 gives
+    the DOBs their first sample (an applied torque is known from the start), tick 2 their first
+    estimate; a DOB that were not told (the same controller with the break-away forgotten
+    before tick 2) differs by (1 - exp(-g dt)) of the break-away torque."""
+    config = ControllerConfig(torque_rate_limit=1e9)
+    with_ba = WholeBodyController(model, config)
+    forgot = WholeBodyController(model, config)
     without = WholeBodyController(model, ControllerConfig(torque_rate_limit=1e9,
                                                           breakaway_friction=0.0))
-    obs, ref = _tick(model)
-    first_a = with_ba.step(obs, ref, None, 1e-3)
-    first_b = without.step(obs, ref, None, 1e-3)
-    assert np.abs(first_a.effort - first_b.effort).max() > 0.2
-    second_a = with_ba.step(_tick(model, first_a.effort)[0], ref, None, 1e-3)
-    second_b = without.step(_tick(model, first_b.effort)[0], ref, None, 1e-3)
-    np.testing.assert_allclose(second_a.disturbance, second_b.disturbance, atol=1e-9)
+    obs, ref = _tick(model, applied=np.zeros(9))
+    first = [c.step(obs, ref, None, 1e-3) for c in (with_ba, forgot, without)]
+    assert np.abs(first[0].effort - first[2].effort).max() > 0.2
+    forgot._breakaway = None
+    second = [c.step(_tick(model, f.effort)[0], ref, None, 1e-3)
+              for c, f in zip((with_ba, forgot, without), first)]
+    told, untold, plain = (s.disturbance for s in second)
+    expected_gap = (1 - np.exp(-config.dob_cutoff * 1e-3)) * config.breakaway_friction
+    print(f'\nDOB estimate (arm) {np.round(plain[2:], 3)} N m; a DOB not told differs by '
+          f'{np.abs(untold - plain).max():.3f} N m (expected {expected_gap:.3f})')
+    assert np.abs(plain).max() > 0.05               # an estimate, not the zeros of a first sample
+    np.testing.assert_allclose(told, plain, atol=1e-9)
+    assert np.abs(untold - plain).max() == pytest.approx(expected_gap, rel=1e-6)
 
 
 def test_off_and_bad_parameters():

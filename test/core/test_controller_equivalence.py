@@ -78,12 +78,13 @@ class _ReferenceDOB:
         self._h = None
 
     def update(self, M, h, tau_applied, qd, dt):
-        momentum = M @ qd
+        # eq. 11's momentum balance (core/dob.py): the inertia's change M_k - M_{k-1} is taken
+        # out of the momentum difference, which leaves M_{k-1} (qd_k - qd_{k-1})
         if self._momentum is not None:
-            raw = tau_applied - self._h - (momentum - self._momentum) / dt
+            raw = tau_applied - self._h - self._momentum @ (qd - self._qd) / dt
             a = math.exp(-self.cutoff * dt)
             self.estimate = a * self.estimate + (1.0 - a) * raw
-        self._momentum = momentum
+        self._momentum, self._qd = np.array(M), np.array(qd)
         self._h = np.array(h, dtype=float)
         return self.estimate
 

@@ -3,13 +3,15 @@
 import numpy as np
 import pytest
 
-from fault_helpers import (DT_NS, RT_FACTOR, assert_not_tipped, ee_track, kill, ns, sim_now,
-                           start_moving, status_values, unexpected_dead, wait_sim,
-                           watchdog_brakes)
+from fault_helpers import (DT_NS, RT_FACTOR, assert_not_tipped, ee_track, hold_reference, kill,
+                           ns, send_goal, sim_now, start_run, status_values, subscribe_all,
+                           unexpected_dead, wait_sim, wait_status, watchdog_brakes)
+from zmp_mm_control.launch import ProcessGraph
 
 STOP_DECELERATION = 1.0     # [m/s^2] the controller's default stop_deceleration
 STOP_RAMP = 0.1             # [s] the controller's default stop_ramp_time
 WATCHDOG = 0.02             # [s sim time] the controller's default watchdog_timeout
+ATTEMPTS = 3                # a run whose controller stalled past the plant's watchdog is redone
 
 
 def smoothed_derivative(t, x, window: int, dt: float = DT_NS * 1e-9):
@@ -22,17 +24,53 @@ def smoothed_derivative(t, x, window: int, dt: float = DT_NS * 1e-9):
                                                       span[:, None])[whole]
 
 
-def test_generator_sigkill_stops_the_tool_smoothly_and_holds(graph, probe):
-    _, _, t_goal = start_moving(graph, probe, (0.3, 0.0, 0.0))
+def _kill_generator_while_cruising(graph, probe, subscribe: bool) -> list[str]:
+    """Graph up, a 0.3 m goal, the generator SIGKILLed while cruising, 1.2 s of sim time on:
+    the plant's watchdog brakes of the run (none: the controller's stop is measurable)."""
+    start_run(graph, realtime=True)
+    if subscribe:
+        subscribe_all(probe)
+    start = hold_reference(probe)
+    wait_status(probe, '/plant/status', lambda s: s['braking'] == 'false', 60)
+    send_goal(probe, start, (0.3, 0.0, 0.0))
+    t_goal = sim_now(probe)
     wait_sim(probe, graph, t_goal + 400_000_000, timeout=120)    # cruising
     assert kill(graph.nodes['trajectory_generator']) == -9
     t_kill = sim_now(probe)
     wait_sim(probe, graph, t_kill + 1_200_000_000, timeout=180)   # stop (~0.3 s) + settle
-    brakes = watchdog_brakes(graph)
-    if brakes:   # not the controller's stop: the plant's watchdog took over (a stall)
-        pytest.skip(f'the controller stalled for more than the plant\'s watchdog (20 ms of sim '
-                    f'time, {0.02 / RT_FACTOR:.1f} s of wall time here) and the plant braked: '
-                    f'the stop is not measurable in this run: {brakes}')
+    return watchdog_brakes(graph)
+
+
+def test_generator_sigkill_stops_the_tool_smoothly_and_holds(graph, probe, ros_domain,
+                                                             tmp_path):
+    """A run in which the controller stalled for more than the plant's watchdog (20 ms of sim
+    time, 0.4 s of wall time at RT_FACTOR) is the plant's brake, not the controller's stop: it
+    is redone on a fresh graph, up to ATTEMPTS runs; if every one stalled, the test fails."""
+    runs, current = [], graph
+    try:
+        for attempt in range(ATTEMPTS):
+            if attempt:
+                current.stop(timeout=3.0)
+                for messages in probe.messages.values():
+                    messages.clear()
+                current = ProcessGraph(ros_domain, tmp_path / f'logs_retry{attempt}')
+            brakes = _kill_generator_while_cruising(current, probe, subscribe=attempt == 0)
+            runs.append(brakes)
+            if not brakes:
+                break
+            print(f'run {attempt + 1}: the plant\'s watchdog braked ({brakes[0]}); again')
+        else:
+            pytest.fail(f'in all {ATTEMPTS} runs the controller stalled for more than the '
+                        f'plant\'s watchdog ({WATCHDOG} s of sim time, '
+                        f'{WATCHDOG / RT_FACTOR:.1f} s of wall time here) and the plant braked: '
+                        f'the stop was never measurable: {[r[0] for r in runs]}')
+        _check_the_stop(current, probe)
+    finally:
+        if current is not graph:
+            current.stop(timeout=3.0)
+
+
+def _check_the_stop(graph, probe):
     refs = probe.messages['/reference']
     t_ref = max(ns(m) for m in refs)
     last = max(refs, key=ns).points[0].velocities[0].linear

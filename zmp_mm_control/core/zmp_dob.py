@@ -10,9 +10,9 @@ One sample at a time, ``ZmpObserver(model, params).update(q, v, tau_arm, dt, whe
 2. Joint disturbance torques of the 7 arm joints (eqs. 11-14) with ``core.dob``'s momentum
    observer over the *arm rows* of the 10-dof nominal dynamics: ``p_a = A[3:, :] v`` (so the
    inertial coupling with the accelerating base is part of the nominal model, and what the
-   payload and the link errors add to it is in the estimate). The observer is told
-   ``h' = g - C^T v`` instead of ``h``: with ``p' = A v' + Adot v`` and ``Adot = C + C^T`` this
-   makes its momentum balance exact at any joint speed (the plain ``h`` leaves ``-Adot v`` in
+   payload and the link errors add to it is in the estimate). Its momentum balance is eq. 11's,
+   ``p_a' = tau - (g - C^T v)_a - d`` (``core.dob`` takes ``Adot v`` out of the momentum
+   difference, so it is exact at any joint speed; the plain ``h`` would leave ``-Adot v`` in
    the estimate). The torque is the applied one (/joint_states.effort: the torque that acted
    over the interval) minus the identified friction ``tau_fri = coulomb sign(qd)`` for a joint
    moving faster than ``friction_velocity_threshold``. At rest the static friction is anywhere
@@ -60,8 +60,8 @@ import pinocchio as pin
 from .dob import JointDisturbanceObserver
 from .small_arrays import all_finite
 from .model import ARM, NQ, RobotModel
-from .zmp import (AccelerationEstimator, PlanarPose, ZmpCalculator, ZmpSums, xyz_floats,
-                  vector_to_base_frame, wheel_momentum_rate)
+from .zmp import (PlanarPose, ZmpCalculator, ZmpSums, xyz_floats, vector_to_base_frame,
+                  wheel_momentum_rate)
 
 ZMP_FORMS = ('paper', 'exact', 'classic')   # classic: no DOB correction (ablation)
 
@@ -75,6 +75,9 @@ class ZmpObserverParams:
     coulomb_friction: float = 0.3              # [N m] identified arm-joint friction, moving
     friction_velocity_threshold: float = 1e-3  # [rad/s] below it a joint is at rest
     acceleration_cutoff: float = 0.0          # [rad/s] low-pass on the differenced v; 0 = none
+    acceleration_window: int = 2               # [samples] v differenced over 1 or 2 intervals
+                                               # (1: a torque chatter at period 2 read ~15x
+                                               # what it moves the plant's CoP; docs/zmp.md)
     wrench_damping: float = 1e-3               # [-] lambda of the damped pseudo-inverse
     wheel_spin: bool = True                    # add the wheels' spin momentum rate
     zmp_form: str = 'exact'                    # which form zmp_selected is: paper | exact
@@ -105,10 +108,12 @@ class ZmpObserverParams:
             ('static_friction_band', _num(self.static_friction_band)
              and self.static_friction_band >= 0, '>= 0'),
             ('max_dt', _num(self.max_dt) and self.max_dt > 0, '> 0'),
+            ('acceleration_window', self.acceleration_window in (1, 2)
+             and not isinstance(self.acceleration_window, bool), '1 or 2 (samples)'),
         )
         for name, ok, rule in checks:
             if not ok:
-                raise ValueError(f'ZMP observer parameter {name} must be a finite number {rule}, '
+                raise ValueError(f'ZMP observer parameter {name} must be {rule}, '
                                  f'got {getattr(self, name)!r}')
         if self.stuck_joint_weight < 1 and self.wrench_damping == 0 and self.wrench_hold == 0:
             raise ValueError('ZMP observer parameters: with stuck_joint_weight < 1, '
@@ -144,6 +149,46 @@ def tool_wrench(J: np.ndarray, d: np.ndarray, weights: np.ndarray, band: float,
             break
         edge = np.where(beyond, np.sign(r), edge)
     return -u
+
+
+class WindowAcceleration:
+    """Accelerations of the last ``window`` (1 or 2) sampling intervals, optionally
+    low-passed at ``cutoff`` [rad/s] (0: not filtered).
+
+    ``update(q, v, dt, extra)`` returns ``(q_mid, v_mid, a, extra_then, span)`` or None at the
+    first sample: ``a = (v_k - v_{k-w}) / span`` over ``span = t_k - t_{k-w}`` [s], and the
+    sample ``q_mid, v_mid`` in the middle of that span (window 1: the interval's start,
+    window 2: the sample between the two intervals: the centred difference). ``extra_then``
+    is what was passed as ``extra`` at ``t_{k-w}`` (the wheel rates and heading of the
+    wheels' own difference). Right after a reset the window fills: one interval first."""
+
+    def __init__(self, window: int = 2, cutoff: float = 0.0):
+        if window not in (1, 2):
+            raise ValueError(f'acceleration window must be 1 or 2 samples, got {window!r}')
+        if not (math.isfinite(cutoff) and cutoff >= 0):
+            raise ValueError(f'acceleration cutoff must be >= 0 [rad/s], got {cutoff}')
+        self.window = window
+        self.cutoff = float(cutoff)
+        self.reset()
+
+    def reset(self) -> None:
+        self._history: list = []       # (q, v, dt since the previous sample, extra), oldest 1st
+        self._a = None
+
+    def update(self, q: np.ndarray, v: np.ndarray, dt: float, extra=None):
+        self._history.append((np.array(q, float), np.array(v, float), float(dt), extra))
+        del self._history[:-(self.window + 1)]
+        if len(self._history) < 2:
+            return None
+        first = self._history[0]
+        span = sum(h[2] for h in self._history[1:])
+        raw = (self._history[-1][1] - first[1]) / span
+        if self.cutoff > 0 and self._a is not None:
+            alpha = math.exp(-self.cutoff * dt)
+            raw = alpha * self._a + (1.0 - alpha) * raw
+        self._a = raw
+        mid = self._history[-2] if len(self._history) > 2 else first
+        return mid[0], mid[1], raw, first[3], span
 
 
 def _num(v) -> bool:
@@ -248,7 +293,7 @@ class ZmpObserver:
         self.mass = self.calc.mass
         self.g = self.calc.g
         self.dob = JointDisturbanceObserver(7, params.dob_cutoff)
-        self.accel = AccelerationEstimator(NQ, params.acceleration_cutoff)
+        self.accel = WindowAcceleration(params.acceleration_window, params.acceleration_cutoff)
         self._prev = None          # (q, v, wheel_rates) of the previous sample
         self._samples = 0
         self._weight = np.array([0.0, 0.0, self.mass * self.g])   # [N] (read only)
@@ -272,8 +317,9 @@ class ZmpObserver:
         if params.dob_cutoff != old.dob_cutoff:
             self.dob = JointDisturbanceObserver(7, params.dob_cutoff)
             self.reset()
-        if params.acceleration_cutoff != old.acceleration_cutoff:
-            self.accel = AccelerationEstimator(NQ, params.acceleration_cutoff)
+        if (params.acceleration_cutoff, params.acceleration_window) != (
+                old.acceleration_cutoff, old.acceleration_window):
+            self.accel = WindowAcceleration(params.acceleration_window, params.acceleration_cutoff)
             self.reset()
 
     def friction(self, qd_arm: np.ndarray) -> np.ndarray:
@@ -336,9 +382,7 @@ class ZmpObserver:
         # eqs. 11-14 at this sample: the arm rows of the nominal momentum balance
         M = pin.crba(model, data, q)
         M = np.where(self._strictly_lower, M.T, M)   # crba fills the upper triangle
-        C = pin.computeCoriolisMatrix(model, data, q, v)
-        gvec = pin.computeGeneralizedGravity(model, data, q)
-        h_momentum = (gvec - C.T @ v)[ARM]
+        h = pin.nonLinearEffects(model, data, q, v)[ARM]   # C v + g; core.dob takes Mdot v out
         prev = self._prev
         if prev is None:
             tau_net = tau_arm - self.friction(v[ARM])   # unused by the first DOB update
@@ -346,20 +390,20 @@ class ZmpObserver:
         else:
             tau_net = tau_arm - self.friction(prev[1][ARM])
             weights = self._joint_weights(prev[1][ARM], dt)
-        d = self.dob.update(M[ARM, :], h_momentum, tau_net, v, dt).copy()
+        d = self.dob.update(M[ARM, :], h, tau_net, v, dt).copy()
 
-        # eqs. 9-10 over the interval, at its start
-        acc = self.accel.update(q, v, dt)
+        # eqs. 9-10 over the window's intervals, at the sample in its middle
+        acc = self.accel.update(q, v, dt, (float(q[2]), wheels))
         if acc is None:
             q0, v0, a = q, v, np.zeros(NQ)
             dynamic = False
         else:
-            q0, v0, a = acc
+            q0, v0, a, (psi_then, wheels_then), span = acc
             dynamic = True
         sums = self.calc.sums_centroidal(q0, v0, a)
-        if dynamic and p.wheel_spin and wheels is not None and prev[2] is not None:
-            sums = sums.plus_angular(wheel_momentum_rate(self.wheel_inertia, prev[0][2],
-                                                         prev[2], q[2], wheels, dt))
+        if dynamic and p.wheel_spin and wheels is not None and wheels_then is not None:
+            sums = sums.plus_angular(wheel_momentum_rate(self.wheel_inertia, psi_then,
+                                                         wheels_then, q[2], wheels, span))
         self._prev = (q, v, wheels)
 
         # eq. 15: the wrench on the robot at the tool (kinematics at q0, as the sums)
