@@ -68,6 +68,8 @@ class Injected:
     tipped_at: float | None = None                # [s] plant says tipped from then on
     cop_lost_at: float | None = None              # [s] no ground contact: the CoP is NaN
     zmp_des_x: float = 0.2                        # [m]
+    ee_yaw_accel: float = 0.0                     # [rad] tool turned about z, accelerating
+    startup_zmp_y: float = 0.0                    # [m] true ZMP_y += this at t = 0 only
 
 
 @dataclass
@@ -115,8 +117,10 @@ def _status(k_ns, name, values):
 
 def write_run(path: Path, injected: Injected = Injected(), duration: float = 4.0,
               dt: float = 0.002, topics: set[str] | None = None,
-              duplicate_at: float | None = 1.0, flush_interval_ns: int = 100_000_000) -> Truth:
-    """Write a synthetic run to the bag ``path`` (a new folder); the truth it was made from."""
+              duplicate_at: float | None = 1.0, flush_interval_ns: int = 100_000_000,
+              scenario: str | None = 'paper') -> Truth:
+    """Write a synthetic run to the bag ``path`` (a new folder); the truth it was made from.
+    ``scenario``: the recorder's custom_data (None: none, as a bag from elsewhere)."""
     inj = injected
     n = int(round(duration / dt))
     k_ns = np.arange(n, dtype=np.int64) * int(round(dt * 1e9))
@@ -129,6 +133,7 @@ def write_run(path: Path, injected: Injected = Injected(), duration: float = 4.0
     zmp[:, 0] = inj.zmp_des_x + np.where(accelerating, inj.zmp_x_error_accel,
                                          inj.zmp_x_error_const)
     zmp[:, 1] = inj.zmp_y
+    zmp[0, 1] += inj.startup_zmp_y
     yaw = inj.base_yaw
     c, s = math.cos(yaw), math.sin(yaw)
     base_pos = np.column_stack([p_ref[:, 0] - ARM_REACH_X, np.full(n, BASE_Y), np.zeros(n)])
@@ -142,7 +147,8 @@ def write_run(path: Path, injected: Injected = Injected(), duration: float = 4.0
     qos = [default_qos_dict()]
     latched = [default_qos_dict(transient_local=True)]
 
-    with BagWriter(path, flush_interval_ns=flush_interval_ns) as bag:
+    custom = {'recorder': 'zmp_mm_control', 'scenario': scenario} if scenario else None
+    with BagWriter(path, flush_interval_ns=flush_interval_ns, custom_data=custom) as bag:
         for topic in TYPES:
             if topic in wanted:
                 bag.add_topic(topic, TYPES[topic],
@@ -157,7 +163,8 @@ def write_run(path: Path, injected: Injected = Injected(), duration: float = 4.0
             ks = int(k_ns[i])
             pose = PoseStamped(header=_header(ks, 'odom'))
             pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, gt[i])
-            pose.pose.orientation.w = 1.0
+            turn = inj.ee_yaw_accel if accelerating[i] else 0.0
+            pose.pose.orientation.z, pose.pose.orientation.w = math.sin(turn / 2), math.cos(turn / 2)
             put('/ground_truth/ee_pose', ks, pose)
             if duplicate_at is not None and i == int(round(duplicate_at / dt)):
                 put('/ground_truth/ee_pose', ks, pose)      # lockstep re-publication

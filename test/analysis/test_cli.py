@@ -31,11 +31,13 @@ def test_single_run_table_figures_report_and_json(bags, tmp_path, capsys):
     assert doc['metrics']['ee_position_error_accel_max']['value'] == pytest.approx(0.5)
     assert doc['truncated'] is False
     pngs = sorted(p.name for p in out.glob('*.png'))
-    assert len(pngs) == 11 and 'fig13_zmp_path.png' in pngs
+    assert len(pngs) == 13 and 'fig13_zmp_path.png' in pngs and 'top_view.png' in pngs
     page = (out / 'report.html').read_text()
     for name in pngs:
         assert f'<img src="{name}"' in page
-    assert '&lt; 0.051 m/s' in page and 'ZMP_des = (0.2, 0) m' in page
+    assert '&lt; 5 mm at 1 m/s^2 peaks' in page and 'ZMP_des = (0.2, 0) m' in page
+    # the base follows its shaped reference by default: fig. 12's bound is of eq. 28's v0_cmd
+    assert '&lt; 0.051 m/s' not in page
 
 
 def test_default_output_is_beside_the_bag_and_no_figures_draws_none(bags, tmp_path, capsys):
@@ -56,11 +58,12 @@ def test_compare_side_by_side(bags, tmp_path, capsys, form):
     a, b = map(str, bags)
     argv = [a, '--compare', b] if form == 'positional' else ['--compare', a, b]
     out = tmp_path / 'cmp'
-    assert main(argv + ['--labels', 'stab on', 'stab off', '-o', str(out), '--no-figures']) == 0
+    assert main(argv + ['--labels', 'stab on', 'stab off', '-o', str(out), '--no-figures',
+                        '--no-shaping']) == 0
     text = capsys.readouterr().out
     header = text.splitlines()[0]
     assert 'stab on' in header and 'stab off' in header
-    row = next(l for l in text.splitlines() if l.startswith('Base velocity error |v0'))
+    row = next(l for l in text.splitlines() if l.startswith('Base velocity error vs eq. 28'))
     assert '0.03' in row and '0.06' in row and 'ok / ABOVE' in row
     doc = json.loads((out / 'metrics.json').read_text())
     assert doc['labels'] == ['stab on', 'stab off']

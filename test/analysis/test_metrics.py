@@ -33,7 +33,12 @@ def test_phases_follow_the_reference_acceleration(tmp_path_factory):
     # constant velocity: no sample within 0.1 s of an accelerating one (either side)
     acc_t = t[truth.accelerating]
     dist = np.min(np.abs(t[:, None] - acc_t[None, :]), axis=1)
-    np.testing.assert_array_equal(ph.constant, dist >= 0.1 - 1e-9)
+    moving = np.linalg.norm(run.reference.velocity, axis=1) > 1e-3
+    np.testing.assert_array_equal(ph.constant, (dist >= 0.1 - 1e-9) & moving)
+    # the guard: within 0.1 s of an accelerating sample, not in it (moving or just stopped)
+    np.testing.assert_array_equal(ph.guard, (dist < 0.1 - 1e-9) & ~truth.accelerating)
+    assert ph.constant.sum() > 500 and ph.guard.sum() > 50 and (~moving).sum() > 50
+    np.testing.assert_array_equal(ph.moving, ph.accelerating | ph.guard | ph.constant)
     # peaks: the 1 m/s^2 segments of x, not the 0.5 m/s^2 ones of y
     assert ph.peak.sum() == 2 * 50
     assert np.all(np.abs(run.reference.acceleration[ph.peak, 0]) == 1.0)
@@ -101,10 +106,20 @@ def test_zmp_angle_from_the_base_x_axis(default):
 def test_base_velocity_error(default):
     m, _ = default
     assert m['base_velocity_error_max'].value == pytest.approx(0.03, abs=1e-12)
-    assert m['base_velocity_error_rms'].value == pytest.approx(0.03 * math.sqrt(N_ACCEL / 2000),
+    # every sample but the start-up one at t = 0 (not accelerating)
+    assert m['base_velocity_error_rms'].value == pytest.approx(0.03 * math.sqrt(N_ACCEL / 1999),
                                                                abs=1e-12)
-    assert m['base_velocity_error_max'].within_paper is True              # paper: < 0.051
+    # by default the base follows the ZMP shaping's reference, which fig. 12 does not bound
+    assert m['base_velocity_error_max'].within_paper is None
+    assert m['base_velocity_error_max'].paper is None
     assert m['base_yaw_rate_error_max'].value == pytest.approx(0.0, abs=1e-12)
+
+
+def test_base_velocity_error_against_eq28_is_compared_with_fig12(tmp_path_factory):
+    path, _ = cached_run(tmp_path_factory, 'default')
+    m = compute_metrics(load_run(path), Settings(base_command_is_eq28=True))
+    assert m['base_velocity_error_max'].within_paper is True              # paper: < 0.051
+    assert 'eq. 28' in m['base_velocity_error_max'].label
 
 
 def test_zmp_estimates_against_the_cop_moved_into_base_link(default):

@@ -133,6 +133,7 @@ class Run:
     warnings: list[str] = field(default_factory=list)
     truncated: bool = False
     messages: int = 0                      # messages read (before duplicate removal)
+    scenario: str = ''                     # the recorder's custom_data 'scenario' ('' unknown)
 
     def get(self, topic: str) -> Series | None:
         s = self.series.get(topic)
@@ -323,14 +324,26 @@ def load_run(bag_path: str | Path, topics: Iterable[str] | None = None,
         collectors[topic].add(log_ns, msg)
         count += 1
     series = {t: c.series(warnings) for t, c in collectors.items() if c.stamps}
-    for t, s in series.items():
-        if s.duplicates:
-            warnings.append(f"topic '{t}': {s.duplicates} message(s) repeated an earlier stamp "
-                            f'(re-published state); the first of each stamp is kept')
+    repeated = duplicate_summary(series)
+    if repeated:
+        warnings.append(repeated)
     bag_dir = reader.bag_dir
+    custom = (reader.bag_metadata or {}).get('custom_data') or {}
     return Run(path=bag_dir, name=name or bag_dir.name, topics=dict(available), series=series,
                warnings=list(reader.warnings) + warnings, truncated=reader.truncated,
-               messages=count)
+               messages=count, scenario=str(custom.get('scenario', '') or ''))
+
+
+def duplicate_summary(series: dict) -> str:
+    """One line for every topic whose messages repeated a stamp ('' if none): in lockstep the
+    plant re-publishes the state it waits on, and what answers it repeats too."""
+    counts = [(t, s.duplicates) for t, s in series.items() if s.duplicates]
+    if not counts:
+        return ''
+    total = sum(n for _, n in counts)
+    listed = ', '.join(f'{t} {n}' for t, n in counts)
+    return (f'{total} message(s) on {len(counts)} topic(s) repeated an earlier stamp (the '
+            f'lockstep re-publication of a state); the first of each stamp is kept: {listed}')
 
 
 # -- alignment -------------------------------------------------------------------------------

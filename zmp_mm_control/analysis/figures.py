@@ -419,6 +419,75 @@ def fig_stability(items: Items) -> Figure:
     return fig
 
 
+def fig_orientation_error(items: Items) -> Figure:
+    """The tool's orientation error: the angle of the rotation from the reference orientation
+    (/reference) to the ground truth's (/ground_truth/ee_pose) [mrad]."""
+    have = [(i, label, d) for i, (label, d) in enumerate(items)
+            if d.tracking is not None and d.tracking.orientation_error is not None]
+    if not have:
+        raise Unavailable('tool orientation error: ' + '; '.join(
+            f"{label}: {d.reasons.get('tracking') or 'no orientation recorded'}"
+            for label, d in items))
+    fig, axes = _figure(1, 'Tool orientation error (not in the paper): angle from the '
+                        'reference orientation to the ground truth', height=4.0)
+    ax = axes[0]
+    _shade(ax, items)
+    ax.axhline(0.0, label='desired (0)', **DESIRED)
+    for i, label, d in have:
+        tr = d.tracking
+        ax.plot(_t(d, tr.t_ns), tr.orientation_error * 1000.0, color=_colour(i),
+                linewidth=1.0, label=_name(items, i, 'orientation error'))
+    ax.set_ylabel('orientation error [mrad]')
+    ax.set_xlabel('time [s]')
+    _legend(ax)
+    return fig
+
+
+def fig_top_view(items: Items) -> Figure:
+    """The run from above in odom: the base's path (/odom) with heading arrows, the tool's
+    path (ground truth) and its reference."""
+    have = [(i, label, d) for i, (label, d) in enumerate(items)
+            if d.base_path is not None or d.tracking is not None]
+    if not have:
+        raise Unavailable('top view: ' + '; '.join(
+            f"{label}: {d.reasons.get('tracking') or 'no /odom'}" for label, d in items))
+    fig = Figure(figsize=(11.0, 6.0), layout='constrained')
+    ax = fig.subplots(1, 1)
+    fig.suptitle('Top view (odom; not in the paper): base path with heading arrows, tool path '
+                 'and its reference', fontsize=12)
+    reference_done = False
+    for i, label, d in have:
+        colour = _colour(i)
+        tr = d.tracking
+        if tr is not None:
+            if not reference_done:
+                ax.plot(tr.ref_position[:, 0], tr.ref_position[:, 1], label='tool reference',
+                        **DESIRED)
+                reference_done = True
+            ax.plot(tr.position[:, 0], tr.position[:, 1], color=colour, linewidth=1.2,
+                    label=_name(items, i, 'tool (ground truth)'))
+        odom = d.base_path
+        if odom is not None and len(odom):
+            xy = odom.position[:, :2]
+            ax.plot(xy[:, 0], xy[:, 1], color=colour, linewidth=1.0, linestyle='-.',
+                    label=_name(items, i, 'base (/odom)'))
+            t = _t(d, odom.t_ns)
+            picks = np.searchsorted(t, np.arange(t[0], t[-1] + 1e-9, 1.0))
+            picks = picks[picks < len(t)]
+            yaw = odom.yaw[picks]
+            ax.quiver(xy[picks, 0], xy[picks, 1], np.cos(yaw), np.sin(yaw), color=colour,
+                      angles='xy', scale_units='xy', scale=8.0, width=0.004,
+                      label=_name(items, i, 'base heading (every 1 s)'))
+            ax.plot(xy[0, 0], xy[0, 1], 'o', color=colour, markerfacecolor='none',
+                    label=_name(items, i, 'base start'))
+    ax.set_xlabel('x_odom [m]')
+    ax.set_ylabel('y_odom [m]')
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.grid(True, linewidth=0.4, alpha=0.5)
+    _legend(ax)
+    return fig
+
+
 # name (file stem) -> (function, caption for the report)
 FIGURES: dict[str, tuple[Callable[[Items], Figure], str]] = {
     'fig05_position': (fig5_position, 'Fig. 5: end-effector position command (/reference) vs '
@@ -441,6 +510,10 @@ FIGURES: dict[str, tuple[Callable[[Items], Figure], str]] = {
     'zmp_estimate': (fig_zmp_estimate, 'ZMP estimates (DOB and classic) vs the ground-truth '
                      'centre of pressure moved into base_link with /odom of the same stamp.'),
     'stability_margin': (fig_stability, 'Stability margin from /stability.'),
+    'orientation_error': (fig_orientation_error, 'Tool orientation error: the angle of the '
+                          'rotation from /reference to /ground_truth/ee_pose [mrad].'),
+    'top_view': (fig_top_view, 'Top view in odom: base path (/odom) with heading arrows every '
+                 'second, tool path (ground truth) and its reference.'),
 }
 
 

@@ -42,7 +42,7 @@ A metric whose topics are missing (or hold no common stamp, or no sample in its 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -56,6 +56,11 @@ class Settings:
     accel_threshold: float = 0.05    # [m/s^2] |a_ref| above this: an acceleration phase
     settle_time: float = 0.1         # [s] guard around acceleration phases: not constant vel.
     peak_fraction: float = 0.8       # |a_ref| >= this * max |a_ref|: an acceleration peak [-]
+    t_from: float | None = None      # [s] from the run's first stamp; None: after that stamp
+    t_to: float | None = None        # [s] from the run's first stamp; None: to the end
+    compare_with_paper: bool | None = None   # None: only for the paper scenario (bag metadata)
+    base_command_is_eq28: bool = False       # the run used eqs. 28-30 (--no-shaping): the
+                                             # base command is eq. 28's v0_cmd (fig. 12)
 
     def __post_init__(self):
         if len(self.zmp_des) != 2 or not all(math.isfinite(v) for v in self.zmp_des):
@@ -67,6 +72,13 @@ class Settings:
             raise ValueError(f'settle_time should be >= 0 [s], it is {self.settle_time}')
         if not (0 < self.peak_fraction <= 1):
             raise ValueError(f'peak_fraction should be in (0, 1], it is {self.peak_fraction}')
+        for name in ('t_from', 't_to'):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v >= 0):
+                raise ValueError(f'{name} should be a time >= 0 [s] from the run\'s first '
+                                 f'stamp, it is {v}')
+        if self.t_from is not None and self.t_to is not None and self.t_to <= self.t_from:
+            raise ValueError(f't_to ({self.t_to} s) should be after t_from ({self.t_from} s)')
 
 
 # -- paper's numbers (EQUATIONS.md, "Simulation set-up and reported results") ------------------
@@ -89,9 +101,14 @@ PAPER = {
     'zmp_x_error_const_rms': PaperValue('~0 mm', None, 'fig. 10b'),
     'zmp_estimate_x_error_peak_max': PaperValue('< 5 mm at 1 m/s^2 peaks', 5.0, 'fig. 10b'),
     'zmp_estimate_x_error_const_max': PaperValue('~0 mm', None, 'fig. 10b'),
+    'zmp_x_error_guard_max': PaperValue('~0 mm', None, 'fig. 10b'),
+    'zmp_x_error_moving_max': PaperValue('< 5 mm at the peaks, ~0 elsewhere', None, 'fig. 10b'),
+    'zmp_estimate_x_error_guard_max': PaperValue('~0 mm', None, 'fig. 10b'),
+    'zmp_estimate_x_error_moving_max': PaperValue('< 5 mm at the peaks, ~0 elsewhere', None,
+                                                  'fig. 10b'),
     'zmp_angle_deviation_max': PaperValue('~0.01 rad', None, 'fig. 11'),
     'zmp_estimate_angle_deviation_max': PaperValue('~0.01 rad', None, 'fig. 11'),
-    'base_velocity_error_max': PaperValue('< 0.051 m/s', 0.051, 'fig. 12b'),
+    'base_velocity_error_max': PaperValue('< 0.051 m/s (vs eq. 28 v0_cmd)', 0.051, 'fig. 12b'),
 }
 
 
@@ -105,6 +122,7 @@ class Metric:
     reason: str = ''
     samples: int = 0
     details: dict = field(default_factory=dict)
+    paper_applies: bool = True     # False: the paper's number is of another quantity
 
     @property
     def available(self) -> bool:
@@ -112,7 +130,7 @@ class Metric:
 
     @property
     def paper(self) -> PaperValue | None:
-        return PAPER.get(self.key)
+        return PAPER.get(self.key) if self.paper_applies else None
 
     @property
     def within_paper(self) -> bool | None:
@@ -122,13 +140,14 @@ class Metric:
             return None
         return bool(self.value <= p.bound)
 
-    def to_dict(self) -> dict:
-        p = self.paper
+    def to_dict(self, compare_with_paper: bool = True) -> dict:
+        p = self.paper if compare_with_paper else None
         return {'label': self.label, 'unit': self.unit, 'value': self.value,
                 'available': self.available, 'reason': self.reason, 'samples': self.samples,
                 'paper': None if p is None else {'text': p.text, 'bound': p.bound,
                                                  'figure': p.figure},
-                'within_paper': self.within_paper, 'details': self.details}
+                'within_paper': self.within_paper if compare_with_paper else None,
+                'details': self.details}
 
 
 @dataclass
@@ -141,6 +160,9 @@ class MetricSet:
     warnings: list[str]
     truncated: bool
     duration_s: float
+    compare_with_paper: bool = True     # the paper's numbers mean something for this run
+    scenario: str = ''                  # from the bag's metadata ('' unknown)
+    window_s: tuple = (None, None)      # [s] from the run's first stamp, as analysed
 
     def __getitem__(self, key: str) -> Metric:
         return self.metrics[key]
@@ -150,9 +172,12 @@ class MetricSet:
 
     def to_dict(self) -> dict:
         return {'run': self.run_name, 'bag': self.bag, 'settings': asdict(self.settings),
+                'scenario': self.scenario, 'compare_with_paper': self.compare_with_paper,
+                'window_s': list(self.window_s),
                 'truncated': self.truncated, 'duration_s': self.duration_s,
                 'warnings': list(self.warnings),
-                'metrics': {k: m.to_dict() for k, m in self.metrics.items()}}
+                'metrics': {k: m.to_dict(self.compare_with_paper)
+                            for k, m in self.metrics.items()}}
 
 
 # -- derived, aligned arrays (shared by metrics and figures) ------------------------------------
@@ -168,6 +193,23 @@ class Tracking:
     accelerating: np.ndarray        # (N,) bool
     constant: np.ndarray            # (N,) bool
     peak: np.ndarray                # (N,) bool
+    guard: np.ndarray | None = None         # (N,) bool
+    ref_orientation: np.ndarray | None = None   # (N,4) [x y z w]
+    orientation: np.ndarray | None = None       # (N,4) ground truth
+
+    @property
+    def moving(self) -> np.ndarray:
+        """(N,) bool: every phase of the motion (accelerating, guard, constant velocity)."""
+        guard = self.guard if self.guard is not None else np.zeros_like(self.constant)
+        return self.accelerating | guard | self.constant
+
+    @property
+    def orientation_error(self) -> np.ndarray | None:
+        """(N,) [rad] angle of the rotation from the reference to the ground-truth tool
+        orientation (None without both)."""
+        if self.ref_orientation is None or self.orientation is None:
+            return None
+        return quaternion_angle(self.ref_orientation, self.orientation)
 
     @property
     def position_error(self) -> np.ndarray:
@@ -196,17 +238,26 @@ class Phases:
     accelerating: np.ndarray
     constant: np.ndarray
     peak: np.ndarray
+    guard: np.ndarray               # within settle_time of an accelerating sample, not in it
+
+    @property
+    def moving(self) -> np.ndarray:
+        return self.accelerating | self.guard | self.constant
 
     def on(self, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(known, accelerating, constant, peak) masks at stamps ``t_ns`` (exact stamps only)."""
+        return self.masks(t_ns)[:4]
+
+    def masks(self, t_ns: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(known, accelerating, constant, peak, guard, moving) masks at stamps ``t_ns``."""
         t_ns = np.asarray(t_ns, dtype=np.int64)
         if not len(self.t_ns):
             z = np.zeros(len(t_ns), dtype=bool)
-            return z, z, z, z
+            return z, z, z, z, z, z
         idx = np.clip(np.searchsorted(self.t_ns, t_ns), 0, len(self.t_ns) - 1)
         known = self.t_ns[idx] == t_ns
         return (known, known & self.accelerating[idx], known & self.constant[idx],
-                known & self.peak[idx])
+                known & self.peak[idx], known & self.guard[idx], known & self.moving[idx])
 
 
 @dataclass
@@ -227,15 +278,66 @@ class Derived:
     base_w: np.ndarray | None = None          # [rad/s]
     polygon: np.ndarray | None = None         # (M,3) [m] base_link, the last one published
     reasons: dict[str, str] = field(default_factory=dict)
+    origin_ns: int | None = None              # [ns] the whole run's first stamp (time 0)
+    base_path: Series | None = None           # /odom in the window (pose in odom)
 
     @property
     def t0_ns(self) -> int:
-        return self.run.t0_ns
+        return self.run.t0_ns if self.origin_ns is None else self.origin_ns
 
 
 def _missing(run: Run, *attrs: str) -> str:
     absent = [TOPICS[a] for a in attrs if getattr(run, a) is None]
     return ('not recorded (or empty): ' + ', '.join(absent)) if absent else ''
+
+
+MOVING_SPEED = 1e-3     # [m/s] |v_ref| above this: the reference moves (constant velocity)
+
+
+def quaternion_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """(N,) [rad] angle of the rotation between (N,4) quaternions [x y z w] (normalised)."""
+    q1, q2 = np.asarray(q1, np.float64), np.asarray(q2, np.float64)
+    dot = np.abs(np.sum(q1 * q2, axis=1)) / (np.linalg.norm(q1, axis=1) *
+                                              np.linalg.norm(q2, axis=1))
+    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+
+
+def polygon_margin(points_xy: np.ndarray, vertices_xy: np.ndarray) -> np.ndarray:
+    """(N,) [m] signed distance of points to a convex polygon's nearest edge (> 0 inside);
+    the vertices in either winding."""
+    v = np.asarray(vertices_xy, np.float64)[:, :2]
+    p = np.asarray(points_xy, np.float64)[:, :2]
+    area = 0.5 * np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1])
+    if area < 0:
+        v = v[::-1]
+    a, b = v, np.roll(v, -1, axis=0)
+    edge = b - a
+    length = np.linalg.norm(edge, axis=1)
+    # inward normal of a counter-clockwise edge: (-ey, ex)
+    normal = np.stack([-edge[:, 1], edge[:, 0]], axis=1) / length[:, None]
+    return np.einsum('nkj,kj->nk', p[:, None, :] - a[None, :, :], normal).min(axis=1)
+
+
+def window_run(run: Run, settings: Settings) -> Run:
+    """The run cut to the analysis window: ``[t0 + t_from, t0 + t_to]`` of its first stamp t0;
+    without ``t_from`` every sample after t0 (the start-up sample at t = 0, before any motion
+    and before the observer has an acceleration, is not part of what is measured). The
+    latched support polygon is kept whole."""
+    t0 = run.t0_ns
+    lo = None if settings.t_from is None else t0 + int(round(settings.t_from * 1e9))
+    hi = None if settings.t_to is None else t0 + int(round(settings.t_to * 1e9))
+    series = {}
+    for topic, s in run.series.items():
+        if topic == TOPICS['support_polygon']:
+            series[topic] = s
+            continue
+        keep = (s.t_ns > t0) if lo is None else (s.t_ns >= lo)
+        if hi is not None:
+            keep &= s.t_ns <= hi
+        cut = s.take(keep)
+        cut.duplicates = s.duplicates
+        series[topic] = cut
+    return replace(run, series=series, warnings=list(run.warnings))
 
 
 def phases_of(reference: Series, settings: Settings) -> Phases:
@@ -248,19 +350,27 @@ def phases_of(reference: Series, settings: Settings) -> Phases:
     # constant velocity: at least settle_time away from every accelerating sample, both sides
     last = np.maximum.accumulate(np.where(accelerating, t, -big)) if t.size else t
     next_ = np.minimum.accumulate(np.where(accelerating, t, big)[::-1])[::-1] if t.size else t
-    constant = ~accelerating & ((t - last) >= settle) & ((next_ - t) >= settle)
+    far = ((t - last) >= settle) & ((next_ - t) >= settle)
+    speed = np.linalg.norm(reference.velocity, axis=1)
+    moving = np.where(np.isfinite(speed), speed, 0.0) > MOVING_SPEED
+    constant = ~accelerating & far & moving
+    guard = ~accelerating & ~far
     amax = float(acc.max()) if acc.size else 0.0
     peak = accelerating & (acc >= settings.peak_fraction * amax) if amax > 0 else \
         np.zeros_like(accelerating)
-    return Phases(reference.t_ns, acc, accelerating, constant, peak)
+    return Phases(reference.t_ns, acc, accelerating, constant, peak, guard)
 
 
 def derive(run: Run, settings: Settings = Settings()) -> Derived:
-    """Align the run's topics for the metrics and figures (see the module docstring)."""
-    d = Derived(run, settings)
+    """Align the run's topics for the metrics and figures (see the module docstring), in the
+    analysis window (``window_run``); the phases come from the whole reference, so a guard
+    window that begins before the window's start is still one."""
+    whole = run
+    run = window_run(whole, settings)
+    d = Derived(run, settings, origin_ns=whole.t0_ns)
     ref, gt = run.reference, run.ee_ground_truth
-    if ref is not None:
-        d.phases = phases_of(ref, settings)
+    if whole.reference is not None:
+        d.phases = phases_of(whole.reference, settings)
     if ref is None or gt is None:
         d.reasons['tracking'] = _missing(run, 'reference', 'ee_ground_truth')
     else:
@@ -270,10 +380,14 @@ def derive(run: Run, settings: Settings = Settings()) -> Derived:
             d.reasons['tracking'] = ('/reference and /ground_truth/ee_pose share no stamp '
                                      '(they are compared at equal stamps only)')
         else:
-            known, acc, const, peak = d.phases.on(ref.t_ns[ir])
+            _, acc, const, peak, guard, _ = d.phases.masks(ref.t_ns[ir])
+            ref_q = ref.fields.get('orientation')
+            gt_q = gt.fields.get('orientation')
             d.tracking = Tracking(ref.t_ns[ir], ref.position[ir], ref.velocity[ir],
                                   ref.acceleration[ir], gt.position[ig], gt_velocity[ig],
-                                  acc, const, peak)
+                                  acc, const, peak, guard,
+                                  None if ref_q is None else ref_q[ir],
+                                  None if gt_q is None else gt_q[ig])
     cop, odom = run.cop, run.odom
     if cop is None or odom is None:
         d.reasons['zmp_true'] = _missing(run, 'cop', 'odom')
@@ -307,6 +421,8 @@ def derive(run: Run, settings: Settings = Settings()) -> Derived:
             d.base_t_ns = odom.t_ns[io]
             d.base_v, d.base_w = odom.linear[io, 0], odom.angular[io, 2]
             d.base_v_cmd, d.base_w_cmd = cmd.linear[ic, 0], cmd.angular[ic, 2]
+    if odom is not None:
+        d.base_path = odom
     poly = run.support_polygon
     if poly is None:
         d.reasons['polygon'] = _missing(run, 'support_polygon')
@@ -342,6 +458,7 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
                     derived: Derived | None = None) -> MetricSet:
     """Every metric of the table for one run (see the module docstring)."""
     d = derived if derived is not None else derive(run, settings)
+    whole, run = run, d.run
     out: dict[str, Metric] = {}
 
     def add(m: Metric):
@@ -362,6 +479,10 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
          'constant', 'max'),
         ('ee_velocity_error_const_rms', 'EE velocity error, RMS constant velocity', 'm/s', 'vel',
          'constant', 'rms'),
+        ('ee_position_error_moving_max', 'EE position error, max while moving (every phase)',
+         'mm', 'pos', 'moving', 'max'),
+        ('ee_velocity_error_moving_max', 'EE velocity error, max while moving (every phase)',
+         'm/s', 'vel', 'moving', 'max'),
     ]
     for key, label, unit, which, phase, kind in ee_rows:
         if tr is None:
@@ -370,6 +491,9 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
         err = tr.position_error if which == 'pos' else tr.velocity_error
         scale = 1000.0 if which == 'pos' else 1.0
         mask = getattr(tr, phase)
+        if which == 'vel':    # the window's edge samples are one-sided differences
+            mask = mask.copy()
+            mask[[0, -1]] = False
         m = _stat(key, label, unit, np.linalg.norm(err, axis=1), mask, kind, scale,
                   f'no {phase} sample (|a_ref| threshold {settings.accel_threshold} m/s^2)')
         if m.available:
@@ -378,6 +502,26 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
             if kind == 'max':
                 i = np.flatnonzero(mask)[int(np.nanargmax(np.linalg.norm(err[mask], axis=1)))]
                 m.details['at_s'] = float((tr.t_ns[i] - d.t0_ns) * 1e-9)
+        add(m)
+
+    for key, label, phase in (
+            ('ee_orientation_error_accel_max', 'EE orientation error, max accelerating',
+             'accelerating'),
+            ('ee_orientation_error_const_max', 'EE orientation error, max constant velocity',
+             'constant'),
+            ('ee_orientation_error_moving_max', 'EE orientation error, max while moving',
+             'moving')):
+        ori = None if tr is None else tr.orientation_error
+        if ori is None:
+            add(_unavailable(key, label, 'mrad', d.reasons.get('tracking') or
+                             'no orientation in /reference or /ground_truth/ee_pose'))
+            continue
+        m = _stat(key, label, 'mrad', ori, getattr(tr, phase), 'max', 1000.0,
+                  f'no {phase} sample')
+        if m.available:
+            mask = getattr(tr, phase)
+            i = np.flatnonzero(mask)[int(np.nanargmax(ori[mask]))]
+            m.details['at_s'] = float((tr.t_ns[i] - d.t0_ns) * 1e-9)
         add(m)
 
     # ZMP_x error against ZMP_des, the true ZMP (CoP) and the DOB estimate
@@ -389,7 +533,11 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
         rows = [('peak_max', f'ZMP_x error, {name}, max at accel. peaks', 'peak', 'max'),
                 ('accel_max', f'ZMP_x error, {name}, max accelerating', 'accelerating', 'max'),
                 ('const_max', f'ZMP_x error, {name}, max constant velocity', 'constant', 'max'),
-                ('const_rms', f'ZMP_x error, {name}, RMS constant velocity', 'constant', 'rms')]
+                ('const_rms', f'ZMP_x error, {name}, RMS constant velocity', 'constant', 'rms'),
+                ('guard_max', f'ZMP_x error, {name}, max {settings.settle_time:g} s around '
+                 'the pulses', 'guard', 'max'),
+                ('moving_max', f'ZMP_x error, {name}, max while moving (every phase)', 'moving',
+                 'max')]
         for suffix, label, phase, kind in rows:
             key = f'{prefix}_{suffix}'
             if src is None:
@@ -398,11 +546,14 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
             if d.phases is None:
                 add(_unavailable(key, label, 'mm', 'no /reference: phases unknown'))
                 continue
-            masks = dict(zip(('known', 'accelerating', 'constant', 'peak'),
-                             d.phases.on(src.t_ns)))
+            masks = dict(zip(('known', 'accelerating', 'constant', 'peak', 'guard', 'moving'),
+                             d.phases.masks(src.t_ns)))
             err = src.position[:, 0] - zx_des
             m = _stat(key, label, 'mm', err, masks[phase], kind, 1000.0,
                       f'no {phase} sample at a /reference stamp')
+            if m.available and kind == 'max':
+                i = np.flatnonzero(masks[phase])[int(np.nanargmax(np.abs(err[masks[phase]])))]
+                m.details['at_s'] = float((src.t_ns[i] - d.t0_ns) * 1e-9)
             add(m)
     for key, src, what, label in (
             ('zmp_angle_deviation_max', d.zmp_true, 'zmp_true',
@@ -418,11 +569,22 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
         if m.available:
             m.details['rms'] = float(np.sqrt(np.nanmean(dev ** 2)))
             m.details['desired_rad'] = angle_des
+            i = int(np.nanargmax(np.abs(dev)))
+            m.details['at_s'] = float((src.t_ns[i] - d.t0_ns) * 1e-9)
         add(m)
+        moving_key = key.replace('_max', '_moving_max')
+        moving_label = label.replace('max deviation', 'max deviation while moving')
+        if d.phases is None:
+            add(_unavailable(moving_key, moving_label, 'rad', 'no /reference: phases unknown'))
+        else:
+            add(_stat(moving_key, moving_label, 'rad', dev, d.phases.masks(src.t_ns)[5], 'max',
+                      reason_empty='no moving sample at a /reference stamp'))
 
-    # base velocity
+    # base velocity: against eq. 28's v0_cmd only when that is the command the base followed
+    what = ('eq. 28 v0_cmd' if settings.base_command_is_eq28 else
+            'the command followed (/controller/base_command; not eq. 28 with the ZMP shaping)')
     for key, label, unit, kind, which in (
-            ('base_velocity_error_max', 'Base velocity error |v0 - v0_cmd|, max', 'm/s', 'max',
+            ('base_velocity_error_max', f'Base velocity error vs {what}, max', 'm/s', 'max',
              'v'),
             ('base_velocity_error_rms', 'Base velocity error, RMS', 'm/s', 'rms', 'v'),
             ('base_yaw_rate_error_max', 'Base yaw-rate error |psi0dot - cmd|, max', 'rad/s',
@@ -431,15 +593,18 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
             add(_unavailable(key, label, unit, d.reasons.get('base')))
             continue
         err = d.base_v - d.base_v_cmd if which == 'v' else d.base_w - d.base_w_cmd
-        add(_stat(key, label, unit, err, None, kind))
+        m = _stat(key, label, unit, err, None, kind)
+        m.paper_applies = settings.base_command_is_eq28
+        add(m)
 
-    # ZMP estimates against the ground-truth CoP
+    # ZMP estimates against the ground-truth CoP (every sample of the window; while moving)
     for name, src, what in (('dob', d.zmp_dob, 'zmp_dob'), ('classic', d.zmp_classic,
                                                           'zmp_classic')):
-        for kind in ('max', 'rms'):
-            key = f'zmp_{name}_vs_cop_{kind}'
+        for kind, suffix, text in (('max', 'max', 'max'), ('rms', 'rms', 'RMS'),
+                                   ('max', 'moving_max', 'max while moving')):
+            key = f'zmp_{name}_vs_cop_{suffix}'
             label = (f"ZMP estimate ({'DOB' if name == 'dob' else 'classic'}) vs true CoP, "
-                     f"{'max' if kind == 'max' else 'RMS'} |error_xy|")
+                     f"{text} |error_xy|")
             if src is None or d.zmp_true is None:
                 add(_unavailable(key, label, 'mm', d.reasons.get(what) or
                                  d.reasons.get('zmp_true')))
@@ -451,15 +616,38 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
                                  f'stamp'))
                 continue
             e = src.position[ie, :2] - d.zmp_true.position[it, :2]
-            m = _stat(key, label, 'mm', np.linalg.norm(e, axis=1), None, kind, 1000.0)
+            mask = None
+            if suffix == 'moving_max':
+                if d.phases is None:
+                    add(_unavailable(key, label, 'mm', 'no /reference: phases unknown'))
+                    continue
+                mask = d.phases.masks(src.t_ns[ie])[5]
+            norm = np.linalg.norm(e, axis=1)
+            m = _stat(key, label, 'mm', norm, mask, kind, 1000.0)
             if m.available and kind == 'max':
-                m.details['mean_error_xy_mm'] = [float(v) for v in np.mean(e, axis=0) * 1000]
+                sel = np.ones(len(norm), bool) if mask is None else mask
+                i = np.flatnonzero(sel)[int(np.nanargmax(norm[sel]))]
+                m.details['at_s'] = float((src.t_ns[ie][i] - d.t0_ns) * 1e-9)
+                if suffix == 'max':
+                    m.details['mean_error_xy_mm'] = [float(v) for v in np.mean(e, axis=0) * 1000]
             add(m)
 
-    # stability
+    # stability: the true CoP's margin (ground truth), then the observer's (its belief)
+    label = 'Stability margin of the true CoP, min'
+    if d.zmp_true is None or d.polygon is None or not len(d.polygon):
+        add(_unavailable('true_cop_margin_min', label, 'mm', d.reasons.get('zmp_true') or
+                         d.reasons.get('polygon')))
+    else:
+        margin = polygon_margin(d.zmp_true.position, d.polygon)
+        m = _stat('true_cop_margin_min', label, 'mm', margin, None, 'min', 1000.0)
+        if m.available:
+            ok = np.isfinite(margin)
+            i = np.flatnonzero(ok)[int(np.argmin(margin[ok]))]
+            m.details['at_s'] = float((d.zmp_true.t_ns[i] - d.t0_ns) * 1e-9)
+        add(m)
     st = run.stability
     margin = st.value('margin') if st is not None else None
-    label = 'Stability margin (/stability, of /zmp), min'
+    label = "Stability margin of the estimate (/stability: the observer's /zmp), min"
     if margin is None or not np.isfinite(margin).any():
         add(_unavailable('stability_margin_min', label, 'mm',
                          _missing(run, 'stability') or "/stability carries no 'margin'"))
@@ -496,9 +684,15 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
                 m.details['first_at_s'] = float((ps.t_ns[tipped[0]] - d.t0_ns) * 1e-9)
             add(m)
 
-    duration = (run.end_ns - run.t0_ns) * 1e-9 if run.series else 0.0
-    return MetricSet(run.name, str(run.path), settings, out, list(run.warnings), run.truncated,
-                     float(duration))
+    duration = (whole.end_ns - whole.t0_ns) * 1e-9 if whole.series else 0.0
+    scenario = getattr(whole, 'scenario', '') or ''
+    compare = settings.compare_with_paper
+    if compare is None:
+        compare = scenario == 'paper'
+    lo = (run.t0_ns - d.t0_ns) * 1e-9 if run.series else None
+    hi = (run.end_ns - d.t0_ns) * 1e-9 if run.series else None
+    return MetricSet(whole.name, str(whole.path), settings, out, list(whole.warnings),
+                     whole.truncated, float(duration), bool(compare), scenario, (lo, hi))
 
 
 # -- the table -------------------------------------------------------------------------------
@@ -512,8 +706,11 @@ def _fmt(m: Metric) -> str:
 
 
 def table_rows(sets: list[MetricSet]) -> tuple[list[str], list[list[str]]]:
-    """Header and rows: metric, unit, one column per run, paper, verdict(s)."""
-    header = ['metric', 'unit'] + [s.run_name for s in sets] + ['paper', 'vs paper']
+    """Header and rows: metric, unit, one column per run, then the paper and the verdict(s)
+    when at least one run compares with it (the paper scenario; see ``Settings``)."""
+    compare = any(s.compare_with_paper for s in sets)
+    header = ['metric', 'unit'] + [s.run_name for s in sets] + (
+        ['paper', 'vs paper'] if compare else [])
     rows = []
     for key, first in sets[0].metrics.items():
         cells = [first.label, first.unit]
@@ -521,11 +718,13 @@ def table_rows(sets: list[MetricSet]) -> tuple[list[str], list[list[str]]]:
         for s in sets:
             m = s.metrics.get(key)
             cells.append(_fmt(m) if m is not None else 'n/a')
-            w = None if m is None else m.within_paper
+            w = None if m is None or not s.compare_with_paper else m.within_paper
             verdicts.append('' if w is None else ('ok' if w else 'ABOVE'))
-        p = first.paper
-        cells.append(p.text if p else '')
-        cells.append(' / '.join(verdicts) if any(verdicts) else '')
+        if compare:
+            p = next((s.metrics[key].paper for s in sets
+                      if s.compare_with_paper and key in s.metrics), None)
+            cells.append(p.text if p else '')
+            cells.append(' / '.join(verdicts) if any(verdicts) else '')
         rows.append(cells)
     return header, rows
 
@@ -547,5 +746,17 @@ def format_table(sets: list[MetricSet]) -> str:
     st = sets[0].settings
     out.append(f'settings: ZMP_des = ({st.zmp_des[0]:g}, {st.zmp_des[1]:g}) m in base_link; '
                f'accelerating |a_ref| > {st.accel_threshold:g} m/s^2; constant velocity '
-               f'{st.settle_time:g} s away from those; peaks |a_ref| >= {st.peak_fraction:g} max')
+               f'(|v_ref| > {MOVING_SPEED * 1e3:g} mm/s) {st.settle_time:g} s away from those; '
+               f'guard: within {st.settle_time:g} s of them; peaks |a_ref| >= '
+               f'{st.peak_fraction:g} max; while moving: all of these')
+    for s in sets:
+        lo, hi = s.window_s
+        if lo is not None:
+            out.append(f'{s.run_name}: analysed {lo:.3f}-{hi:.3f} s from the first stamp'
+                       + ('' if st.t_from is not None else ' (the start-up sample at 0 s left '
+                          'out)'))
+    if not any(s.compare_with_paper for s in sets):
+        scen = sorted({s.scenario or 'unknown' for s in sets})
+        out.append(f"no comparison with the paper: the scenario is {', '.join(scen)}, not "
+                   "'paper' (--paper compares anyway)")
     return '\n'.join(out)

@@ -42,7 +42,10 @@ def render_report(sets: list[MetricSet], figures: dict[str, Path], skipped: dict
            f'<title>{_e(title)}</title><style>{_CSS}</style></head><body>',
            f'<h1>{_e(title)}</h1>',
            f'<p>Generated {_e(_dt.datetime.now().isoformat(timespec="seconds"))} by '
-           f'<code>scripts/analyse</code>; numbers beside the paper (Robio 2018, figs. 5-13).</p>',
+           f'<code>scripts/analyse</code>'
+           + ('; numbers beside the paper (Robio 2018, figs. 5-13).</p>'
+              if any(s.compare_with_paper for s in sets) else
+              '; not the paper scenario: no comparison with the paper\'s numbers.</p>'),
            '<h2>Runs</h2><table><tr><th>label</th><th>bag</th><th>duration [s]</th>'
            '<th>complete</th><th>warnings</th></tr>']
     for s in sets:
@@ -70,10 +73,11 @@ def render_report(sets: list[MetricSet], figures: dict[str, Path], skipped: dict
             m = s.metrics.get(key)
             tip = f' title="{_e(m.reason)}"' if m is not None and not m.available else ''
             cells.append(f'<td class="num"{tip}>{_e(cell)}</td>')
-        cells.append(f'<td>{_e(row[-2])}</td>')
-        verdict = row[-1]
-        cls = 'above' if 'ABOVE' in verdict else ('ok' if verdict else '')
-        cells.append(f'<td class="{cls}">{_e(verdict)}</td>')
+        if len(row) > 2 + len(sets):         # the paper's columns (paper scenario only)
+            cells.append(f'<td>{_e(row[-2])}</td>')
+            verdict = row[-1]
+            cls = 'above' if 'ABOVE' in verdict else ('ok' if verdict else '')
+            cells.append(f'<td class="{cls}">{_e(verdict)}</td>')
         out.append(f'<tr class="{"na" if na else ""}">' + ''.join(cells) + '</tr>')
     out.append('</table>')
     notes = [(s.run_name, m) for s in sets for m in s if not m.available]

@@ -5,6 +5,8 @@
     scripts/analyse BAG --no-figures                 table and JSON only
     scripts/analyse BAG_A --compare BAG_B --labels 'DOB on' 'DOB off'
     scripts/analyse --compare BAG_A BAG_B            the same
+    scripts/analyse BAG --from 2 --to 12             only 2-12 s from the first stamp
+    scripts/analyse BAG --no-shaping                 a run of eqs. 28-30: fig. 12 vs v0_cmd
 
 Exit status: 0 analysed (a truncated bag is analysed up to what is readable, and says so);
 1 a bag cannot be read (missing, not MCAP, nothing readable); 2 bad arguments.
@@ -50,6 +52,23 @@ def build_parser() -> argparse.ArgumentParser:
                         '[s] (default: 0.1)')
     p.add_argument('--peak-fraction', type=float, default=0.8, metavar='F',
                    help='|a_ref| >= F * max |a_ref| is an acceleration peak (default: 0.8)')
+    p.add_argument('--from', dest='t_from', type=float, metavar='S',
+                   help='analyse from S seconds after the run\'s first stamp (default: every '
+                        'sample after it; the start-up sample at 0 s is left out)')
+    p.add_argument('--to', dest='t_to', type=float, metavar='S',
+                   help='analyse up to S seconds after the run\'s first stamp (default: the '
+                        'end)')
+    paper = p.add_mutually_exclusive_group()
+    paper.add_argument('--paper', dest='compare_with_paper', action='store_const', const=True,
+                       help="compare with the paper's numbers whatever the scenario (default: "
+                            "only for a bag of the 'paper' scenario, per its metadata)")
+    paper.add_argument('--no-paper', dest='compare_with_paper', action='store_const',
+                       const=False, help="no comparison with the paper's numbers")
+    p.add_argument('--no-shaping', action='store_true',
+                   help='the run used eqs. 28-30 as published (scripts/demo --no-shaping): '
+                        '/controller/base_command is eq. 28\'s v0_cmd and the base velocity '
+                        'error is compared with fig. 12 (default: the ZMP shaping, whose base '
+                        'follows its own reference, which fig. 12 does not bound)')
     return p
 
 
@@ -88,7 +107,10 @@ def main(argv: list[str] | None = None) -> int:
     from zmp_mm_control.analysis.metrics import Settings
     try:
         settings = Settings(zmp_des=tuple(args.zmp_des), accel_threshold=args.accel_threshold,
-                            settle_time=args.settle_time, peak_fraction=args.peak_fraction)
+                            settle_time=args.settle_time, peak_fraction=args.peak_fraction,
+                            t_from=args.t_from, t_to=args.t_to,
+                            compare_with_paper=args.compare_with_paper,
+                            base_command_is_eq28=args.no_shaping)
     except ValueError as exc:
         parser.error(str(exc))
 
