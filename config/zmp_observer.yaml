@@ -13,6 +13,7 @@ zmp_observer:
     stuck_memory: 0.01              # [s] a joint counts as at rest this long after it was (the DOB's low-pass), >= 0
     wrench_hold: 0.03               # [m] pull toward the last wrench of what the moving joints cannot see, >= 0
     acceleration_cutoff: 0.0        # [rad/s] low-pass on the differenced velocities; 0 = none
+    acceleration_window: 2          # [samples] velocities differenced over 1 or 2 intervals (2: centred; docs/zmp.md)
     wrench_damping: 0.001           # [-] damping of the pseudo-inverse of J^T (eq. 15); 0 = exact
     wheel_spin: true                # [-] include the wheels' spin momentum rate
     zmp_form: exact                 # [-] which DOB form /zmp publishes: exact | paper

@@ -30,12 +30,12 @@ def test_the_start_up_sample_is_left_out_unless_asked_for(bag):
     run = load_run(bag)
     default = compute_metrics(run)
     whole = compute_metrics(run, Settings(t_from=0.0))
-    angle_then = 0.05 + INJ.zmp_y                          # [m] sideways at t = 0 only
-    assert whole['zmp_angle_deviation_max'].value == pytest.approx(math.atan2(angle_then, 0.2),
-                                                                 rel=1e-3)
+    then = math.atan2(0.05 + INJ.zmp_y, 0.2 + INJ.zmp_x_error_const)   # [rad] at t = 0 only
+    assert whole['zmp_angle_deviation_max'].value == pytest.approx(then, rel=1e-3)
     assert whole['zmp_angle_deviation_max'].details['at_s'] == 0.0
     # without it: the steady 2 mm sideways at 0.2-0.203 m
-    assert default['zmp_angle_deviation_max'].value == pytest.approx(math.atan2(INJ.zmp_y, 0.2), rel=0.02)
+    steady = math.atan2(INJ.zmp_y, 0.2)
+    assert default["zmp_angle_deviation_max"].value == pytest.approx(steady, rel=0.02)
     assert default.window_s[0] == pytest.approx(0.002)
     assert 'start-up sample at 0 s left out' in format_table([default])
 

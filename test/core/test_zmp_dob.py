@@ -104,7 +104,9 @@ def test_dob_halves_the_zmp_error_along_a_1_m_s2_motion(moving_run):
           f"{rms['zmp_classic'] * 1e3:.2f} mm, DOB paper form {rms['zmp'] * 1e3:.2f} mm, "
           f"DOB exact form {rms['zmp_exact'] * 1e3:.2f} mm")
     published = 'zmp_exact' if params.zmp_form == 'exact' else 'zmp'
-    assert rms[published] <= 0.5 * rms['zmp_classic']
+    # measured 2.54 mm against the classic 15.17 (6.0x): asserted with a 1.5x margin
+    assert rms[published] < 1.5 * 2.54e-3
+    assert rms[published] * 6.0 / 1.5 <= rms['zmp_classic']
     # the default form is the one closer to the ground truth
     assert rms[published] <= min(rms['zmp'], rms['zmp_exact'])
     # the estimate is there all along, not only on average: at the acceleration peaks too
@@ -132,7 +134,9 @@ def test_static_robot_dob_is_closer_to_the_cop_than_classic():
     rms = rms_errors(rows)
     print(f"\nstatic, ModelErrors.default(): RMS |ZMP - CoP| classic {rms['zmp_classic'] * 1e3:.2f}"
           f" mm, paper {rms['zmp'] * 1e3:.2f} mm, exact {rms['zmp_exact'] * 1e3:.2f} mm")
-    assert rms['zmp_exact'] < rms['zmp_classic']
+    # measured: exact 4.20 mm, paper 9.78, classic 14.98 (1.5x margins)
+    assert rms['zmp_exact'] < 1.5 * 4.20e-3
+    assert rms['zmp_exact'] * 3.57 / 1.5 < rms['zmp_classic']
     assert rms['zmp'] < rms['zmp_classic']
     est, cop = rows[-1]
     assert np.linalg.norm(est.zmp_selected[:2] - cop[:2]) \

@@ -19,6 +19,20 @@ def _verdicts(probe, since: int) -> list[dict]:
     return [status_values(m) for m in probe.messages['/trajectory_status'][since:]]
 
 
+ENDED = ('succeeded', 'aborted', 'preempted', 'canceled')
+
+
+def _first_goes_on(probe, since: int, first: str) -> bool:
+    """No verdict that ended goal `first` since status `since`, and the latest /reference
+    moving (the 1.2 m goal cruises at 0.25 m/s)."""
+    ended = [v for v in _verdicts(probe, since) if v.get('goal_id') == first
+             and v.get('state') in ENDED]
+    vel = probe.messages['/reference'][-1].points[0].velocities[0].linear
+    speed = float(np.linalg.norm([vel.x, vel.y, vel.z]))
+    print(f'first goal: verdicts that ended it {ended}; reference speed {speed:.3f} m/s')
+    return not ended and speed > 0.05
+
+
 def test_bad_goal_then_preemption_mid_run(graph, probe):
     start_run(graph, realtime=False)
     subscribe_all(probe)
@@ -41,12 +55,13 @@ def test_bad_goal_then_preemption_mid_run(graph, probe):
     assert rejected.get('reason'), rejected
     assert 'finite' in rejected.get('reason', '').lower() or 'nan' in \
         rejected.get('reason', '').lower(), rejected
-    latest = _verdicts(probe, seen)[-1]
-    assert latest.get('goal_id') == first or latest.get('state') == 'rejected', latest
+    # the first goal goes on: no verdict of it since, and the reference still moving on it
+    assert rejected.get('goal_id') != first, rejected
+    assert _first_goes_on(probe, seen, first)
 
     # a preempting goal: 0.15 m to the side of where the tool is now
     wait_sim(probe, graph, sim_now(probe) + 300_000_000, timeout=300)
-    assert _verdicts(probe, 0)[-1].get("state") in ("executing", "rejected"), "first goal ended"
+    assert _first_goes_on(probe, seen, first), 'the first goal ended before the preemption'
     here = probe.messages['/reference'][-1].points[0].transforms[0]
     t_pre = sim_now(probe)
     second = send_goal(probe, start, (here.translation.x - p0[0], 0.15, 0.0))

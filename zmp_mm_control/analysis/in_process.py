@@ -243,3 +243,29 @@ def format_metrics(m: dict) -> str:
         else:
             lines.append(f'{k:34s} {v}')
     return '\n'.join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m zmp_mm_control.analysis.in_process``: the figures of one in-process run."""
+    import argparse
+    ap = argparse.ArgumentParser(
+        prog='python -m zmp_mm_control.analysis.in_process',
+        description='Run a scenario in-process (core + PyBullet, no ROS) and print the worst '
+                    'figure of every moving phase against the plant\'s ground truth (the '
+                    'ablation of docs/zmp.md).')
+    ap.add_argument('--scenario', default='paper', help='name or path (default: paper)')
+    ap.add_argument('--no-shaping', action='store_true',
+                    help="the paper's eqs. 28-30 as published instead of the ZMP shaping")
+    ap.add_argument('--hold', type=float, default=1.0,
+                    help='[s] hold before the goal (default: 1.0, as sim.scenario)')
+    ap.add_argument('--save', metavar='FILE.npz', help='also save the per-tick arrays')
+    args = ap.parse_args(argv)
+    rec = record_in_process(args.scenario, hold=args.hold, zmp_shaping=not args.no_shaping)
+    if args.save:
+        np.savez(args.save, **{k: np.asarray(v) for k, v in rec.items()})
+    print(format_metrics(moving_phase_metrics(rec)))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -264,7 +264,8 @@ def main(argv=None) -> int:
           f"{'cleanly' if not bad_exit else bad_exit}", flush=True)
     if not args.no_analysis:
         from zmp_mm_control.cli import analyse
-        code = analyse.main([str(bag), '--output', str(out / 'analysis')])
+        code = analyse.main([str(bag), '--output', str(out / 'analysis')]
+                            + (['--no-shaping'] if args.no_shaping else []))
         if code != 0:
             print(f'demo: analysis failed (exit {code})', file=sys.stderr)
             return 1

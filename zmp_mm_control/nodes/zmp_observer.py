@@ -93,6 +93,10 @@ def parameter_specs() -> list[ParameterSpec]:
                       non_negative),
         ParameterSpec('acceleration_cutoff', 0.0,
                       'low-pass on the differenced velocities; 0 = none [rad/s]', non_negative),
+        ParameterSpec('acceleration_window', 2,
+                      'velocities differenced over 1 or 2 sampling intervals (2: centred) [-]',
+                      lambda v: None if v in (1, 2) and not isinstance(v, bool)
+                      else 'must be 1 or 2 (samples)'),
         ParameterSpec('wrench_damping', 1e-3,
                       'damping of the pseudo-inverse of J^T (eq. 15); 0 = exact [-]',
                       non_negative),
@@ -116,6 +120,7 @@ def observer_params(p: dict) -> ZmpObserverParams:
         dob_cutoff=float(p['dob_cutoff']), coulomb_friction=float(p['friction.coulomb']),
         friction_velocity_threshold=float(p['friction.velocity_threshold']),
         acceleration_cutoff=float(p['acceleration_cutoff']),
+        acceleration_window=int(p['acceleration_window']),
         wrench_damping=float(p['wrench_damping']), wheel_spin=bool(p['wheel_spin']),
         zmp_form=str(p['zmp_form']), max_dt=float(p['max_dt']),
         static_friction_band=float(p['friction.static_band']),
