@@ -27,9 +27,10 @@ def test_line_tracking_meets_the_paper_bounds(line_run):
     loop, log, _ = line_run
     e = tracking_errors(log, loop.dt)
     print({k: f'{v * 1e3:.4f} mm' if 'position' in k else f'{v:.5f} m/s' for k, v in e.items()})
-    assert e['max_position_error_accel'] < 1e-3
-    assert e['max_position_error_const'] < 0.2e-3
-    assert e['max_velocity_error'] < 0.01
+    # measured 0.035 mm / 0.056 mm / 0.0035 m/s (paper: 1 mm, ~0, 0.01 m/s): 1.5x margins
+    assert e['max_position_error_accel'] < 1.5 * 0.035e-3
+    assert e['max_position_error_const'] < 1.5 * 0.056e-3
+    assert e['max_velocity_error'] < 1.5 * 0.0035
 
 
 def test_the_base_drives_the_motion(line_run):

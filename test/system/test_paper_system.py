@@ -25,28 +25,36 @@ def test_the_demo_runs_records_analyses_and_stops_cleanly(paper):
 
 
 def test_the_paper_bounds_hold_on_the_bag(paper):
+    """Every bound is the figure a graph run measured (in brackets; 2026-12-18, goal at ~2.6 s)
+    with a 1.5x margin, or the paper's / the issue's where that is tighter. Runs differ a
+    little (the goal reaches the generator at a slightly different sim time)."""
     m = paper.metrics
     print(f"\nEE {m['ee_position_error_accel_max']:.3f} mm accelerating, velocity "
-          f"{m['ee_velocity_error_accel_max']:.4f} / {m['ee_velocity_error_const_max']:.4f} m/s; "
-          f"true ZMP_x {m['zmp_x_error_peak_max']:.2f} mm at the peaks, "
-          f"{m['zmp_x_error_const_rms']:.2f} mm RMS at constant velocity; ZMP angle "
-          f"{m['zmp_angle_deviation_max']:.4f} rad max; base velocity error "
-          f"{m['base_velocity_error_max']:.4f} m/s; margin {m['stability_margin_min']:.0f} mm")
+          f"{m['ee_velocity_error_moving_max']:.4f} m/s every phase; true ZMP_x "
+          f"{m['zmp_x_error_peak_max']:.2f} mm at the peaks, {m['zmp_x_error_moving_max']:.2f} "
+          f"mm max while moving, {m['zmp_x_error_const_rms']:.2f} mm RMS at constant velocity; "
+          f"ZMP angle {m['zmp_angle_deviation_max']:.4f} rad max; estimate vs CoP "
+          f"{m['zmp_dob_vs_cop_moving_max']:.2f} mm max, {m['zmp_dob_vs_cop_rms']:.2f} RMS "
+          f"(classic {m['zmp_classic_vs_cop_rms']:.1f}); base vs its command "
+          f"{m['base_velocity_error_max']:.4f} m/s; true-CoP margin "
+          f"{m['true_cop_margin_min']:.0f} mm")
     assert m['tipped'] is False
-    assert m['ee_position_error_accel_max'] < 1.0            # [mm] fig. 7
-    assert m['ee_velocity_error_accel_max'] < 0.01           # [m/s] fig. 8
-    assert m['ee_velocity_error_const_max'] < 0.01
-    assert m['zmp_x_error_peak_max'] < 5.0                   # [mm] fig. 10, true ZMP (CoP)
-    # [mm] "about 0" (fig. 10 gives no number); the analysis counts the hold before the goal as
-    # constant velocity, and with it the first 30 ms while the ZMP settles from 0.218 m (18 mm)
-    assert m['zmp_x_error_const_rms'] < 3.0
-    assert m['base_velocity_error_max'] < 0.051              # [m/s] fig. 12
-    assert m['zmp_dob_vs_cop_rms'] * 2 <= m['zmp_classic_vs_cop_rms']   # the DOB's worth
+    assert m['ee_position_error_accel_max'] < 1.5 * 0.148      # [mm] fig. 7: < 1
+    assert m['ee_position_error_const_max'] < 1.5 * 0.085
+    assert m['ee_velocity_error_moving_max'] < 0.01            # [m/s] (0.0073) fig. 8
+    assert m['zmp_x_error_peak_max'] < 5.0                     # [mm] (4.33) fig. 10, true ZMP
+    assert m['zmp_x_error_moving_max'] < 1.5 * 7.15            # right after the first pulse
+    assert m['zmp_x_error_const_rms'] < 1.5 * 1.39
+    assert m['zmp_dob_vs_cop_moving_max'] < 1.5 * 4.34         # [mm] the estimate vs the CoP
+    assert m['zmp_dob_vs_cop_rms'] < 1.5 * 0.94
+    assert m['zmp_dob_vs_cop_rms'] * 13.2 / 1.5 <= m['zmp_classic_vs_cop_rms']   # 12.4 mm
+    # with the shaping the base follows its own reference, not eq. 28's v0_cmd (fig. 12)
+    assert m['base_velocity_error_max'] < 1.5 * 0.0007         # [m/s]
+    assert m['true_cop_margin_min'] > 192.9 / 1.5              # [mm] ground truth
 
 
 def test_the_zmp_angle_stays_within_0_02_rad(paper):
     """The true ZMP (the plant's CoP) within 0.02 rad of the base's x axis at every sample of
-    the run (issue 4). Three runs: 0.0134-0.0142 rad; 0.0174-0.0191 without break-away
-    friction (at the tool's sideways start from the first stop, where joint 3 broke away with a
-    jerk), 0.019-0.030 with eq. 15's plain pseudo-inverse too (docs/zmp.md)."""
+    the run (issue 4): 0.0143 rad in the run of 2026-12-18 (0.0134-0.0142 in three earlier
+    ones; 0.0174-0.0191 without break-away friction, docs/zmp.md)."""
     assert paper.metrics['zmp_angle_deviation_max'] < 0.02

@@ -476,7 +476,7 @@ def fig_top_view(items: Items) -> Figure:
             picks = picks[picks < len(t)]
             yaw = odom.yaw[picks]
             ax.quiver(xy[picks, 0], xy[picks, 1], np.cos(yaw), np.sin(yaw), color=colour,
-                      angles='xy', scale_units='xy', scale=8.0, width=0.004,
+                      angles='xy', scale_units='xy', scale=25.0, width=0.0025,
                       label=_name(items, i, 'base heading (every 1 s)'))
             ax.plot(xy[0, 0], xy[0, 1], 'o', color=colour, markerfacecolor='none',
                     label=_name(items, i, 'base start'))
