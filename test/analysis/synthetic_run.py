@@ -164,7 +164,8 @@ def write_run(path: Path, injected: Injected = Injected(), duration: float = 4.0
             pose = PoseStamped(header=_header(ks, 'odom'))
             pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, gt[i])
             turn = inj.ee_yaw_accel if accelerating[i] else 0.0
-            pose.pose.orientation.z, pose.pose.orientation.w = math.sin(turn / 2), math.cos(turn / 2)
+            pose.pose.orientation.z = math.sin(turn / 2)
+            pose.pose.orientation.w = math.cos(turn / 2)
             put('/ground_truth/ee_pose', ks, pose)
             if duplicate_at is not None and i == int(round(duplicate_at / dt)):
                 put('/ground_truth/ee_pose', ks, pose)      # lockstep re-publication

@@ -16,15 +16,16 @@ import math
 
 import numpy as np
 
-from ..sim.closed_loop import ClosedLoop
-from ..sim.scenario import Scenario, load_scenario, plan_goal
 from ..core.stability import StabilityGains
 from ..core.trajectory import hold as hold_trajectory
 from ..core.zmp import to_base_frame
+from ..sim.closed_loop import ClosedLoop
+from ..sim.scenario import Scenario, load_scenario, plan_goal
 
 
 class _Recorder:
-    """Wraps the loop's observer, stability controller and world to keep what they return."""
+    """Wraps the loop's observer and stability controller to keep what they return (and the
+    plant's state of each tick)."""
 
     def __init__(self, loop: ClosedLoop):
         self.rows: dict[str, list] = {k: [] for k in (
@@ -33,7 +34,7 @@ class _Recorder:
             'ee_orientation', 'joint_velocity', 'cop_base_state', 'obs_q', 'obs_v', 'obs_tau',
             'obs_wheels', 'obs_dt')}
         self._eq28 = (math.nan, math.nan)
-        observer, world, stability = loop.observer, loop.world, loop.stability
+        observer, stability = loop.observer, loop.stability
 
         def update(q, v, tau_arm, dt, wheel_rates=None):
             est = observer.__class__.update(observer, q, v, tau_arm, dt, wheel_rates)
@@ -69,7 +70,6 @@ class _Recorder:
                 self.rows['psi0dot_cmd_eq29'][-1] = cmd.psi0dot_cmd
                 return cmd
             stability.step = step
-        self._world = world
 
 
 def record_in_process(scenario: str | Scenario = 'paper', hold: float = 1.0, tail: float = 1.0,
@@ -83,7 +83,8 @@ def record_in_process(scenario: str | Scenario = 'paper', hold: float = 1.0, tai
     ``disturbance`` (N,7), ``dynamic`` (N,), ``v0_cmd_eq28`` [m/s] and ``psi0dot_cmd_eq29``
     [rad/s] (eq. 28-29 as computed; NaN without the stability controller), ``joint_velocity``
     (N,9); the observer's inputs ``obs_q``, ``obs_v`` (N,10), ``obs_tau`` (N,7),
-    ``obs_wheels`` (N,2), ``obs_dt`` (N,) (to replay it, ``replay_observer``); and ``goal_start`` [s], ``goal_end`` [s], ``zmp_des`` (2,) [m], ``zmp_shaping``."""
+    ``obs_wheels`` (N,2), ``obs_dt`` (N,) (to replay it, ``replay_observer``); and
+    ``goal_start`` [s], ``goal_end`` [s], ``zmp_des`` (2,) [m], ``zmp_shaping``."""
     sc = load_scenario(scenario) if not isinstance(scenario, Scenario) else scenario
     gains = StabilityGains() if stability else None
     kwargs = dict(closed_loop_kwargs)
