@@ -14,7 +14,7 @@ import yaml
 
 from zmp_mm_control.core.model import RobotModel
 from zmp_mm_control.core.zmp import ZmpSums, to_base_frame
-from zmp_mm_control.core.zmp_dob import (ZmpObserver, ZmpObserverParams,
+from zmp_mm_control.core.zmp_dob import (WindowAcceleration, ZmpObserver, ZmpObserverParams,
                                          corrected_zmp, tool_wrench)
 from zmp_mm_control.paths import config_path, scenario_path
 from zmp_mm_control.sim.model_errors import ModelErrors, apply_model_errors
@@ -277,3 +277,31 @@ def test_bad_input_and_parameters_are_refused():
     second = obs.update(q, np.zeros(10), np.zeros(7), 1e-3)
     assert second.dynamic
     np.testing.assert_allclose(second.zmp_classic, first.zmp_classic, atol=1e-12)
+
+
+def test_the_two_interval_acceleration_is_centred_and_blind_to_period_2_chatter():
+    """acceleration_window 2: a = (v_k - v_{k-2}) / (2 dt) at the middle sample; a constant
+    acceleration exactly, an alternation at the sampling period not at all (window 1 reads it
+    whole); right after a reset one interval first."""
+    dt, a_true = 1e-3, 0.7
+    for window in (1, 2):
+        est = WindowAcceleration(window)
+        assert est.update(np.zeros(2), np.zeros(2), dt, 'first') is None
+        q1, v1, a, then, span = est.update(np.ones(2), np.full(2, a_true * dt), dt, 'second')
+        assert span == dt and then == 'first' and a == pytest.approx([a_true] * 2)
+        out = est.update(2 * np.ones(2), np.full(2, 2 * a_true * dt), dt, 'third')
+        assert out[2] == pytest.approx([a_true] * 2)
+        assert out[4] == pytest.approx(window * dt)
+        assert out[3] == ('first' if window == 2 else 'second')
+        np.testing.assert_array_equal(out[0], np.ones(2))   # the middle (2), the start (1)
+    chatter = [0.0, 1e-3, 0.0, 1e-3, 0.0]          # [rad/s] velocity alternating each sample
+    reads = {}
+    for window in (1, 2):
+        est = WindowAcceleration(window)
+        reads[window] = [est.update(np.zeros(1), np.array([v]), dt) for v in chatter][-1][2][0]
+    assert reads[2] == pytest.approx(0.0, abs=1e-12)
+    assert abs(reads[1]) == pytest.approx(1.0)      # [rad/s^2] all of it
+    with pytest.raises(ValueError, match='window'):
+        WindowAcceleration(3)
+    with pytest.raises(ValueError, match='acceleration_window'):
+        ZmpObserverParams(acceleration_window=3).validate()
