@@ -15,7 +15,7 @@ import yaml
 from zmp_mm_control.core.model import RobotModel
 from zmp_mm_control.core.robot_parameters import RobotParameters
 from zmp_mm_control.core.zmp import ZmpSums, to_base_frame
-from zmp_mm_control.core.zmp_dob import (ZmpObserver, ZmpObserverParams,
+from zmp_mm_control.core.zmp_dob import (WindowAcceleration, ZmpObserver, ZmpObserverParams,
                                          corrected_zmp, tool_wrench)
 from zmp_mm_control.paths import scenario_path
 from zmp_mm_control.sim.model_errors import ModelErrors, apply_model_errors
@@ -105,7 +105,9 @@ def test_dob_halves_the_zmp_error_along_a_1_m_s2_motion(moving_run):
           f"{rms['zmp_classic'] * 1e3:.2f} mm, DOB paper form {rms['zmp'] * 1e3:.2f} mm, "
           f"DOB exact form {rms['zmp_exact'] * 1e3:.2f} mm")
     published = 'zmp_exact' if params.zmp_form == 'exact' else 'zmp'
-    assert rms[published] <= 0.5 * rms['zmp_classic']
+    # measured 2.54 mm against the classic 15.17 (6.0x): asserted with a 1.5x margin
+    assert rms[published] < 1.5 * 2.54e-3
+    assert rms[published] * 6.0 / 1.5 <= rms['zmp_classic']
     # the default form is the one closer to the ground truth
     assert rms[published] <= min(rms['zmp'], rms['zmp_exact'])
     # the estimate is there all along, not only on average: at the acceleration peaks too
@@ -133,7 +135,9 @@ def test_static_robot_dob_is_closer_to_the_cop_than_classic():
     rms = rms_errors(rows)
     print(f"\nstatic, ModelErrors.default(): RMS |ZMP - CoP| classic {rms['zmp_classic'] * 1e3:.2f}"
           f" mm, paper {rms['zmp'] * 1e3:.2f} mm, exact {rms['zmp_exact'] * 1e3:.2f} mm")
-    assert rms['zmp_exact'] < rms['zmp_classic']
+    # measured: exact 4.20 mm, paper 9.78, classic 14.98 (1.5x margins)
+    assert rms['zmp_exact'] < 1.5 * 4.20e-3
+    assert rms['zmp_exact'] * 3.57 / 1.5 < rms['zmp_classic']
     assert rms['zmp'] < rms['zmp_classic']
     est, cop = rows[-1]
     assert np.linalg.norm(est.zmp_selected[:2] - cop[:2]) \
@@ -274,3 +278,31 @@ def test_bad_input_and_parameters_are_refused():
     second = obs.update(q, np.zeros(10), np.zeros(7), 1e-3)
     assert second.dynamic
     np.testing.assert_allclose(second.zmp_classic, first.zmp_classic, atol=1e-12)
+
+
+def test_the_two_interval_acceleration_is_centred_and_blind_to_period_2_chatter():
+    """acceleration_window 2: a = (v_k - v_{k-2}) / (2 dt) at the middle sample; a constant
+    acceleration exactly, an alternation at the sampling period not at all (window 1 reads it
+    whole); right after a reset one interval first."""
+    dt, a_true = 1e-3, 0.7
+    for window in (1, 2):
+        est = WindowAcceleration(window)
+        assert est.update(np.zeros(2), np.zeros(2), dt, 'first') is None
+        q1, v1, a, then, span = est.update(np.ones(2), np.full(2, a_true * dt), dt, 'second')
+        assert span == dt and then == 'first' and a == pytest.approx([a_true] * 2)
+        out = est.update(2 * np.ones(2), np.full(2, 2 * a_true * dt), dt, 'third')
+        assert out[2] == pytest.approx([a_true] * 2)
+        assert out[4] == pytest.approx(window * dt)
+        assert out[3] == ('first' if window == 2 else 'second')
+        np.testing.assert_array_equal(out[0], np.ones(2))   # the middle (2), the start (1)
+    chatter = [0.0, 1e-3, 0.0, 1e-3, 0.0]          # [rad/s] velocity alternating each sample
+    reads = {}
+    for window in (1, 2):
+        est = WindowAcceleration(window)
+        reads[window] = [est.update(np.zeros(1), np.array([v]), dt) for v in chatter][-1][2][0]
+    assert reads[2] == pytest.approx(0.0, abs=1e-12)
+    assert abs(reads[1]) == pytest.approx(1.0)      # [rad/s^2] all of it
+    with pytest.raises(ValueError, match='window'):
+        WindowAcceleration(3)
+    with pytest.raises(ValueError, match='acceleration_window'):
+        ZmpObserverParams(acceleration_window=3).validate()

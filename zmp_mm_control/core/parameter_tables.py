@@ -96,6 +96,9 @@ ZMP_OBSERVER: dict[str, Param | None] = {
     'stuck_memory': NN('s', 'a joint counts as at rest this long after it last was'),
     'wrench_hold': NN('m', 'pull toward the last wrench of what the moving joints cannot see'),
     'acceleration_cutoff': NN('rad/s', 'low-pass on the differenced velocities; 0 = none'),
+    'acceleration_window': P('samples', 'velocities differenced over 1 or 2 sampling intervals '
+                             '(2: centred, blind to a period-2 torque chatter)', minimum=1,
+                             maximum=2, integer=True),
     'wrench_damping': NN('-', 'damping of the pseudo-inverse of J^T (eq. 15); 0 = exact'),
     'wheel_spin': P('-', "add the wheels' spin momentum rate"),
     'zmp_form': P('-', "which DOB form /zmp publishes: 'exact' (single fraction), 'paper' "
