@@ -75,3 +75,11 @@ def test_base_velocity(run):
     _, m = run
     assert m['base_velocity_vs_command'] < MARGIN * 0.00061
     assert m['base_velocity_vs_eq28'] > 0.1
+
+
+def test_speed_scaling_stays_at_one(run):
+    """The paper's trajectory is within what the robot does without slowing: the stability's
+    authority over the task (core/speed_scaling.py) never engages on it."""
+    rec, _ = run
+    f = np.asarray(rec['speed_scaling'])
+    assert f.size and np.all(f == 1.0), f'speed scaling fell to {f.min():.4f}'

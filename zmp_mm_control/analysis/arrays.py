@@ -70,7 +70,7 @@ TOPICS = {
 # belief and status are not used, and reading them costs time on long runs).
 ANALYSIS_TOPICS = tuple(TOPICS[k] for k in (
     'ee_ground_truth', 'reference', 'cop', 'zmp', 'zmp_classic', 'com', 'support_polygon',
-    'stability', 'odom', 'base_command', 'plant_status'))
+    'stability', 'odom', 'base_command', 'plant_status', 'controller_status'))
 
 
 @dataclass

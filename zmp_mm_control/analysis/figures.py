@@ -419,6 +419,33 @@ def fig_stability(items: Items) -> Figure:
     return fig
 
 
+def fig_speed_scaling(items: Items) -> Figure:
+    """The speed-scaling factor f while a plan executes (/controller/status), with why."""
+    from .metrics import speed_scaling_series
+    have = [(i, label, d, speed_scaling_series(d.run)) for i, (label, d) in enumerate(items)]
+    have = [h for h in have if h[3] is not None]
+    if not have:
+        raise Unavailable('speed scaling: /controller/status reports no executing plan')
+    fig, axes = _figure(1, 'Speed scaling (not in the paper): plan time advanced per sim time',
+                        height=4.0)
+    ax = axes[0]
+    _shade(ax, items)
+    for i, label, d, (t_ns, f, why) in have:
+        ax.plot(_t(d, t_ns), f, color=_colour(i), linewidth=1.0, drawstyle='steps-post',
+                label=_name(items, i, 'f'))
+        for reason, marker in (('zmp_margin', 'v'), ('reach', 'o'), ('bearing', 's'),
+                               ('acceleration', '^')):
+            at = [k for k, w in enumerate(why) if w == reason]
+            if at:
+                ax.plot(_t(d, t_ns[at]), f[at], marker, color=_colour(i), markersize=3,
+                        linestyle='none', label=f'{_name(items, i, "f")}: {reason}')
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_ylabel('f [-]')
+    ax.set_xlabel('time [s]')
+    _legend(ax)
+    return fig
+
+
 def fig_orientation_error(items: Items) -> Figure:
     """The tool's orientation error: the angle of the rotation from the reference orientation
     (/reference) to the ground truth's (/ground_truth/ee_pose) [mrad]."""
@@ -510,6 +537,9 @@ FIGURES: dict[str, tuple[Callable[[Items], Figure], str]] = {
     'zmp_estimate': (fig_zmp_estimate, 'ZMP estimates (DOB and classic) vs the ground-truth '
                      'centre of pressure moved into base_link with /odom of the same stamp.'),
     'stability_margin': (fig_stability, 'Stability margin from /stability.'),
+    'speed_scaling': (fig_speed_scaling, 'Speed scaling: the factor f by which the controller '
+                      'advanced along its plan (1: at the planned pace), with the reason when it '
+                      'was below 1 (ZMP margin, reach, bearing, acceleration preview).'),
     'orientation_error': (fig_orientation_error, 'Tool orientation error: the angle of the '
                           'rotation from /reference to /ground_truth/ee_pose [mrad].'),
     'top_view': (fig_top_view, 'Top view in odom: base path (/odom) with heading arrows every '

@@ -450,6 +450,45 @@ def _stat(key, label, unit, values, mask=None, kind='max', scale=1.0, reason_emp
     return m
 
 
+def speed_scaling_series(run: Run) -> tuple[np.ndarray, np.ndarray, list[str]] | None:
+    """(stamps [ns], f [-], reasons) of /controller/status while a plan executes, or None."""
+    st = run.controller_status
+    if st is None:
+        return None
+    f, state, why = (st.status_value(k) for k in ('speed_scaling', 'plan_state',
+                                                   'scaling_reason'))
+    keep = [i for i, (v, s) in enumerate(zip(f, state)) if v is not None and s == 'executing']
+    if not keep:
+        return None
+    return (st.t_ns[keep], np.array([float(f[i]) for i in keep]),
+            [why[i] or 'none' for i in keep])
+
+
+def speed_scaling_metrics(run: Run) -> list[Metric]:
+    """The least speed-scaling factor while a plan executed, and the time lost to it (the
+    controller's time_lost at the end of each plan, summed)."""
+    series = speed_scaling_series(run)
+    if series is None:
+        reason = (_missing(run, 'controller_status')
+                  or '/controller/status reports no executing plan')
+        return [_unavailable('speed_scaling_min', 'Speed scaling, least while executing', '-',
+                             reason),
+                _unavailable('time_lost', 'Time lost to speed scaling', 's', reason)]
+    _, f, why = series
+    m = Metric('speed_scaling_min', 'Speed scaling, least while executing', '-',
+               float(f.min()), samples=int(f.size))
+    reasons = sorted({w for w in why if w != 'none'})
+    if reasons:
+        m.details['reasons'] = ', '.join(reasons)
+    st = run.controller_status
+    lost, starts = {}, st.status_value('plan_start')
+    for start, value in zip(starts, st.status_value('time_lost')):
+        if start and value is not None:
+            lost[start] = float(value)
+    return [m, Metric('time_lost', 'Time lost to speed scaling', 's', float(sum(lost.values())),
+                      samples=len(lost))]
+
+
 def _unavailable(key, label, unit, reason) -> Metric:
     return Metric(key, label, unit, None, reason or 'unavailable')
 
@@ -683,6 +722,9 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
             if tipped:
                 m.details['first_at_s'] = float((ps.t_ns[tipped[0]] - d.t0_ns) * 1e-9)
             add(m)
+
+    for m in speed_scaling_metrics(run):
+        add(m)
 
     duration = (whole.end_ns - whole.t0_ns) * 1e-9 if whole.series else 0.0
     scenario = getattr(whole, 'scenario', '') or ''

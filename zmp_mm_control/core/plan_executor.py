@@ -67,6 +67,8 @@ class PlanExecutor:
         follower = self._follower
         if follower is None or self._state == ABORTED:
             return self._hold
+        if self._state == DONE:
+            return follower.trajectory.final_sample
         sample = follower.step(signals, dt)
         if follower.scaling.stalled:
             self.abort(f'stalled: speed scaling below {self.scaling_config.stall_level} for '

@@ -26,8 +26,8 @@ class SpeedScalingConfig:
     enabled: bool = True
     margin_slow: float = 0.10       # [m] ZMP margin below which f falls ...
     margin_stop: float = 0.05       # [m] ... to 0 at this margin
-    reach_slow: float = 0.075       # [m] projected reach change beyond which f falls ...
-    reach_stop: float = 0.13        # [m] ... to 0 here
+    reach_slow: float = 0.09        # [m] projected reach change beyond which f falls ...
+    reach_stop: float = 0.15        # [m] ... to 0 here
     bearing_slow: float = 0.16      # [rad] projected bearing change likewise
     bearing_stop: float = 0.35      # [rad]
     acceleration_limit: float = 2.0  # [m/s^2] the tool's planned acceleration is scaled to at
