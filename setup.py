@@ -5,7 +5,8 @@ from setuptools import find_packages, setup
 
 package_name = 'zmp_mm_control'
 
-NODES = ['plant', 'controller', 'zmp_observer', 'trajectory_generator', 'recorder', 'player']
+NODES = ['plant', 'controller', 'zmp_observer', 'trajectory_generator', 'recorder', 'player',
+         'viewer']
 
 setup(
     name=package_name,

@@ -17,6 +17,8 @@ COMPOSED = 'composed'    # the executable (zmp_mm_control.nodes.composed) of a c
 # Topics the recorder leaves out by default: high-rate and only of use to Foxglove users, who
 # can add them back with --record-all.
 RECORD_EXCLUDE = r'^/(markers|parameter_events|rosout)$'
+# Nodes that run in a process of their own in a composed run too (the viewer must not slow it).
+SEPARATE = ('viewer',)
 
 
 @dataclass
@@ -32,6 +34,8 @@ class GraphOptions:
     record: str | None = None          # bag folder to record to; None: no recorder
     record_all: bool = False
     composed: bool = False             # every node in one process, one executor (nodes/composed.py)
+    view: bool = False                 # live 3D view for Foxglove (nodes/viewer.py, docs/view.md)
+    view_port: int = 8765
     extra: dict = field(default_factory=dict)   # node -> parameter overrides (tests, tuning)
 
 
@@ -65,6 +69,8 @@ def node_specs(options: GraphOptions) -> list[NodeSpec]:
         table.insert(0, ('recorder', recorder))
         if mode == 'lockstep':     # the bag holds the run from its first state
             plant['start_after_subscribers'] = 'recorder'
+    if options.view:
+        table.insert(0, ('viewer', {'port': int(options.view_port)}))
     specs = []
     for name, params in table:
         params = {**params, **options.extra.get(name, {})}
@@ -99,4 +105,8 @@ def start_spec(graph: ProcessGraph, spec: NodeSpec) -> NodeProcess:
 
 
 def start_composed(graph: ProcessGraph, specs: list[NodeSpec]) -> NodeProcess:
-    return graph.start(COMPOSED, extra_args=composed_args(specs))
+    for spec in specs:
+        if spec.executable in SEPARATE:
+            start_spec(graph, spec)
+    return graph.start(COMPOSED, extra_args=composed_args(
+        [s for s in specs if s.executable not in SEPARATE]))

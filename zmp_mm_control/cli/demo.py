@@ -29,6 +29,7 @@ from pathlib import Path
 
 from zmp_mm_control.graph import GraphOptions, start_graph
 from zmp_mm_control.launch import DomainLease, ProcessGraph, ros_environment
+from zmp_mm_control.view import view_url
 
 TAIL = 1.0    # [s sim time] recorded after the goal ends
 
@@ -145,6 +146,10 @@ def parser() -> argparse.ArgumentParser:
                          'results, faster; zmp_mm_control/nodes/composed.py)')
     ap.add_argument('--gui', action='store_true', help='PyBullet GUI (needs a display)')
     ap.add_argument('--no-analysis', action='store_true', help='record only')
+    ap.add_argument('--view', action='store_true', help='live 3D view for the Foxglove app '
+                    '(nodes/viewer.py, docs/view.md)')
+    ap.add_argument('--view-port', type=int, default=8765, metavar='PORT',
+                    help='WebSocket port of --view (default 8765)')
     return ap
 
 
@@ -187,7 +192,8 @@ def main(argv=None) -> int:
     options = GraphOptions(scenario=str(scenario), realtime=args.realtime, gui=args.gui,
                            stability=not args.no_stability, dob=not args.no_dob,
                            zmp_shaping=not args.no_shaping,
-                           record=str(bag), composed=args.composed)
+                           record=str(bag), composed=args.composed, view=args.view,
+                           view_port=args.view_port)
     failure, total, goal_end = None, args.duration, None
     with DomainLease() as lease:
         print(f'demo: scenario {scenario.stem}, stability {"off" if args.no_stability else "on"}'
@@ -203,6 +209,9 @@ def main(argv=None) -> int:
         last_print = 0.0
         try:
             start_graph(graph, options)
+            if args.view:
+                print(f'demo: live view: Foxglove app -> Open connection -> '
+                      f'{view_url(args.view_port)}', flush=True)
             while failure is None:
                 watcher.spin(0.1)
                 now = time.monotonic()

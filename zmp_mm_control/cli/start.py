@@ -28,6 +28,7 @@ from pathlib import Path
 
 from zmp_mm_control.graph import GraphOptions, node_specs, start_composed, start_spec
 from zmp_mm_control.launch import DomainLease, ProcessGraph
+from zmp_mm_control.view import view_url
 
 
 def parser() -> argparse.ArgumentParser:
@@ -61,6 +62,10 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument('--lease-domain', action='store_true',
                     help='use a ROS domain id no other graph on this machine holds (printed)')
     ap.add_argument('--quiet', action='store_true', help="do not echo the nodes' output")
+    ap.add_argument('--view', action='store_true', help='live 3D view for the Foxglove app '
+                    '(nodes/viewer.py, docs/view.md)')
+    ap.add_argument('--view-port', type=int, default=8765, metavar='PORT',
+                    help='WebSocket port of --view (default 8765)')
     return ap
 
 
@@ -130,7 +135,7 @@ def main(argv=None) -> int:
         options = GraphOptions(scenario=args.scenario, realtime=args.realtime, gui=args.gui,
                                stability=not args.no_stability, dob=not args.no_dob,
                                zmp_shaping=not args.no_shaping, duration=args.duration, record=args.record,
-                               composed=args.composed)
+                               composed=args.composed, view=args.view, view_port=args.view_port)
         specs = node_specs(options)
         if options.composed:
             node = start_composed(graph, specs)
@@ -143,6 +148,9 @@ def main(argv=None) -> int:
                 continue
             node = start_spec(graph, spec)
             print(f'started {spec.executable} (pid {node.pid}) {shown}', flush=True)
+        if args.view:
+            print(f'live view: Foxglove app -> Open connection -> {view_url(args.view_port)}',
+                  flush=True)
         print(f'ROS_DOMAIN_ID={domain_id} (discovery {discovery}); logs in {log_dir}; '
               'Ctrl-C stops everything', flush=True)
         while stop['signal'] is None:
