@@ -4,31 +4,26 @@ WebSocket server as the Foxglove app does (subprotocol foxglove.sdk.v1: serverIn
 subscribe, binary message data), decoding each channel with the protobuf schema it advertises.
 Checked: every link is drawn where the nominal model's forward kinematics of the published joint
 state puts it, odom -> base_link is the published /odom pose, the markers are where their topics
-say, and the viewer's readers are best-effort (they never make a writer wait)."""
-import asyncio
-import base64
-import json
+say, and the viewer's readers are best-effort (they never make a writer wait) and it runs at
+niceness 19 (it yields the CPU to the loop)."""
 import math
+import pathlib
 import re
-import struct
-import threading
 import time
 import xml.etree.ElementTree as ET
 
 import numpy as np
 import pinocchio as pin
-import websockets
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point32, PointStamped, PolygonStamped, PoseStamped
-from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from nav_msgs.msg import Odometry, Path
 from rclpy.qos import QoSReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from zmp_mm_control.core.model import JOINT_NAMES, RobotModel
 from zmp_mm_control.paths import urdf_path
+from zmp_mm_control.view.client import SUBPROTOCOL, FoxgloveClient
 
-SUBPROTOCOL = 'foxglove.sdk.v1'
 ARM = np.array([0.4, -0.6, 0.3, 1.2, -0.5, 0.9, 0.2])
 WHEELS = np.array([1.3, -0.7])
 BASE = (1.5, -0.4, 0.01)                          # odom position [m]
@@ -100,66 +95,6 @@ def urdf_visuals():
     return out
 
 
-class FoxgloveClient:
-    """A Foxglove WebSocket protocol client in a thread: subscribes to every advertised channel
-    and keeps the newest decoded message of each topic."""
-
-    def __init__(self, url: str):
-        self.url = url
-        self.latest: dict[str, object] = {}
-        self.advertised: dict[str, dict] = {}
-        self.subprotocol = None
-        self.error = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=lambda: asyncio.run(self._run()), daemon=True)
-
-    def start(self):
-        self._thread.start()
-        return self
-
-    def stop(self):
-        self._stop.set()
-        self._thread.join(timeout=10)
-
-    async def _run(self):
-        try:
-            async with websockets.connect(self.url, subprotocols=[SUBPROTOCOL],
-                                          max_size=None) as ws:
-                self.subprotocol = ws.subprotocol
-                decoders = {}
-                while not self._stop.is_set():
-                    try:
-                        frame = await asyncio.wait_for(ws.recv(), 0.2)
-                    except asyncio.TimeoutError:
-                        continue
-                    if isinstance(frame, str):
-                        msg = json.loads(frame)
-                        if msg['op'] == 'advertise':
-                            subs = []
-                            for ch in msg['channels']:
-                                self.advertised[ch['topic']] = ch
-                                decoders[ch['id']] = (ch['topic'], message_class(ch))
-                                subs.append({'id': ch['id'], 'channelId': ch['id']})
-                            await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': subs}))
-                        continue
-                    if frame[0] != 0x01:          # 0x01: message data
-                        continue
-                    sub_id, _log_time = struct.unpack_from('<IQ', frame, 1)
-                    topic, cls = decoders[sub_id]
-                    self.latest[topic] = cls.FromString(frame[13:])
-        except Exception as exc:     # reported by the test
-            self.error = exc
-
-
-def message_class(channel: dict):
-    assert channel['encoding'] == 'protobuf' and channel['schemaEncoding'] == 'protobuf'
-    files = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(channel['schema']))
-    pool = descriptor_pool.DescriptorPool()
-    for f in files.file:
-        pool.Add(f)
-    return message_factory.GetMessageClass(pool.FindMessageTypeByName(channel['schemaName']))
-
-
 def ns_of(ts):
     return ts.seconds * 10**9 + ts.nanos       # google.protobuf.Timestamp
 
@@ -170,6 +105,11 @@ def matrix(pose):
     T[:3, :3] = pin.Quaternion(o.w, o.x, o.y, o.z).normalized().toRotationMatrix()
     T[:3, 3] = pose.position.x, pose.position.y, pose.position.z
     return T
+
+
+def nice_of(pid):
+    """Niceness of `pid` (field 19 of /proc/PID/stat)."""
+    return int(pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[16])
 
 
 def wait_for_url(node, timeout=60.0):
@@ -214,6 +154,11 @@ def test_viewer_draws_robot_and_markers(graph, probe):
             assert infos, f'no viewer subscription on {topic}'
             assert all(i.qos_profile.reliability == QoSReliabilityPolicy.BEST_EFFORT
                        for i in infos), (topic, [i.qos_profile for i in infos])
+        # it yields the CPU to the loop: niceness 19, and so is its own scheduler autogroup
+        assert nice_of(viewer.pid) == 19
+        autogroup = pathlib.Path(f'/proc/{viewer.pid}/autogroup')
+        if autogroup.exists():
+            assert autogroup.read_text().split()[-1] == '19', autogroup.read_text()
     finally:
         client.stop()
     assert client.error is None, f'{client.error!r}\n{viewer.log_text()[-3000:]}'

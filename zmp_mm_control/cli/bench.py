@@ -4,6 +4,7 @@
     scripts/bench plant                # bench/bench_plant.py only
     scripts/bench --list               # what there is, with each one's first docstring line
     scripts/bench plant -- --steps 5000   # arguments after -- go to each selected benchmark
+    scripts/bench view                 # bench/bench_view.py: the graph with and without the viewer
     scripts/bench soak -- --sim-minutes 3 # bench/soak.py: long runs, only when named
 
 Benchmarks print figures and assert nothing (the machines are shared and noisy: read medians and

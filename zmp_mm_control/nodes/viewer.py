@@ -19,6 +19,8 @@ the log says which), ``rate`` [Hz] (30), ``urdf`` (default: the package's robot)
 """
 from __future__ import annotations
 
+import os
+import sys
 import time
 from pathlib import Path
 
@@ -59,6 +61,30 @@ def _rate_check(v) -> str | None:
     return None if ok else 'must be a number in (0, 200] [Hz]'
 
 
+def _nice_check(v) -> str | None:
+    ok = isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 19
+    return None if ok else 'must be an integer niceness in [0, 19]'
+
+
+def lower_priority(nice: int) -> None:
+    """Run this process at niceness `nice` (Linux): every thread it has now (later ones inherit)
+    and, when it leads its own session (as ``launch.py`` starts nodes), its scheduler autogroup,
+    which is what competes with the other nodes' sessions when autogroups are on."""
+    if nice <= 0 or not sys.platform.startswith('linux'):
+        return
+    for tid in os.listdir('/proc/self/task'):
+        try:
+            tid = int(tid)
+            os.setpriority(os.PRIO_PROCESS, tid, max(nice, os.getpriority(os.PRIO_PROCESS, tid)))
+        except (OSError, ValueError):
+            pass
+    if os.getsid(0) == os.getpid():
+        try:
+            Path('/proc/self/autogroup').write_text(str(nice))
+        except OSError:
+            pass
+
+
 def _host_check(v) -> str | None:
     return None if isinstance(v, str) and v.strip() else 'must be a host name or address'
 
@@ -72,6 +98,8 @@ PARAMETERS = [
                   read_only=True),
     ParameterSpec('urdf', '', "robot description file; '' = the package's robot", None,
                   read_only=True),
+    ParameterSpec('nice', 19, 'niceness of this process: the view yields the CPU to the loop '
+                  '(0: normal priority) [-]', _nice_check, read_only=True),
 ]
 
 # ROS topic -> (message type, QoS)
@@ -150,6 +178,7 @@ class ViewerNode(Node):
         except Exception as exc:    # the SDK raises its own error types for bind failures
             raise ParameterError(f"parameter 'port' = {port} refused: cannot listen on "
                                  f'{host}:{port} ({exc})') from None
+        lower_priority(self._params['nice'])    # after the DDS and server threads exist
         shown = 'localhost' if host in ('127.0.0.1', '::1', 'localhost') else host
         self.url = f'ws://{shown}:{self.server.port}'
         self.get_logger().info(f'live view at {self.url} (Foxglove app: Open connection -> '
