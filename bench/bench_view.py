@@ -47,61 +47,100 @@ def wait_for_url(node, timeout: float) -> str:
     raise RuntimeError(f'the viewer printed no URL:\n{node.log_text()[-2000:]}')
 
 
-def run(view: bool, client: bool, composed: bool, duration: float, skip: float, work: Path,
-        timeout: float, index: int) -> dict:
-    from zmp_mm_control.graph import GraphOptions, start_graph
-    from zmp_mm_control.launch import DomainLease, ProcessGraph
-    from zmp_mm_control.view.client import FoxgloveClient
-    name = f'{"view" if view else "plain"}_{index}'
-    watcher = fox = None
-    with DomainLease() as lease:
-        watcher = _Status(lease.domain_id)
-        graph = ProcessGraph(lease.domain_id, work / f'logs_{name}')
+class GraphRun:
+    """One lockstep graph on a domain of its own, with or without the viewer, and its window."""
+
+    def __init__(self, view: bool, client: bool, composed: bool, duration: float, skip: float,
+                 work: Path, name: str, nice: int | None = None):
+        from zmp_mm_control.graph import GraphOptions, start_graph
+        from zmp_mm_control.launch import DomainLease, ProcessGraph
+        self.view, self.client, self.skip, self.name = view, client, skip, name
+        self.fox = None
+        self.first = self.last = self.cpu0 = self.cpu1 = None
+        self.frames0 = 0
+        self.lease = DomainLease()
+        self.watcher = _Status(self.lease.domain_id)
+        self.graph = ProcessGraph(self.lease.domain_id, work / f'logs_{name}')
+        viewer = {'port': 0, **({} if nice is None else {'nice': nice})}
+        start_graph(self.graph, GraphOptions(scenario='paper', duration=duration,
+                                             composed=composed, view=view,
+                                             extra={'viewer': viewer} if view else {}))
+
+    def connect(self, timeout: float) -> None:
+        from zmp_mm_control.view.client import FoxgloveClient
+        if self.view and self.client:
+            self.fox = FoxgloveClient(wait_for_url(self.graph.nodes['viewer'], timeout),
+                                      decode=False).start()
+
+    def _frames(self) -> int:
+        return self.fox.counts.get('/view/robot', 0) if self.fox else 0
+
+    def poll(self) -> bool:
+        """Spin the status watcher once; True when the run is over (finished or a node died)."""
+        if self.graph.dead():
+            return True
+        self.watcher.spin_once()
+        if not self.watcher.samples:
+            return False
+        sample = self.watcher.samples[-1]
+        receiving = self.fox is None or self._frames() > 0
+        if self.first is None and sample[1] >= self.skip and receiving:
+            self.first = sample
+            self.cpu0 = {n: cpu_seconds(p.pid) for n, p in self.graph.nodes.items()}
+            self.frames0 = self._frames()
+        if sample[3] and self.last is None:
+            self.last = sample
+            self.cpu1 = {n: cpu_seconds(p.pid) for n, p in self.graph.nodes.items()}
+        return self.last is not None
+
+    def close(self) -> None:
+        if self.fox is not None:
+            self.fox.stop()
+        self.graph.stop(timeout=10.0)
+        self.watcher.close()
+        self.lease.release()
+
+    def result(self) -> dict:
+        if self.last is None or self.first is None or self.last is self.first:
+            dead = {n.name: n.log_text()[-1500:] for n in self.graph.dead()}
+            raise RuntimeError(f'{self.name}: no measuring window (first {self.first}, last '
+                               f'{self.last}); dead: {dead}')
+        if self.fox is not None and self.fox.error is not None:
+            raise RuntimeError(f'{self.name}: Foxglove client failed: {self.fox.error!r}')
+        wall = self.last[0] - self.first[0]
+        sim = self.last[1] - self.first[1]
+        cpu = {n: self.cpu1[n] - self.cpu0[n] for n in self.cpu0}
+        graph_cpu = sum(c for n, c in cpu.items() if n != 'viewer')
+        return {'name': self.name, 'view': self.view, 'wall': wall, 'sim': sim,
+                'rtf': sim / wall,
+                'graph_cpu_tick': graph_cpu / sim * 1e3,           # [us CPU] per 1 ms tick
+                'viewer_cpu': cpu['viewer'] / wall if self.view else float('nan'),
+                'fps': ((self._frames() - self.frames0) / wall if self.fox is not None
+                        else float('nan'))}
+
+
+def run_pair(concurrent: bool, client: bool, composed: bool, duration: float, skip: float,
+             work: Path, timeout: float, index: int, nice: int | None) -> list[dict]:
+    """Without then with the viewer, one after the other, or (`concurrent`) both at once."""
+    results = []
+    order = [(False, True)] if concurrent else [(False,), (True,)]
+    for views in order:
+        runs = []
         try:
-            start_graph(graph, GraphOptions(scenario='paper', duration=duration,
-                                            composed=composed, view=view,
-                                            extra={'viewer': {'port': 0}} if view else {}))
-            if view and client:
-                fox = FoxgloveClient(wait_for_url(graph.nodes['viewer'], timeout),
-                                     decode=False).start()
-            first = last = None
-            cpu0 = cpu1 = None
-            frames0 = 0
+            for view in views:
+                runs.append(GraphRun(view, client, composed, duration, skip, work,
+                                     f'{"view" if view else "plain"}_{index}', nice))
+            for r in runs:
+                r.connect(timeout)
             deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline and not graph.dead():
-                watcher.spin_once()
-                if not watcher.samples:
-                    continue
-                sample = watcher.samples[-1]
-                receiving = fox is None or fox.counts.get('/view/robot', 0) > 0
-                if first is None and sample[1] >= skip and receiving:
-                    first = sample
-                    cpu0 = {n: cpu_seconds(p.pid) for n, p in graph.nodes.items()}
-                    frames0 = fox.counts.get('/view/robot', 0) if fox else 0
-                if sample[3]:
-                    last = sample
-                    cpu1 = {n: cpu_seconds(p.pid) for n, p in graph.nodes.items()}
-                    break
-            if last is None or first is None or last is first:
-                dead = {n.name: n.log_text()[-1500:] for n in graph.dead()}
-                raise RuntimeError(f'{name}: no measuring window (first {first}, last {last}) '
-                                   f'in {timeout} s; dead: {dead}')
-            frames = (fox.counts.get('/view/robot', 0) - frames0) if fox else 0
-            if fox is not None and fox.error is not None:
-                raise RuntimeError(f'{name}: Foxglove client failed: {fox.error!r}')
+            pending = list(runs)
+            while pending and time.monotonic() < deadline:
+                pending = [r for r in pending if not r.poll()]
         finally:
-            if fox is not None:
-                fox.stop()
-            graph.stop(timeout=10.0)
-            watcher.close()
-    wall = last[0] - first[0]
-    sim = last[1] - first[1]
-    cpu = {n: cpu1[n] - cpu0[n] for n in cpu0}
-    graph_cpu = sum(c for n, c in cpu.items() if n != 'viewer')
-    return {'name': name, 'view': view, 'wall': wall, 'sim': sim, 'rtf': sim / wall,
-            'graph_cpu_tick': graph_cpu / sim * 1e3,           # [us CPU] per 1 ms tick
-            'viewer_cpu': cpu['viewer'] / wall if view else float('nan'),
-            'fps': frames / wall if fox is not None else float('nan')}
+            for r in runs:
+                r.close()
+        results += [r.result() for r in runs]
+    return results
 
 
 def main(argv=None) -> int:
@@ -110,12 +149,17 @@ def main(argv=None) -> int:
                     help='sim time of each run [s] (default 6)')
     ap.add_argument('--skip', type=float, default=2.0, metavar='S',
                     help='sim time before the measuring window [s] (default 2)')
-    ap.add_argument('--pairs', type=int, default=2, metavar='N',
-                    help='runs without and with the viewer, alternating (default 2 of each)')
+    ap.add_argument('--pairs', type=int, default=3, metavar='N',
+                    help='runs without and with the viewer, alternating (default 3 of each)')
     ap.add_argument('--composed', action='store_true',
                     help='the other nodes composed in one process (default: separate)')
+    ap.add_argument('--concurrent', action='store_true',
+                    help='run each pair at the same time, on two domains (the same load for '
+                         'both; the viewer\'s own CPU then weighs on both graphs)')
     ap.add_argument('--no-client', action='store_true',
                     help='no Foxglove client connected to the viewer')
+    ap.add_argument('--nice', type=int, default=None, metavar='N',
+                    help="the viewer's niceness (default: the node's, 10)")
     ap.add_argument('--timeout', type=float, default=600.0, metavar='S',
                     help='wall-time limit of each run [s]')
     args = ap.parse_args(argv)
@@ -125,13 +169,16 @@ def main(argv=None) -> int:
     print(f'live view cost: paper scenario, lockstep 1 kHz, '
           f'{"composed" if args.composed else "separate processes"}, {args.duration:g} s of sim '
           f'time per run (measured from {args.skip:g} s), {args.pairs} pair(s), client '
-          f'{"off" if args.no_client else "on"}; {os.cpu_count()} cores, load average '
+          f'{"off" if args.no_client else "on"}, viewer niceness '
+          f'{"default" if args.nice is None else args.nice}, pairs '
+          f'{"at the same time" if args.concurrent else "one run after the other"}; '
+          f'{os.cpu_count()} cores, load average '
           f'{os.getloadavg()[0]:.2f}; work dir {work}', flush=True)
     results = []
     for i in range(args.pairs):
-        for view in (False, True):
-            r = run(view, not args.no_client, args.composed, args.duration, args.skip, work,
-                    args.timeout, i)
+        for r in run_pair(args.concurrent, not args.no_client, args.composed, args.duration,
+                          args.skip, work, args.timeout, i, args.nice):
+            view = r['view']
             results.append(r)
             extra = (f'; viewer CPU {r["viewer_cpu"] * 100:.0f} % of a core, client received '
                      f'{r["fps"]:.1f} frames/s of /view/robot' if view else '')
@@ -153,6 +200,9 @@ def main(argv=None) -> int:
     print(f'| with viewer | {med_view:.3f} | {", ".join(f"{x:.3f}" for x in viewed)} | '
           f'{tick[True]:.0f} us | {cpu * 100:.0f} % of a core | {fps:.1f} |')
     ratio = med_view / med_plain
+    pair_ratios = [v / p for p, v in zip(plain, viewed)]
+    print(f'\nper pair, with / without: {", ".join(f"{x:.3f}" for x in pair_ratios)} (median '
+          f'{statistics.median(pair_ratios):.3f})')
     print(f'\nreal-time factor with / without: {ratio:.3f} ({(ratio - 1) * 100:+.1f} %; target: '
           f'within 10 %); graph CPU per tick with / without: {tick[True] / tick[False]:.3f}; '
           f'load average now {os.getloadavg()[0]:.2f}', flush=True)

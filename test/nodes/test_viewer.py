@@ -5,7 +5,7 @@ subscribe, binary message data), decoding each channel with the protobuf schema 
 Checked: every link is drawn where the nominal model's forward kinematics of the published joint
 state puts it, odom -> base_link is the published /odom pose, the markers are where their topics
 say, and the viewer's readers are best-effort (they never make a writer wait) and it runs at
-niceness 19 (it yields the CPU to the loop)."""
+niceness 10 (it yields the CPU to the loop)."""
 import math
 import pathlib
 import re
@@ -154,11 +154,11 @@ def test_viewer_draws_robot_and_markers(graph, probe):
             assert infos, f'no viewer subscription on {topic}'
             assert all(i.qos_profile.reliability == QoSReliabilityPolicy.BEST_EFFORT
                        for i in infos), (topic, [i.qos_profile for i in infos])
-        # it yields the CPU to the loop: niceness 19, and so is its own scheduler autogroup
-        assert nice_of(viewer.pid) == 19
+        # it yields the CPU to the loop: niceness 10, and so is its own scheduler autogroup
+        assert nice_of(viewer.pid) == 10
         autogroup = pathlib.Path(f'/proc/{viewer.pid}/autogroup')
         if autogroup.exists():
-            assert autogroup.read_text().split()[-1] == '19', autogroup.read_text()
+            assert autogroup.read_text().split()[-1] == '10', autogroup.read_text()
     finally:
         client.stop()
     assert client.error is None, f'{client.error!r}\n{viewer.log_text()[-3000:]}'

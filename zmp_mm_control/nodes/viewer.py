@@ -15,7 +15,8 @@ spun, so no Python runs per message: a ``rate`` Hz wall-clock timer takes the ne
 each topic and renders from those. Nothing is built for a Foxglove topic no client subscribes to.
 
 Parameters: ``host`` (default 127.0.0.1: this machine only), ``port`` (8765; 0 = any free port,
-the log says which), ``rate`` [Hz] (30), ``urdf`` (default: the package's robot).
+the log says which), ``rate`` [Hz] (30), ``urdf`` (default: the package's robot), ``nice`` (10:
+the process yields the CPU to the loop's processes; docs/view.md).
 """
 from __future__ import annotations
 
@@ -98,7 +99,7 @@ PARAMETERS = [
                   read_only=True),
     ParameterSpec('urdf', '', "robot description file; '' = the package's robot", None,
                   read_only=True),
-    ParameterSpec('nice', 19, 'niceness of this process: the view yields the CPU to the loop '
+    ParameterSpec('nice', 10, 'niceness of this process: the view yields the CPU to the loop '
                   '(0: normal priority) [-]', _nice_check, read_only=True),
 ]
 
