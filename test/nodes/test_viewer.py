@@ -238,3 +238,28 @@ def test_viewer_refuses_bad_rate(graph):
     assert not viewer.alive(), 'viewer kept running with rate = -5'
     assert viewer.popen.returncode == 2
     assert "parameter 'rate'" in viewer.log_text(), viewer.log_text()[-2000:]
+
+
+def test_viewer_names_bad_joint_states_and_keeps_running(graph, probe):
+    viewer = graph.start('viewer', params={'port': 0})
+    url = wait_for_url(viewer)
+    js, od, _, _, _ = graph_messages()
+    js.name, js.position = js.name[:5], js.position[:5]          # arm_joint_6, 7 missing
+    pub_js = probe.publisher('/joint_states', JointState)
+    pub_od = probe.publisher('/odom', Odometry)
+    client = FoxgloveClient(url.replace('localhost', '127.0.0.1')).start()
+    try:
+        reason = "/joint_states lacks positions of ['arm_joint_6', 'arm_joint_7']"
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and reason not in viewer.log_text():
+            pub_js.publish(js)
+            pub_od.publish(od)
+            probe.spin_for(0.02)
+        assert reason in viewer.log_text(), viewer.log_text()[-2000:]
+        probe.spin_until(lambda: '/tf' in client.latest, 30.0)
+    finally:
+        client.stop()
+    assert viewer.alive()
+    assert '/view/robot' not in client.latest          # no robot drawn from a bad state
+    tf = {(t.parent_frame_id, t.child_frame_id) for t in client.latest['/tf'].transforms}
+    assert tf == {('odom', 'base_link')}                # the base is still placed by /odom

@@ -31,10 +31,10 @@ import pinocchio as pin
 import rclpy
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 from geometry_msgs.msg import PointStamped, PolygonStamped
-from nav_msgs.msg import Odometry, Path as PathMsg
+from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
-from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile,
-                       QoSReliabilityPolicy)
+from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from ..core.model import ARM_JOINTS, WHEEL_JOINTS
@@ -140,15 +140,14 @@ def odom_transform(msg: Odometry) -> np.ndarray:
 
 
 def joint_angles(msg: JointState) -> tuple[np.ndarray, np.ndarray]:
-    """(arm angles in ARM_JOINTS order, wheel angles in WHEEL_JOINTS order); raises ValueError
-    naming the joints /joint_states lacks."""
-    index = {n: i for i, n in enumerate(msg.name)}
-    missing = [n for n in ARM_JOINTS if n not in index or index[n] >= len(msg.position)]
+    """(arm angles in ARM_JOINTS order, wheel angles in WHEEL_JOINTS order, 0 where absent);
+    raises ValueError naming the arm joints /joint_states lacks."""
+    position = dict(zip(msg.name, msg.position))
+    missing = [n for n in ARM_JOINTS if n not in position]
     if missing:
         raise ValueError(f'/joint_states lacks positions of {missing}')
-    arm = np.array([msg.position[index[n]] for n in ARM_JOINTS], float)
-    wheels = np.array([msg.position[index[n]] if index.get(n, len(msg.position))
-                       < len(msg.position) else 0.0 for n in WHEEL_JOINTS], float)
+    arm = np.array([position[n] for n in ARM_JOINTS], float)
+    wheels = np.array([position.get(n, 0.0) for n in WHEEL_JOINTS], float)
     return arm, wheels
 
 
