@@ -80,10 +80,14 @@ def lower_priority(nice: int) -> None:
         except (OSError, ValueError):
             pass
     if os.getsid(0) == os.getpid():
-        try:
-            Path('/proc/self/autogroup').write_text(str(nice))
-        except OSError:
-            pass
+        for _ in range(20):     # the kernel takes one autogroup change per 0.1 s machine-wide
+            try:
+                Path('/proc/self/autogroup').write_text(str(nice))
+                return
+            except BlockingIOError:
+                time.sleep(0.1)
+            except OSError:
+                return
 
 
 def _host_check(v) -> str | None:
@@ -187,7 +191,6 @@ class ViewerNode(Node):
         self._sent_at: dict[str, float] = {}
         self._last_ns = None
         self._bad_input: dict[str, str] = {}
-        self.frames = 0
         self.create_timer(1.0 / float(self._params['rate']), self.render)
 
     # --- input ------------------------------------------------------------------------
@@ -222,7 +225,6 @@ class ViewerNode(Node):
         if self._last_ns is not None and ns < self._last_ns - 1_000_000_000:
             self.server.clear_session()       # sim time went back: a new run
         self._last_ns = ns
-        self.frames += 1
         robot_changed = bool(changed & {'joint_states', 'odom'})
         if self._due('robot', robot_changed, now):
             self.render_robot(ns)
