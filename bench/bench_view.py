@@ -51,7 +51,7 @@ class GraphRun:
     """One lockstep graph on a domain of its own, with or without the viewer, and its window."""
 
     def __init__(self, view: bool, client: bool, composed: bool, duration: float, skip: float,
-                 work: Path, name: str, nice: int | None = None):
+                 work: Path, name: str, policy: str | None = None):
         from zmp_mm_control.graph import GraphOptions, start_graph
         from zmp_mm_control.launch import DomainLease, ProcessGraph
         self.view, self.client, self.skip, self.name = view, client, skip, name
@@ -61,7 +61,7 @@ class GraphRun:
         self.lease = DomainLease()
         self.watcher = _Status(self.lease.domain_id)
         self.graph = ProcessGraph(self.lease.domain_id, work / f'logs_{name}')
-        viewer = {'port': 0, **({} if nice is None else {'nice': nice})}
+        viewer = {'port': 0, **({} if policy is None else {'cpu_policy': policy})}
         start_graph(self.graph, GraphOptions(scenario='paper', duration=duration,
                                              composed=composed, view=view,
                                              extra={'viewer': viewer} if view else {}))
@@ -120,7 +120,7 @@ class GraphRun:
 
 
 def run_pair(concurrent: bool, client: bool, composed: bool, duration: float, skip: float,
-             work: Path, timeout: float, index: int, nice: int | None) -> list[dict]:
+             work: Path, timeout: float, index: int, policy: str | None) -> list[dict]:
     """Without then with the viewer, one after the other, or (`concurrent`) both at once."""
     results = []
     order = [(False, True)] if concurrent else [(False,), (True,)]
@@ -129,7 +129,7 @@ def run_pair(concurrent: bool, client: bool, composed: bool, duration: float, sk
         try:
             for view in views:
                 runs.append(GraphRun(view, client, composed, duration, skip, work,
-                                     f'{"view" if view else "plain"}_{index}', nice))
+                                     f'{"view" if view else "plain"}_{index}', policy))
             for r in runs:
                 r.connect(timeout)
             deadline = time.monotonic() + timeout
@@ -158,8 +158,8 @@ def main(argv=None) -> int:
                          'both; the viewer\'s own CPU then weighs on both graphs)')
     ap.add_argument('--no-client', action='store_true',
                     help='no Foxglove client connected to the viewer')
-    ap.add_argument('--nice', type=int, default=None, metavar='N',
-                    help="the viewer's niceness (default: the node's, 10)")
+    ap.add_argument('--cpu-policy', choices=('idle', 'normal'), default=None,
+                    help="the viewer's cpu_policy parameter (default: the node's, idle)")
     ap.add_argument('--timeout', type=float, default=600.0, metavar='S',
                     help='wall-time limit of each run [s]')
     args = ap.parse_args(argv)
@@ -169,15 +169,15 @@ def main(argv=None) -> int:
     print(f'live view cost: paper scenario, lockstep 1 kHz, '
           f'{"composed" if args.composed else "separate processes"}, {args.duration:g} s of sim '
           f'time per run (measured from {args.skip:g} s), {args.pairs} pair(s), client '
-          f'{"off" if args.no_client else "on"}, viewer niceness '
-          f'{"default" if args.nice is None else args.nice}, pairs '
+          f'{"off" if args.no_client else "on"}, viewer cpu_policy '
+          f'{args.cpu_policy or "default"}, pairs '
           f'{"at the same time" if args.concurrent else "one run after the other"}; '
           f'{os.cpu_count()} cores, load average '
           f'{os.getloadavg()[0]:.2f}; work dir {work}', flush=True)
     results = []
     for i in range(args.pairs):
         for r in run_pair(args.concurrent, not args.no_client, args.composed, args.duration,
-                          args.skip, work, args.timeout, i, args.nice):
+                          args.skip, work, args.timeout, i, args.cpu_policy):
             view = r['view']
             results.append(r)
             extra = (f'; viewer CPU {r["viewer_cpu"] * 100:.0f} % of a core, client received '

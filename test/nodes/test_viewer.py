@@ -4,10 +4,10 @@ WebSocket server as the Foxglove app does (subprotocol foxglove.sdk.v1: serverIn
 subscribe, binary message data), decoding each channel with the protobuf schema it advertises.
 Checked: every link is drawn where the nominal model's forward kinematics of the published joint
 state puts it, odom -> base_link is the published /odom pose, the markers are where their topics
-say, and the viewer's readers are best-effort (they never make a writer wait) and it runs at
-niceness 10 (it yields the CPU to the loop)."""
+say, and the viewer's readers are best-effort (they never make a writer wait) and its threads
+are SCHED_IDLE (any thread of the loop preempts them)."""
 import math
-import pathlib
+import os
 import re
 import time
 import xml.etree.ElementTree as ET
@@ -107,11 +107,6 @@ def matrix(pose):
     return T
 
 
-def nice_of(pid):
-    """Niceness of `pid` (field 19 of /proc/PID/stat)."""
-    return int(pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[16])
-
-
 def wait_for_url(node, timeout=60.0):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -154,11 +149,10 @@ def test_viewer_draws_robot_and_markers(graph, probe):
             assert infos, f'no viewer subscription on {topic}'
             assert all(i.qos_profile.reliability == QoSReliabilityPolicy.BEST_EFFORT
                        for i in infos), (topic, [i.qos_profile for i in infos])
-        # it yields the CPU to the loop: niceness 10, and so is its own scheduler autogroup
-        assert nice_of(viewer.pid) == 10
-        autogroup = pathlib.Path(f'/proc/{viewer.pid}/autogroup')
-        if autogroup.exists():
-            assert autogroup.read_text().split()[-1] == '10', autogroup.read_text()
+        # it yields the CPU to the loop: every thread of it (DDS, the server's) is SCHED_IDLE
+        tids = [int(t) for t in os.listdir(f'/proc/{viewer.pid}/task')]
+        assert len(tids) > 3
+        assert {os.sched_getscheduler(t) for t in tids} == {os.SCHED_IDLE}
     finally:
         client.stop()
     assert client.error is None, f'{client.error!r}\n{viewer.log_text()[-3000:]}'

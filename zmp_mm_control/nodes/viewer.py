@@ -15,13 +15,12 @@ spun, so no Python runs per message: a ``rate`` Hz wall-clock timer takes the ne
 each topic and renders from those. Nothing is built for a Foxglove topic no client subscribes to.
 
 Parameters: ``host`` (default 127.0.0.1: this machine only), ``port`` (8765; 0 = any free port,
-the log says which), ``rate`` [Hz] (30), ``urdf`` (default: the package's robot), ``nice`` (10:
-the process yields the CPU to the loop's processes; docs/view.md).
+the log says which), ``rate`` [Hz] (30), ``urdf`` (default: the package's robot),
+``cpu_policy`` (``idle``: SCHED_IDLE, the loop's processes preempt it at once; docs/view.md).
 """
 from __future__ import annotations
 
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -40,7 +39,7 @@ from sensor_msgs.msg import JointState
 from ..core.model import ARM_JOINTS, WHEEL_JOINTS
 from ..paths import urdf_path
 from ..ros.common import (LATCHED_QOS, ParameterError, ParameterSpec, declare_parameters,
-                          run_node, stamp_to_ns)
+                          one_of, run_node, stamp_to_ns)
 from ..view import foxglove_scene as scene
 from ..view.robot_shapes import RobotPoser
 
@@ -62,32 +61,18 @@ def _rate_check(v) -> str | None:
     return None if ok else 'must be a number in (0, 200] [Hz]'
 
 
-def _nice_check(v) -> str | None:
-    ok = isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 19
-    return None if ok else 'must be an integer niceness in [0, 19]'
-
-
-def lower_priority(nice: int) -> None:
-    """Run this process at niceness `nice` (Linux): every thread it has now (later ones inherit)
-    and, when it leads its own session (as ``launch.py`` starts nodes), its scheduler autogroup,
-    which is what competes with the other nodes' sessions when autogroups are on."""
-    if nice <= 0 or not sys.platform.startswith('linux'):
+def yield_cpu() -> None:
+    """Put every thread of this process (later ones inherit it) under SCHED_IDLE (Linux): a
+    thread of any normal process that wakes takes the CPU from it at once, so the loop's
+    processes never wait for the viewer; its share of a busy machine stays a fair one
+    (niceness and the session's autogroup are left as they are)."""
+    if not hasattr(os, 'SCHED_IDLE'):
         return
     for tid in os.listdir('/proc/self/task'):
         try:
-            tid = int(tid)
-            os.setpriority(os.PRIO_PROCESS, tid, max(nice, os.getpriority(os.PRIO_PROCESS, tid)))
+            os.sched_setscheduler(int(tid), os.SCHED_IDLE, os.sched_param(0))
         except (OSError, ValueError):
             pass
-    if os.getsid(0) == os.getpid():
-        for _ in range(20):     # the kernel takes one autogroup change per 0.1 s machine-wide
-            try:
-                Path('/proc/self/autogroup').write_text(str(nice))
-                return
-            except BlockingIOError:
-                time.sleep(0.1)
-            except OSError:
-                return
 
 
 def _host_check(v) -> str | None:
@@ -103,8 +88,9 @@ PARAMETERS = [
                   read_only=True),
     ParameterSpec('urdf', '', "robot description file; '' = the package's robot", None,
                   read_only=True),
-    ParameterSpec('nice', 10, 'niceness of this process: the view yields the CPU to the loop '
-                  '(0: normal priority) [-]', _nice_check, read_only=True),
+    ParameterSpec('cpu_policy', 'idle', "'idle': SCHED_IDLE, every other process's thread "
+                  "preempts the viewer (it never delays the loop); 'normal': as any process",
+                  one_of('idle', 'normal'), read_only=True),
 ]
 
 # ROS topic -> (message type, QoS)
@@ -182,7 +168,8 @@ class ViewerNode(Node):
         except Exception as exc:    # the SDK raises its own error types for bind failures
             raise ParameterError(f"parameter 'port' = {port} refused: cannot listen on "
                                  f'{host}:{port} ({exc})') from None
-        lower_priority(self._params['nice'])    # after the DDS and server threads exist
+        if self._params['cpu_policy'] == 'idle':
+            yield_cpu()                         # after the DDS and server threads exist
         shown = 'localhost' if host in ('127.0.0.1', '::1', 'localhost') else host
         self.url = f'ws://{shown}:{self.server.port}'
         self.get_logger().info(f'live view at {self.url} (Foxglove app: Open connection -> '
