@@ -43,6 +43,8 @@ SUBSCRIBES = {
     'controller': ('/joint_states', '/odom', '/planned_trajectory', '/zmp', '/com',
                    '/plant/status'),
 }
+# Nodes that run in a process of their own in a composed run too (the viewer must not slow it).
+SEPARATE = ('viewer',)
 
 
 @dataclass
@@ -58,6 +60,8 @@ class GraphOptions:
     record: str | None = None          # bag folder to record to; None: no recorder
     record_all: bool = False
     composed: bool = False             # every node in one process, one executor (nodes/composed.py)
+    view: bool = False                 # live 3D view for Foxglove (nodes/viewer.py, docs/view.md)
+    view_port: int = 8765
     extra: dict = field(default_factory=dict)   # node -> parameter overrides (tests, tuning)
 
 
@@ -92,6 +96,8 @@ def node_specs(options: GraphOptions) -> list[NodeSpec]:
     if mode == 'lockstep' and options.record:     # the bag holds the run from its first state
         plant['start_gate'] = ' '.join(f'{node}:{topic}' for node, topic
                                        in start_gate(options, [n for n, _ in table]))
+    if options.view:
+        table.insert(0, ('viewer', {'port': int(options.view_port)}))
     specs = []
     for name, params in table:
         params = {**params, **options.extra.get(name, {})}
@@ -162,4 +168,8 @@ def start_spec(graph: ProcessGraph, spec: NodeSpec) -> NodeProcess:
 
 
 def start_composed(graph: ProcessGraph, specs: list[NodeSpec]) -> NodeProcess:
-    return graph.start(COMPOSED, extra_args=composed_args(specs))
+    for spec in specs:
+        if spec.executable in SEPARATE:
+            start_spec(graph, spec)
+    return graph.start(COMPOSED, extra_args=composed_args(
+        [s for s in specs if s.executable not in SEPARATE]))

@@ -31,6 +31,7 @@ from pathlib import Path
 from zmp_mm_control.cli.watch import GraphWatcher
 from zmp_mm_control.graph import COMPOSED, GraphOptions, start_graph
 from zmp_mm_control.launch import DomainLease, ProcessGraph, ros_environment
+from zmp_mm_control.view import view_url
 
 TAIL = 1.0    # [s sim time] recorded after the goal ends
 
@@ -71,6 +72,10 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument('--respawn', action='store_true',
                     help='restart a controller, ZMP observer or trajectory generator that exits '
                          '(as scripts/start --respawn); without it such an exit ends the run')
+    ap.add_argument('--view', action='store_true', help='live 3D view for the Foxglove app '
+                    '(nodes/viewer.py, docs/view.md)')
+    ap.add_argument('--view-port', type=int, default=8765, metavar='PORT',
+                    help='WebSocket port of --view (default 8765)')
     return ap
 
 
@@ -113,7 +118,8 @@ def main(argv=None) -> int:
     options = GraphOptions(scenario=str(scenario), realtime=args.realtime, gui=args.gui,
                            stability=not args.no_stability, dob=not args.no_dob,
                            zmp_shaping=not args.no_shaping,
-                           record=str(bag), composed=args.composed)
+                           record=str(bag), composed=args.composed, view=args.view,
+                           view_port=args.view_port)
     failure, total, goal_end = None, args.duration, None
     with DomainLease() as lease:
         print(f'demo: scenario {scenario.stem}, stability {"off" if args.no_stability else "on"}'
@@ -133,6 +139,9 @@ def main(argv=None) -> int:
             supervisor = Supervisor(graph, specs, args.respawn, args.realtime)
             for name, node in graph.nodes.items():
                 supervisor.started(COMPOSED if args.composed else name, node)
+            if args.view:
+                print(f'demo: live view: Foxglove app -> Open connection -> '
+                      f'{view_url(args.view_port)}', flush=True)
             while failure is None:
                 watcher.spin(0.1)
                 now = time.monotonic()
