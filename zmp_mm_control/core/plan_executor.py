@@ -38,6 +38,7 @@ class PlanExecutor:
         self._state = IDLE
         self._reason = ''
         self._hold: ReferenceSample | None = None
+        self._halted = False       # aborted: the follower is not stepped until a plan starts
         self.started = False       # True on the tick a plan began (the caller resets loops)
 
     def receive(self, trajectory, start_ns: int) -> None:
@@ -52,6 +53,7 @@ class PlanExecutor:
             here = self._follower.current()
             self._hold = ReferenceSample.at_rest(here.position, here.quaternion)
         self._pending = None
+        self._halted = True
         self._state, self._reason = ABORTED, reason
 
     def reference(self, t_ns: int, signals: StabilitySignals, dt: float
@@ -63,9 +65,10 @@ class PlanExecutor:
             self._pending = None
             self._follower = PlanFollower(trajectory, self.scaling_config)
             self._state, self._reason, self._hold = EXECUTING, '', None
+            self._halted = False
             self.started = True
         follower = self._follower
-        if follower is None or self._state == ABORTED:
+        if follower is None or self._halted:
             return self._hold
         sample = follower.step(signals, dt)
         if follower.scaling.stalled:

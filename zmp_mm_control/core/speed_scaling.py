@@ -86,9 +86,9 @@ def scaling_target(signals: StabilitySignals, cfg: SpeedScalingConfig) -> tuple[
         (_ramp(abs(signals.reach), cfg.reach_slow, cfg.reach_stop), 'reach'),
         (_ramp(abs(signals.bearing), cfg.bearing_slow, cfg.bearing_stop), 'bearing'),
     )
-    target, reason = min(candidates, key=lambda c: c[0])
-    if not math.isfinite(target):
+    if not all(math.isfinite(c[0]) for c in candidates):   # min() would pass a NaN over
         return 0.0, 'not_finite'
+    target, reason = min(candidates, key=lambda c: c[0])
     return target, (reason if target < 1.0 else '')
 
 

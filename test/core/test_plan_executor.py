@@ -1,0 +1,154 @@
+"""core.plan_executor: a plan waits for its start stamp, executes, is done at its end; an
+abort holds at rest where the tool was; a second plan preempts at its own stamp."""
+import numpy as np
+import pytest
+
+from zmp_mm_control.core.plan_executor import (ABORTED, DONE, EXECUTING, IDLE, WAITING,
+                                               PlanExecutor)
+from zmp_mm_control.core.sampled_trajectory import SampledTrajectory, sample_plan
+from zmp_mm_control.core.speed_scaling import SpeedScalingConfig, StabilitySignals
+from zmp_mm_control.core.trajectory import Limits, ReferenceSample, Waypoint, plan
+
+DT = 0.001
+DT_NS = 1_000_000
+DOWN = np.array([0.0, 1.0, 0.0, 0.0])
+LIMITS = Limits(0.25, 1.0, 50.0, 0.5, 2.0, 50.0)
+FREE = StabilitySignals()
+
+
+def line(start=(0.6, 0.0, 0.95), offset=(0.2, 0.0, 0.0)):
+    s = ReferenceSample.at_rest(np.array(start, float), DOWN)
+    return SampledTrajectory(sample_plan(plan(s, [Waypoint(s.position + offset, DOWN)],
+                                              LIMITS)))
+
+
+def test_idle_gives_no_reference():
+    ex = PlanExecutor()
+    assert ex.reference(0, FREE, DT) is None
+    p = ex.progress()
+    assert (p.state, p.start_ns, p.plan_time, p.duration, p.speed_scaling, p.scaling_reason,
+            p.time_lost, p.reason) == (IDLE, None, 0.0, 0.0, 1.0, '', 0.0, '')
+
+
+def test_waiting_then_executing_at_the_stamp_then_done():
+    traj = line()
+    ex = PlanExecutor()
+    start = 5 * 10**9 + 500_000
+    ex.receive(traj, start)
+    t = 5 * 10**9 - 10 * DT_NS
+    while t < start:
+        assert ex.reference(t, FREE, DT) is None and not ex.started
+        assert ex.progress().state == WAITING
+        t += DT_NS
+    first = ex.reference(t, FREE, DT)       # the first tick at or after the stamp
+    assert ex.started and ex.progress().state == EXECUTING
+    assert ex.progress().start_ns == start
+    assert np.allclose(first.position, traj.sample(0.0).position, atol=1e-12)
+    samples, k = [first], 0
+    while ex.progress().state == EXECUTING and k < 10000:
+        t += DT_NS
+        samples.append(ex.reference(t, FREE, DT))
+        assert not ex.started
+        k += 1
+    p = ex.progress()
+    assert p.state == DONE
+    # at f = 1 plan time advances dt a tick: done after duration / dt ticks (to a tick)
+    assert len(samples) == pytest.approx(traj.duration / DT, abs=1.5)
+    assert p.plan_time == pytest.approx(traj.duration, abs=1e-12)
+    assert p.duration == pytest.approx(traj.duration, abs=1e-12)
+    assert p.speed_scaling == 1.0 and p.scaling_reason == '' and p.time_lost == 0.0
+    # each tick's reference is the plan at the plan time reached
+    for i in (0, 100, 400, len(samples) // 2):
+        assert np.allclose(samples[i].position, traj.sample(i * DT).position, atol=1e-9), i
+    # done: the final pose at rest, tick after tick
+    for _ in range(3):
+        t += DT_NS
+        end = ex.reference(t, FREE, DT)
+        assert np.allclose(end.position, traj.final_sample.position, atol=1e-12)
+        assert not end.linear_velocity.any() and not end.linear_acceleration.any()
+    assert ex.progress().state == DONE
+
+
+def test_abort_holds_at_rest_where_the_tool_was():
+    traj = line()
+    ex = PlanExecutor()
+    ex.receive(traj, 0)
+    for k in range(400):
+        ref = ex.reference(k * DT_NS, FREE, DT)
+    assert np.linalg.norm(ref.linear_velocity) > 0.1      # moving
+    reached = ex.progress().plan_time
+    ex.abort('the plant reports tipped: test')
+    p = ex.progress()
+    assert p.state == ABORTED and p.reason == 'the plant reports tipped: test'
+    for k in range(400, 405):
+        held = ex.reference(k * DT_NS, FREE, DT)
+        assert np.allclose(held.position, traj.sample(reached).position, atol=1e-12)
+        assert held.is_at_rest()
+    assert ex.progress().plan_time == reached           # it no longer advances
+    # a plan received after the abort waits for its stamp and runs
+    ex.receive(line(start=held.position), 1000 * DT_NS)
+    assert ex.progress().state == WAITING
+    # until it starts, the aborted plan is not resumed: the tool stays where it was held
+    for k in range(405, 1000):
+        held = ex.reference(k * DT_NS, FREE, DT)
+        assert held.is_at_rest(), k
+        assert np.allclose(held.position, traj.sample(reached).position, atol=1e-12)
+    ex.reference(1000 * DT_NS, FREE, DT)
+    assert ex.started and ex.progress().state == EXECUTING and ex.progress().reason == ''
+
+
+def test_abort_discards_a_waiting_plan():
+    ex = PlanExecutor()
+    ex.receive(line(), 10**9)
+    ex.abort('stale inputs: zmp')
+    assert ex.progress().state == ABORTED
+    assert ex.reference(2 * 10**9, FREE, DT) is None     # nothing ever executed: no hold
+    assert ex.progress().state == ABORTED
+
+
+def test_a_second_plan_preempts_at_its_stamp():
+    first, second = line(), line(offset=(0.0, 0.2, 0.1))
+    ex = PlanExecutor()
+    ex.receive(first, 0)
+    for k in range(300):
+        ex.reference(k * DT_NS, FREE, DT)
+    ex.receive(second, 500 * DT_NS)
+    for k in range(300, 500):
+        ref = ex.reference(k * DT_NS, FREE, DT)
+        p = ex.progress()
+        assert p.state == EXECUTING and p.start_ns == 0    # the first goes on until then
+    assert np.allclose(ref.position, first.sample(499 * DT).position, atol=1e-9)
+    ref = ex.reference(500 * DT_NS, FREE, DT)
+    assert ex.started
+    p = ex.progress()
+    assert p.state == EXECUTING and p.start_ns == 500 * DT_NS and p.plan_time == \
+        pytest.approx(DT, abs=1e-12)
+    assert p.duration == pytest.approx(second.duration)
+    assert np.allclose(ref.position, second.sample(0.0).position, atol=1e-12)
+
+
+def test_progress_reports_the_scaling_and_a_stall_aborts():
+    cfg = SpeedScalingConfig(stall_timeout=0.5)
+    ex = PlanExecutor(cfg)
+    ex.receive(line(), 0)
+    span = cfg.margin_slow - cfg.margin_stop
+    half = StabilitySignals(zmp_margin=cfg.margin_stop + 0.5 * span)
+    for k in range(1000):
+        ex.reference(k * DT_NS, half, DT)
+    p = ex.progress()
+    assert p.state == EXECUTING
+    assert p.speed_scaling == pytest.approx(0.5, abs=1e-3) and p.scaling_reason == 'zmp_margin'
+    # time lost = sim time - plan time; f fell to 0.5 at <= fall_rate (0.25 s, at most
+    # 0.0625 s lost) and then lost 0.5 s a second: between 0.375 and 0.4375 s (+ the approach)
+    assert p.time_lost == pytest.approx(1.0 - p.plan_time, abs=1e-9)
+    assert 0.375 < p.time_lost < 0.4375 + 0.01
+    blocked = StabilitySignals(zmp_margin=0.0)
+    k = 1000
+    while ex.progress().state == EXECUTING and k < 5000:
+        ex.reference(k * DT_NS, blocked, DT)
+        k += 1
+    p = ex.progress()
+    assert p.state == ABORTED and p.reason.startswith('stalled'), p
+    assert 'zmp_margin' in p.reason
+    # f fell below stall_level within 0.5 s (fall_rate 2/s), then stall_timeout passed
+    assert 0.5 <= (k - 1000) * DT <= 0.5 + 0.5 + 0.1
