@@ -49,6 +49,12 @@ def test_waiting_then_executing_at_the_stamp_then_done():
         t += DT_NS
         samples.append(ex.reference(t, FREE, DT))
         assert not ex.started
+        # sample_time: the plan time the returned reference was sampled at (/reference's
+        # time_from_start), one tick behind the plan time reached
+        p = ex.progress()
+        assert np.allclose(samples[-1].position, traj.sample(p.sample_time).position,
+                           atol=1e-12)
+        assert p.plan_time == pytest.approx(min(p.sample_time + DT, traj.duration), abs=1e-12)
         k += 1
     p = ex.progress()
     assert p.state == DONE
@@ -124,6 +130,7 @@ def test_a_second_plan_preempts_at_its_stamp():
     assert p.state == EXECUTING and p.start_ns == 500 * DT_NS and p.plan_time == \
         pytest.approx(DT, abs=1e-12)
     assert p.duration == pytest.approx(second.duration)
+    assert p.sample_time == 0.0         # the reference returned: plan time 0 of the second
     assert np.allclose(ref.position, second.sample(0.0).position, atol=1e-12)
 
 

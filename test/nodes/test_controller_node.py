@@ -119,11 +119,11 @@ def test_bad_parameter_exits_naming_it(graph):
 # --- in-process: one answer per state stamp ------------------------------------------------
 class _Feed:
     """A PlantNode and ControllerNode(s) in this process, no executor: the test calls their
-    callbacks itself with the plant's own messages (state, odom), a hold reference at the
-    plant's tool pose and a fixed ZMP / COM, and records every command each controller
-    publishes and how often its core steps."""
+    callbacks itself with the plant's own messages (state, odom), a fixed ZMP / COM and the
+    plans it hands over (``_on_plan``), and records every command, /reference and
+    /controller/status each controller publishes and how often its core steps."""
 
-    def __init__(self, context, modes):
+    def __init__(self, context, modes, extra=None):
         from rclpy.parameter import Parameter
 
         from zmp_mm_control.nodes.controller import ControllerNode
@@ -131,16 +131,25 @@ class _Feed:
         self.plant = PlantNode(context=context, parameter_overrides=[
             Parameter('scenario', value='paper')])
         self.controllers, self.sent, self.steps = [], [], []
+        self.references, self.statuses, self.logs = [], [], []
         for i, mode in enumerate(modes):
             c = ControllerNode(context=context, cli_args=[
                 '--ros-args', '--params-file', str(config_path('controller.yaml')),
                 '-r', f'__node:=controller_{i}'], parameter_overrides=[
                 Parameter('mode', value=mode), Parameter('use_reference', value=True),
-                Parameter('use_zmp', value=True)])
-            sent, steps = [], [0]
+                Parameter('use_zmp', value=True),
+                *(Parameter(k, value=v) for k, v in (extra or {}).items())])
+            sent, steps, refs, statuses, logs = [], [0], [], [], []
             publish = c.pub_cmd.publish
             c.pub_cmd.publish = lambda m, sent=sent, publish=publish: (
                 sent.append((ns(m), list(m.effort))), publish(m))
+            # /reference is published only to readers: count one, keep a copy of each
+            c.pub_reference.get_subscription_count = lambda: 1
+            c.pub_reference.publish = lambda m, refs=refs: refs.append(_reference_row(m))
+            status_publish = c.pub_status.publish
+            c.pub_status.publish = lambda m, st=statuses, pub=status_publish: (
+                st.append((ns(m), status_values(m))), pub(m))
+            c.get_logger = lambda logger=c.get_logger(), logs=logs: _Logged(logger, logs)
             step = c.core.step
 
             def counted(*a, steps=steps, step=step, **k):
@@ -150,30 +159,100 @@ class _Feed:
             self.controllers.append(c)
             self.sent.append(sent)
             self.steps.append(steps)
+            self.references.append(refs)
+            self.statuses.append(statuses)
+            self.logs.append(logs)
+
+    def tool(self):
+        """The plant's ground-truth tool pose: (position, quaternion [x y z w])."""
+        ee = self.plant._ee_msg.pose
+        p, o = ee.position, ee.orientation
+        return np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w])
 
     def inputs(self):
         from geometry_msgs.msg import PointStamped
-        from zmp_mm_control.core.trajectory import hold
-        from zmp_mm_control.nodes.trajectory_generator import reference_msg
-        t = self.plant.sim_time_ns
-        ee = self.plant._ee_msg.pose
-        p, o = ee.position, ee.orientation
-        ref = reference_msg(hold(np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w]))
-                            .sample(0.0), t, 0)
         zmp, com = PointStamped(), PointStamped()
         zmp.header.stamp = com.header.stamp = self.plant._js_msg.header.stamp
         zmp.point.x, com.point.x, com.point.z = 0.2, 0.2, 0.43
         return [('_on_state', self.plant._js_msg), ('_on_odom', self.plant._odom_msg),
-                ('_on_reference', ref), ('_on_zmp', zmp), ('_on_com', com)]
+                ('_on_zmp', zmp), ('_on_com', com)]
 
     def feed(self, c, items):
         for name, msg in items:
             getattr(c, name)(msg)
 
+    def step(self, i=0):
+        """One lockstep tick for controller i: its inputs, its answer, the plant steps."""
+        c = self.controllers[i]
+        self.feed(c, self.inputs())
+        assert self.sent[i][-1][0] == self.plant.sim_time_ns
+        self.plant._on_command(_cmd(self.sent[i][-1]))
+
     def close(self):
         for node in (*self.controllers, self.plant):
             getattr(node, 'close', lambda: None)()
             node.destroy_node()
+
+
+class _Logged:
+    """A node's logger that also keeps (level, text) of each line."""
+
+    def __init__(self, logger, lines):
+        self._logger, self._lines = logger, lines
+
+    def __getattr__(self, name):
+        real = getattr(self._logger, name)
+        if name not in ('debug', 'info', 'warn', 'warning', 'error', 'fatal'):
+            return real
+
+        def log(text, *a, **k):     # kept, not forwarded (rclpy's logger keys on the caller)
+            self._lines.append((name, text))
+        return log
+
+
+def _reference_row(msg):
+    """(stamp [ns], plan time [s], position, velocity, acceleration) of a /reference."""
+    pt = msg.points[0]
+    tf, v, a = pt.transforms[0], pt.velocities[0], pt.accelerations[0]
+    return (ns(msg), pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9,
+            np.array([tf.translation.x, tf.translation.y, tf.translation.z]),
+            np.array([v.linear.x, v.linear.y, v.linear.z]),
+            np.array([a.linear.x, a.linear.y, a.linear.z]))
+
+
+def plan_msg(traj, start_ns, spacing=0.02):
+    """/planned_trajectory as the generator publishes it: the plan's samples every `spacing`,
+    stamped with its start."""
+    from geometry_msgs.msg import Twist
+
+    from zmp_mm_control.core.sampled_trajectory import sample_plan
+    from zmp_mm_control.ros.common import ns_to_stamp
+    s = sample_plan(traj, spacing)
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = ns_to_stamp(start_ns)
+    msg.header.frame_id = 'odom'
+    msg.joint_names = ['ee_link']
+    for i, t in enumerate(s.times.tolist()):
+        pt = MultiDOFJointTrajectoryPoint()
+        tf, vel, acc = Transform(), Twist(), Twist()
+        tf.translation.x, tf.translation.y, tf.translation.z = s.positions[i].tolist()
+        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = s.quaternions[i].tolist()
+        vel.linear.x, vel.linear.y, vel.linear.z = s.linear_velocities[i].tolist()
+        vel.angular.x, vel.angular.y, vel.angular.z = s.angular_velocities[i].tolist()
+        acc.linear.x, acc.linear.y, acc.linear.z = s.linear_accelerations[i].tolist()
+        acc.angular.x, acc.angular.y, acc.angular.z = s.angular_accelerations[i].tolist()
+        pt.transforms, pt.velocities, pt.accelerations = [tf], [vel], [acc]
+        t_ns = int(round(t * 1e9))
+        pt.time_from_start.sec, pt.time_from_start.nanosec = t_ns // 10**9, t_ns % 10**9
+        msg.points.append(pt)
+    return msg
+
+
+def line_from(position, quaternion, offset):
+    from zmp_mm_control.core.trajectory import Limits, ReferenceSample, Waypoint, plan
+    start = ReferenceSample.at_rest(position, quaternion)
+    return plan(start, [Waypoint(position + np.asarray(offset, float), quaternion)],
+                Limits(0.25, 1.0, 50.0, 0.5, 2.0, 50.0))
 
 
 @pytest.fixture
@@ -191,11 +270,15 @@ def feed_context(ros_domain):
 
 def test_a_repeated_state_gets_the_same_answer_and_steps_nothing(feed_context):
     """lockstep: controller 0 gets every input of some ticks twice (the plant re-publishing
-    the state of a lost command, the observer and generator answering it again), controller 1
+    the state of a lost command, the observer answering it again), controller 1
     once: one core step per stamp, a repeated state answered with the cached command (once,
     not per input), and the same commands from both."""
     f = _Feed(feed_context, ['lockstep', 'lockstep'])
     twice, direct = f.controllers
+    position, quaternion = f.tool()
+    plan = plan_msg(line_from(position, quaternion, (0.05, 0.0, 0.0)), f.plant.sim_time_ns)
+    for c in f.controllers:
+        c._on_plan(plan)
     for k in range(40):
         items = f.inputs()
         f.feed(direct, items)
@@ -224,21 +307,21 @@ def test_realtime_answers_each_state_once(feed_context):
         f.plant._on_command(_cmd(f.sent[0][-1]))   # (a lockstep plant: it steps)
     stamps = [s for s, _ in f.sent[0]]
     assert stamps == sorted(set(stamps)) and len(stamps) == 30
-    assert f.steps == [[29]]    # the first answer is a brake: no /reference had come yet
+    assert f.steps == [[30]]    # each answer a core step (the plan is no input of a tick)
     f.close()
 
 
 def test_realtime_pairs_each_state_with_its_own_odometry(feed_context):
     """realtime: a state whose odometry is late is answered when that odometry comes, not with
     the previous one (the tool seen from where the base was: a jolt after a stall). Both
-    controllers get reference, ZMP and COM first; controller 1 then the odometry and the state
-    (the state completes the tick), controller 0 the state and then its odometry: the same
-    commands, each answered once."""
+    controllers get ZMP and COM first; controller 1 then the odometry and the state (the state
+    completes the tick), controller 0 the state and then its odometry: the same commands,
+    each answered once."""
     f = _Feed(feed_context, ['realtime', 'realtime'])
     late, direct = f.controllers
     for _ in range(30):
         items = dict(f.inputs())
-        others = [(k, items[k]) for k in ('_on_reference', '_on_zmp', '_on_com')]
+        others = [(k, items[k]) for k in ('_on_zmp', '_on_com')]
         f.feed(direct, others + [('_on_odom', items['_on_odom']),
                                  ('_on_state', items['_on_state'])])
         n = len(f.sent[0])
@@ -248,6 +331,165 @@ def test_realtime_pairs_each_state_with_its_own_odometry(feed_context):
         assert len(f.sent[0]) == n + 1
         f.plant._on_command(_cmd(f.sent[1][-1]))
     assert f.sent[0] == f.sent[1]
+    f.close()
+
+
+
+
+def test_the_plan_is_followed_and_published_as_reference(feed_context):
+    """A 5 cm plan handed over on /planned_trajectory, starting 150 ms ahead (speed scaling
+    off: f = 1): waiting until its stamp, then /reference each tick equal to the plan at the
+    plan time reached (time_from_start), done at its end; /controller/status reports it."""
+    f = _Feed(feed_context, ['lockstep'], extra={'speed_scaling.enabled': False})
+    (c,) = f.controllers
+    for _ in range(5):
+        f.step()
+    position, quaternion = f.tool()
+    traj = line_from(position, quaternion, (0.05, 0.0, 0.0))
+    start = f.plant.sim_time_ns + 150_000_000      # a status (every 0.1 s) while it waits
+    c._on_plan(plan_msg(traj, start))
+    assert any('plan of' in text for _, text in f.logs[0])
+    ticks = int(round((traj.duration + 0.3) * 1000))
+    for _ in range(ticks):
+        f.step()
+    refs = f.references[0]
+    during = [r for r in refs if r[0] >= start]
+    before = [r for r in refs if r[0] < start]
+    # before the stamp: the held pose at rest, plan time 0
+    assert before and all(not r[3].any() and not r[4].any() and r[1] == 0.0 for r in before)
+    # from the stamp: one reference a tick, plan time advancing 1 ms a tick (f = 1)
+    stamps = np.array([r[0] for r in during])
+    assert stamps[0] == start and np.all(np.diff(stamps) == 1_000_000)
+    plan_t = np.array([r[1] for r in during])
+    k = np.arange(len(during))
+    moving = plan_t < traj.duration
+    assert np.allclose(plan_t[moving], k[moving] * 1e-3, atol=1e-9)
+    exact = traj.sample_many(np.minimum(k * 1e-3, traj.duration))
+    ep = np.abs(np.array([r[2] for r in during]) - exact['position']).max()
+    ev = np.abs(np.array([r[3] for r in during]) - exact['linear_velocity']).max()
+    ea = np.abs(np.array([r[4] for r in during]) - exact['linear_acceleration']).max()
+    print(f'/reference vs the plan at f = 1 over {len(during)} ticks: position {ep:.3g} m, '
+          f'velocity {ev:.3g} m/s, acceleration {ea:.3g} m/s^2')
+    # the interpolation's accuracy: 1 um, 0.1 mm/s; in acceleration a jerk switch inside an
+    # interval (here +50 to -50 m/s^3, no cruise) is missed by up to 100 * 0.02 / 26 m/s^2
+    assert ep < 1e-6 and ev < 1e-4 and ea < 0.08
+    end = during[-1]
+    assert np.allclose(end[2], traj.sample(traj.duration).position, atol=1e-9)
+    assert end[1] == pytest.approx(traj.duration, abs=1e-9)
+    # the status: waiting, executing with its stamp, done; f = 1 throughout, nothing lost
+    sts = f.statuses[0]
+    by_state = {}
+    for stamp, v in sts:
+        by_state.setdefault(v['plan_state'], []).append((stamp, v))
+    assert set(by_state) >= {'waiting', 'executing', 'done'}, set(by_state)
+    assert all(st < start for st, _ in by_state['waiting'])
+    for state in ('executing', 'done'):
+        for stamp, v in by_state[state]:
+            assert v['plan_start'] == str(start)
+            assert float(v['plan_duration']) == pytest.approx(traj.duration, abs=1e-4)
+            assert v['speed_scaling'] == '1.0000' and v['scaling_reason'] == 'none'
+            assert v['time_lost'] == '0.0000' and v['tipped'] == 'false'
+            assert float(v['plan_time']) == pytest.approx(
+                min((stamp - start) * 1e-9, traj.duration), abs=1.5e-3)
+    assert by_state['done'][-1][1]['plan_reason'] == ''
+    f.close()
+
+
+def test_a_malformed_plan_is_dropped_counted_and_logged(feed_context):
+    """Plans the controller cannot follow are dropped with an error line naming what is
+    wrong and counted in dropped_inputs; the plan executing goes on."""
+    f = _Feed(feed_context, ['lockstep'])
+    (c,) = f.controllers
+    f.step()
+    position, quaternion = f.tool()
+    traj = line_from(position, quaternion, (0.05, 0.0, 0.0))
+    start = f.plant.sim_time_ns
+    good = plan_msg(traj, start)
+    c._on_plan(good)
+    for _ in range(30):
+        f.step()
+    empty = plan_msg(traj, start + 10**8)
+    empty.points = []
+    lacking = plan_msg(traj, start + 10**8)
+    lacking.points[3].velocities = []
+    backwards = plan_msg(traj, start + 10**8)
+    backwards.points[5].time_from_start = backwards.points[4].time_from_start
+    not_finite = plan_msg(traj, start + 10**8)
+    not_finite.points[2].transforms[0].translation.y = float('nan')
+    not_unit = plan_msg(traj, start + 10**8)
+    not_unit.points[1].transforms[0].rotation.w = 3.0
+    cases = [(empty, 'no points'), (lacking, 'point 3 lacks a transform, velocity or '
+                                             'acceleration'),
+             (backwards, 'times do not increase'), (not_finite, 'positions are not all finite'),
+             (not_unit, 'quaternions are not unit')]
+    for n, (msg, words) in enumerate(cases, start=1):
+        c._on_plan(msg)
+        errors = [text for level, text in f.logs[0] if level == 'error']
+        assert errors and errors[-1].startswith('/planned_trajectory dropped:'), errors
+        assert words in errors[-1], errors[-1]
+        for _ in range(100):
+            f.step()
+        v = f.statuses[0][-1][1]
+        assert v['dropped_inputs'] == str(n), v
+        assert v['plan_start'] == str(start), v           # still the good plan
+        assert v['plan_state'] in ('executing', 'done'), v
+    f.close()
+
+
+@pytest.mark.parametrize('response', ['hold', 'limp'])
+def test_a_tip_reported_by_the_plant_latches_the_safe_mode(feed_context, response):
+    """/plant/status tipped: the plan aborted, the wheels braked, the arm held (gravity
+    compensated and damped) or limp (damped only); plans after it are ignored."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    f = _Feed(feed_context, ['lockstep'], extra={'tip_response': response})
+    (c,) = f.controllers
+    f.step()
+    position, quaternion = f.tool()
+    traj = line_from(position, quaternion, (0.1, 0.0, 0.0))
+    c._on_plan(plan_msg(traj, f.plant.sim_time_ns))
+    for _ in range(200):
+        f.step()
+    assert f.statuses[0][-1][1]['plan_state'] == 'executing'
+    tip = DiagnosticArray()
+    st = DiagnosticStatus(name='plant', message='tipped')
+    st.values = [KeyValue(key='tipped', value='true'),
+                 KeyValue(key='tip_reason', value='roll 0.31 rad beyond 0.3 rad')]
+    tip.status = [st]
+    c._on_plant_status(tip)
+    n_refs = len(f.references[0])
+    t_tip = f.plant.sim_time_ns
+    for _ in range(150):
+        f.step()
+    c._on_plan(plan_msg(traj, f.plant.sim_time_ns))          # ignored
+    for _ in range(60):
+        js = f.plant._js_msg                    # the state this tick's command answers
+        answered = dict(zip(list(js.name), list(js.velocity)))   # (the message is reused)
+        f.step()
+    sts = [v for stamp, v in f.statuses[0] if stamp >= t_tip]
+    assert sts and all(v['mode'] == 'brake' and v['tipped'] == 'true' for v in sts), sts[-1]
+    assert all(v['plan_state'] == 'aborted' for v in sts)
+    assert 'the plant reports tipped: roll 0.31 rad' in sts[-1]['plan_reason']
+    assert 'the plant reports tipped' in sts[-1]['reason']
+    assert len(f.references[0]) == n_refs          # nothing tracked: no /reference
+    errors = [text for level, text in f.logs[0] if level == 'error']
+    assert any('/planned_trajectory ignored: the robot tipped' in e for e in errors)
+    assert any(f'safe mode ({response})' in e for e in errors)
+    # the efforts: wheels -brake_wheel_damping * wheel velocity, the arm by tip_response,
+    # of the state answered (the last, past the torque rate limit's ramp from tracking)
+    from zmp_mm_control.core.model import JOINT_NAMES
+    cfg = c.core.config
+    vel = np.array([answered[n] for n in JOINT_NAMES])
+    effort = np.array(f.sent[0][-1][1])
+    wheel_expected = -cfg.brake_wheel_damping * vel[7:]
+    print(f'{response}: wheel velocity {vel[7:]}, effort {effort[7:]} (expected '
+          f'{wheel_expected}); arm effort {effort[:7].round(3)}')
+    assert np.allclose(effort[7:], wheel_expected, rtol=1e-9, atol=1e-9)
+    limit = np.asarray(c.core.effort_limit)[:7]
+    arm_damped = np.clip(-cfg.brake_arm_damping * vel[:7], -limit, limit)
+    if response == 'limp':      # no gravity compensation: damping only (within the limits)
+        assert np.allclose(effort[:7], arm_damped, rtol=1e-9, atol=1e-9)
+    else:   # held: gravity compensation on top (the shoulder and elbow carry the arm)
+        assert np.abs(effort[:7] - arm_damped).max() > 1.0
     f.close()
 
 

@@ -26,6 +26,7 @@ class PlanProgress:
     scaling_reason: str         # '' at 1; zmp_margin / reach / bearing / acceleration
     time_lost: float            # [s] sim time spent beyond plan time
     reason: str = ''            # why it was aborted
+    sample_time: float = 0.0    # [s] plan time of the last reference returned (/reference)
 
 
 class PlanExecutor:
@@ -39,6 +40,7 @@ class PlanExecutor:
         self._reason = ''
         self._hold: ReferenceSample | None = None
         self._halted = False       # aborted: the follower is not stepped until a plan starts
+        self._sample_time = 0.0    # [s] plan time of the last reference returned
         self.started = False       # True on the tick a plan began (the caller resets loops)
 
     def receive(self, trajectory, start_ns: int) -> None:
@@ -70,6 +72,7 @@ class PlanExecutor:
         follower = self._follower
         if follower is None or self._halted:
             return self._hold
+        self._sample_time = follower.t
         sample = follower.step(signals, dt)
         if follower.scaling.stalled:
             self.abort(f'stalled: speed scaling below {self.scaling_config.stall_level} for '
@@ -88,4 +91,4 @@ class PlanExecutor:
             speed_scaling=f.scaling.f if f is not None else 1.0,
             scaling_reason=f.scaling.reason if f is not None else '',
             time_lost=f.scaling.time_lost if f is not None else 0.0,
-            reason=self._reason)
+            reason=self._reason, sample_time=self._sample_time)

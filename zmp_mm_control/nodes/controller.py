@@ -561,8 +561,10 @@ class ControllerNode(Node):
     def _safe_mode(self, obs: Observation) -> Command:
         """After a tip: wheels braked; the arm gravity-compensated and damped ('hold') or only
         damped ('limp')."""
+        last = self.core._last_effort     # limp: rate-limited from the last command sent,
         command = self.core.brake(obs, f'the plant reports tipped: {self._tipped}')
         if self.values['tip_response'] == 'limp':
+            self.core._last_effort = last     # not from the hold effort computed just now
             effort = command.effort.copy()
             effort[:7] = -self.core.config.brake_arm_damping * np.nan_to_num(obs.arm_velocity)
             command.effort, _ = self.core._limit(effort, self.dt)
@@ -707,7 +709,8 @@ def plan_from_msg(msg: MultiDOFJointTrajectory) -> PlanSamples:
 
 def fill_reference(msg: MultiDOFJointTrajectory, s: ReferenceSample, stamp_ns: int,
                    progress) -> MultiDOFJointTrajectory:
-    """/reference: the tick's reference in the reused message; time_from_start = plan time."""
+    """/reference: the tick's reference in the reused message; time_from_start = the plan
+    time it was sampled at."""
     msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_ns // 10**9, stamp_ns % 10**9
     pt = msg.points[0]
     tf, vel, acc = pt.transforms[0], pt.velocities[0], pt.accelerations[0]
@@ -717,7 +720,7 @@ def fill_reference(msg: MultiDOFJointTrajectory, s: ReferenceSample, stamp_ns: i
     for dst, src in ((vel.linear, s.linear_velocity), (vel.angular, s.angular_velocity),
                      (acc.linear, s.linear_acceleration), (acc.angular, s.angular_acceleration)):
         dst.x, dst.y, dst.z = (float(c) for c in src)
-    t = int(round(progress.plan_time * 1e9)) if progress.state != 'idle' else 0
+    t = int(round(progress.sample_time * 1e9)) if progress.state != 'idle' else 0
     pt.time_from_start.sec, pt.time_from_start.nanosec = t // 10**9, t % 10**9
     return msg
 
