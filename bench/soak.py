@@ -312,8 +312,8 @@ class _Soak:
 
 
 def _goal(soak: _Soak, dx: float):
-    """/goal_trajectory for the tool moved by dx [m] along odom x from where the generator
-    holds it (scripts/send_goal --relative -w dx,0,0)."""
+    """/goal_trajectory for the tool moved by dx [m] along odom x from the controller's
+    /reference (scripts/send_goal --relative -w dx,0,0)."""
     from zmp_mm_control.cli.send_goal import GoalSpec, WaypointSpec, build_goal_msg
     tf = soak.reference.points[0].transforms[0]
     position = (tf.translation.x, tf.translation.y, tf.translation.z)

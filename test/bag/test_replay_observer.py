@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Transform
+from nav_msgs.msg import Path
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
@@ -67,7 +68,7 @@ def recorded_run(tmp_path_factory):
     graph = ProcessGraph(lease.domain_id, tmp / 'logs')
     probe = RosProbe(lease.domain_id, name=f'record_probe_{os.getpid()}')
     try:
-        probe.subscribe('/reference', MultiDOFJointTrajectory, depth=10)
+        probe.subscribe('/planned_path', Path, depth=10, latched=True)
         probe.subscribe('/trajectory_status', DiagnosticArray, depth=100, latched=True)
         probe.subscribe('/recorder/status', DiagnosticArray, depth=100)
         probe.subscribe('/clock', Clock, depth=10000)
@@ -81,10 +82,16 @@ def recorded_run(tmp_path_factory):
         # from its first state and the observer's history is the bag's.
         for name in ('recorder', 'plant', 'zmp_observer', 'trajectory_generator'):
             start(name)
-        assert probe.spin_until(lambda: probe.messages['/reference'] or graph.dead(), 90), \
+        # the generator's hold path (latched): it has the plant's first state and knows the
+        # tool's pose; the goal is sent from there (the controller's /reference comes later)
+        assert probe.spin_until(lambda: probe.messages['/planned_path'] or graph.dead(), 90), \
             _logs(graph)
         assert not graph.dead(), _logs(graph)
-        hold = probe.messages['/reference'][-1].points[0].transforms[0]
+        pose = probe.messages['/planned_path'][-1].poses[0].pose
+        hold = Transform()
+        hold.translation.x, hold.translation.y, hold.translation.z = (
+            pose.position.x, pose.position.y, pose.position.z)
+        hold.rotation = pose.orientation
         goal_pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
         assert probe.spin_until(lambda: goal_pub.get_subscription_count() > 0, 20)
         goal_pub.publish(_goal(hold))

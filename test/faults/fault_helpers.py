@@ -122,7 +122,7 @@ def wait_status(probe, topic: str, predicate, timeout: float = 30.0) -> dict:
 
 
 def hold_reference(probe, timeout: float = 60.0):
-    """The generator's current reference (it holds the current pose until a goal comes)."""
+    """The controller's current /reference (it holds the tool's pose until a plan comes)."""
     assert probe.spin_until(lambda: len(probe.messages['/reference']) > 0, timeout), \
         'no /reference'
     return probe.messages['/reference'][-1].points[0].transforms[0]

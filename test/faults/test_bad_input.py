@@ -9,11 +9,13 @@ from zmp_mm_control.paths import config_path
 
 BAD = [('kp_position', -5.0), ('torque_rate_limit', 0.0), ('watchdog_timeout', -0.01),
        ('status_period', -0.1), ('zmp_des', [2.0, 0.0]), ('k_ds', 10.0),
-       ('stop_deceleration', 0.0), ('base_stop_deceleration', -1.0)]
+       ('stop_angular_deceleration', 0.0), ('base_stop_deceleration', -1.0),
+       ('tip_response', 'fall')]
 
 
 @pytest.mark.parametrize('name,value', [('dt', -0.001), ('status_period', -0.1),
-                                        ('zmp_des', [2.0, 0.0]), ('stop_deceleration', -1.0)])
+                                        ('zmp_des', [2.0, 0.0]),
+                                        ('stop_angular_deceleration', -1.0)])
 def test_bad_controller_parameter_at_start_exits_naming_it(graph, name, value):
     node = graph.start('controller', params={'use_zmp': True, name: value})
     assert node.popen.wait(timeout=60) != 0
@@ -31,7 +33,8 @@ def test_bad_controller_parameters_at_run_time_are_refused_naming_them(graph, pr
     cases = [(n, v, False) for n, v in BAD] + [('kp_position', 1500.0, True),
                                                ('zmp_des', [0.15, 0.0], True)]
     for name, value, ok in cases:
-        kind = Parameter.Type.DOUBLE_ARRAY if isinstance(value, list) else Parameter.Type.DOUBLE
+        kind = (Parameter.Type.DOUBLE_ARRAY if isinstance(value, list) else
+                Parameter.Type.STRING if isinstance(value, str) else Parameter.Type.DOUBLE)
         req = SetParameters.Request()
         req.parameters = [Parameter(name, kind, value).to_parameter_msg()]
         fut = client.call_async(req)

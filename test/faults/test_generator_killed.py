@@ -1,83 +1,92 @@
-"""Trajectory generator SIGKILLed mid-goal (realtime): the controller stops the tool smoothly
-(a bounded deceleration, measured on the plant's ground truth) and holds; its status says why."""
+"""Trajectory generator SIGKILLed mid-goal (realtime): the controller holds the accepted plan
+and finishes it; the tool reaches the final waypoint (measured on the plant's ground truth)
+and the plant never brakes. A run in which the plant's watchdog braked (the controller stalled
+on the shared machine) is run again once, and fails the test if it happens again."""
 import numpy as np
-import pytest
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from fault_helpers import (DT_NS, RT_FACTOR, assert_not_tipped, ee_track, kill, ns, sim_now,
-                           start_moving, status_values, unexpected_dead, wait_sim,
-                           watchdog_brakes)
+from fault_helpers import (RT_FACTOR, assert_not_tipped, ee_track, hold_reference, kill, ns,
+                           send_goal, sim_now, start_run, status_values, subscribe_all,
+                           unexpected_dead, wait_sim, wait_status, watchdog_brakes)
 
-STOP_DECELERATION = 1.0     # [m/s^2] the controller's default stop_deceleration
-STOP_RAMP = 0.1             # [s] the controller's default stop_ramp_time
-WATCHDOG = 0.02             # [s sim time] the controller's default watchdog_timeout
-
-
-def smoothed_derivative(t, x, window: int, dt: float = DT_NS * 1e-9):
-    """Central differences over `window` samples: (t_mid, dx/dt), only where the window holds
-    every tick (a message the probe missed would stretch it: a difference over a gap is not
-    the robot's derivative)."""
-    span = t[window:] - t[:-window]
-    whole = np.abs(span - window * dt) < 1e-6
-    return ((t[window:] + t[:-window]) / 2)[whole], ((x[window:] - x[:-window]) /
-                                                      span[:, None])[whole]
+OFFSET = (0.3, 0.0, 0.0)     # [m] the goal: the tool 0.3 m ahead
+# [m] the tool at rest on its final waypoint: the tracking accuracy of test_controller_node's
+# line at constant velocity is 0.2 mm and 1 mm while accelerating; at rest 1 mm
+AT_REST = 1e-3
 
 
-def test_generator_sigkill_stops_the_tool_smoothly_and_holds(graph, probe):
-    _, _, t_goal = start_moving(graph, probe, (0.3, 0.0, 0.0))
+def plan_of(probe, start_ns: int, timeout: float = 30.0):
+    """(start [ns], duration [s], final position) of the /planned_trajectory started after
+    `start_ns`."""
+    def found():
+        return [m for m in probe.messages['/planned_trajectory'] if ns(m) >= start_ns]
+    assert probe.spin_until(lambda: bool(found()), timeout), 'no /planned_trajectory'
+    msg = found()[-1]
+    last = msg.points[-1]
+    p = last.transforms[0].translation
+    return (ns(msg), last.time_from_start.sec + last.time_from_start.nanosec * 1e-9,
+            np.array([p.x, p.y, p.z]))
+
+
+def one_run(graph, probe):
+    """Start, kill the generator cruising, wait for the end: (braked lines, figures)."""
+    start_run(graph, realtime=True)
+    tool = hold_reference(probe)
+    wait_status(probe, '/plant/status', lambda s: s['braking'] == 'false', 60)
+    send_goal(probe, tool, OFFSET)
+    t_goal = sim_now(probe)
+    start, duration, final = plan_of(probe, t_goal - 100_000_000)
+    end = start + int(round(duration * 1e9))
     wait_sim(probe, graph, t_goal + 400_000_000, timeout=120)    # cruising
     assert kill(graph.nodes['trajectory_generator']) == -9
     t_kill = sim_now(probe)
-    wait_sim(probe, graph, t_kill + 1_200_000_000, timeout=180)   # stop (~0.3 s) + settle
-    brakes = watchdog_brakes(graph)
-    if brakes:   # not the controller's stop: the plant's watchdog took over (a stall)
-        pytest.skip(f'the controller stalled for more than the plant\'s watchdog (20 ms of sim '
-                    f'time, {0.02 / RT_FACTOR:.1f} s of wall time here) and the plant braked: '
-                    f'the stop is not measurable in this run: {brakes}')
-    refs = probe.messages['/reference']
-    t_ref = max(ns(m) for m in refs)
-    last = max(refs, key=ns).points[0].velocities[0].linear
-    v_ref = float(np.linalg.norm([last.x, last.y, last.z]))
+    assert t_kill < end - 200_000_000, 'the generator was killed after the plan ended'
+    wait_sim(probe, graph, end + 800_000_000, timeout=240)      # the end, then 0.8 s at rest
+    return watchdog_brakes(graph), dict(start=start, end=end, duration=duration, final=final,
+                                        t_kill=t_kill)
 
-    t, p = ee_track(probe, since_ns=t_ref - 200_000_000)
-    keep = np.concatenate([[True], np.diff(t) > 0])
-    t, p = t[keep], p[keep]
-    tv, v = smoothed_derivative(t, p, 10)                 # [m/s] over 10 ms
-    ta, a = smoothed_derivative(tv, v, 20)                # [m/s^2] over 20 ms
-    speed = np.linalg.norm(v, axis=1)
-    after = ta > t_ref * 1e-9
-    a_max = float(np.linalg.norm(a[after], axis=1).max())
-    # holds: from 0.1 s after the stop's end, the tool stays put (the shaped base may still
-    # be settling, the tool must not follow it); net speed over the last 100 ms
-    t_stop_end = t_ref * 1e-9 + WATCHDOG + v_ref / STOP_DECELERATION + STOP_RAMP
-    hold = t > t_stop_end + 0.1
-    wobble = float(np.linalg.norm(p[hold] - p[-1], axis=1).max())
+
+def restart_graph(graph, probe):
+    graph.stop(timeout=3.0)
+    graph.nodes.clear()
+    for msgs in probe.messages.values():
+        msgs.clear()
+
+
+def test_generator_sigkill_the_controller_finishes_the_plan(graph, probe):
+    subscribe_all(probe)
+    probe.subscribe('/planned_trajectory', MultiDOFJointTrajectory, latched=True)
+    brakes, run = one_run(graph, probe)
+    if brakes:
+        print(f'the plant\'s watchdog braked (the controller stalled > 20 ms of sim time, '
+              f'{0.02 / RT_FACTOR:.1f} s of wall time here): run again: {brakes}')
+        restart_graph(graph, probe)
+        brakes, run = one_run(graph, probe)
+    assert not brakes, f'the plant braked in two runs: {brakes}'
+    # the plant never braked: no watchdog, no brake flag from the first moving state on
+    plant = [status_values(m) for m in probe.messages['/plant/status']]
+    first_free = next(i for i, s in enumerate(plant) if s['braking'] == 'false')
+    braked = [s for s in plant[first_free:] if s['braking'] == 'true']
+    assert not braked, braked[0]
+    # the controller executed the plan to its end after the generator was gone
+    statuses = [(ns(m), status_values(m)) for m in probe.messages['/controller/status']]
+    ours = [(t, v) for t, v in statuses if v.get('plan_start') == str(run['start'])]
+    after_kill = [v['plan_state'] for t, v in ours if t > run['t_kill']]
+    assert 'executing' in after_kill and after_kill[-1] == 'done', after_kill[-10:]
+    done_at = min(t for t, v in ours if v['plan_state'] == 'done')
+    last = statuses[-1][1]
+    assert last['mode'] in ('hold', 'tracking') and last['stale_inputs'] == 'none', last
+    # the tool on the final waypoint, at rest (ground truth, the last 0.5 s)
+    t, p = ee_track(probe, since_ns=run['end'] + 300_000_000)
+    err = np.linalg.norm(p - run['final'], axis=1)
     k = np.searchsorted(t, t[-1] - 0.1)
     v_end = float(np.linalg.norm(p[-1] - p[k]) / (t[-1] - t[k]))
-    before = speed[(tv > t_ref * 1e-9 - 0.05) & (tv < t_ref * 1e-9)]
-    statuses = [status_values(m) for m in probe.messages['/controller/status']
-                if ns(m) > t_ref]
-    stopping = [s for s in statuses if 'stale inputs: ref' in s.get('reason', '')]
-    missing = int(round((t[-1] - t[0]) / (DT_NS * 1e-9))) + 1 - len(t)
-    print(f'{missing} ground-truth samples the probe missed (no derivative across them)')
-    print(f'last reference {t_ref * 1e-9:.3f} s at {v_ref:.3f} m/s; tool {before.mean():.3f} m/s '
-          f'before; peak tool deceleration after the loss {a_max:.3f} m/s^2 (stop_deceleration '
-          f'{STOP_DECELERATION} m/s^2); holding within {wobble * 1e3:.3f} mm over '
-          f'{t[-1] - t_stop_end - 0.1:.2f} s, {v_end * 1e3:.3f} mm/s at the end; last '
-          f"status: {statuses[-1]['mode']}, {statuses[-1]['reason']!r}")
-    assert v_ref > 0.1 and before.mean() > 0.1          # it was moving when the generator died
-    assert a_max < 1.5 * STOP_DECELERATION              # bounded: no jump, no hard brake
-    assert hold.sum() > 300 and wobble < 0.5e-3 and v_end < 2e-3   # stopped and holds
-    assert stopping and statuses[-1]['mode'] == 'hold', statuses[-1]
-    assert statuses[-1]['stopping'] == 'stopped' and 'ref' in statuses[-1]['stale_inputs']
-    # stopped where the profile says: carried on for the watchdog (20 ms), then
-    # v^2 / (2 a) + v T_ramp / 2 (the deceleration ramps in and out over T_ramp)
-    p_ref = max(refs, key=ns).points[0].transforms[0].translation
-    overshoot = float(np.linalg.norm(p[-1] - [p_ref.x, p_ref.y, p_ref.z]))
-    expected = v_ref * WATCHDOG + v_ref ** 2 / 2 / STOP_DECELERATION + v_ref * STOP_RAMP / 2
-    print(f'stopped {overshoot * 1e3:.1f} mm past the last reference (v T_w + v^2/2a + '
-          f'v T_ramp/2 = {expected * 1e3:.1f} mm)')
-    assert abs(overshoot - expected) < 3e-3
-    plant = status_values(probe.messages['/plant/status'][-1])
-    assert plant['braking'] == 'false'                  # the controller, not the watchdog
+    print(f"plan {run['duration']:.3f} s from {run['start'] * 1e-9:.3f} s, generator killed at "
+          f"{run['t_kill'] * 1e-9:.3f} s, plan done at {done_at * 1e-9:.3f} s (time lost "
+          f"{float(ours[-1][1]['time_lost']):.3f} s); tool from the final waypoint "
+          f"{err.max() * 1e3:.3f} mm max over {t[-1] - t[0]:.2f} s, {v_end * 1e3:.3f} mm/s "
+          f'at the end')
+    assert len(t) > 300
+    assert err.max() < AT_REST and v_end < 2e-3
     assert_not_tipped(probe)
     assert not unexpected_dead(graph)

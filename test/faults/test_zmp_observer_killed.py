@@ -1,6 +1,8 @@
 """ZMP observer SIGKILLed while the base moves (realtime): the controller stops using the stale
-/zmp, brakes the base (zero base command), holds the tool and reports zmp in stale_inputs."""
+/zmp, aborts the plan, ramps the base down at no more than base_stop_deceleration, holds the
+tool and reports zmp in stale_inputs; the generator reports the goal aborted."""
 import numpy as np
+from geometry_msgs.msg import AccelStamped
 
 from fault_helpers import (DT_NS, ee_track, kill, ns, sim_now, start_moving, status_values,
                            unexpected_dead, wait_sim)
@@ -9,8 +11,9 @@ WATCHDOG_NS = 20_000_000    # [ns sim time] the controller's default watchdog_ti
 BASE_STOP_DECELERATION = 0.5   # [m/s^2] the controller's default base_stop_deceleration
 
 
-def test_zmp_observer_sigkill_brakes_the_base_and_holds(graph, probe):
-    _, _, t_goal = start_moving(graph, probe, (0.3, 0.0, 0.0))
+def test_zmp_observer_sigkill_aborts_the_plan_ramps_the_base_down_and_holds(graph, probe):
+    probe.subscribe('/controller/base_acceleration', AccelStamped, depth=100000)
+    _, goal_id, t_goal = start_moving(graph, probe, (0.3, 0.0, 0.0))
     # With ZMP shaping the base first backs off (about -0.2 m/s at 0.3 s) to hold the ZMP while
     # the tool accelerates, then drives forward (about +0.45 m/s at 0.8 s): kill it there
     wait_sim(probe, graph, t_goal + 800_000_000, timeout=240)
@@ -18,7 +21,8 @@ def test_zmp_observer_sigkill_brakes_the_base_and_holds(graph, probe):
     t_kill = sim_now(probe)
     wait_sim(probe, graph, t_kill + 1_600_000_000, timeout=240)   # a 0.5 m/s^2 stop: ~1 s
     t_zmp = max(ns(m) for m in probe.messages['/zmp'])
-    base = sorted(((ns(m), m.twist.linear.x, m.twist.angular.z, m.twist.linear.y)
+    accel = {ns(m): m.accel.linear.x for m in probe.messages['/controller/base_acceleration']}
+    base = sorted(((ns(m), m.twist.linear.x, m.twist.angular.z, accel.get(ns(m), np.nan))
                    for m in probe.messages['/controller/base_command']))
     before = [v for s, v, _, _ in base if t_zmp - 50_000_000 < s <= t_zmp]
     stop = [(s, v, a) for s, v, _, a in base if s > t_zmp]
@@ -44,6 +48,13 @@ def test_zmp_observer_sigkill_brakes_the_base_and_holds(graph, probe):
     assert v_end < 0.2 * np.mean(before) and tool_drift < 1e-3   # base stopping, tool held
     assert st[-1]['mode'] == 'hold' and 'zmp' in st[-1]['stale_inputs'].split(',')
     assert 'zmp' in st[-1]['reason']
+    # the plan aborted (not resumed: the tool stays held) and the goal with it
+    assert st[-1]['plan_state'] == 'aborted' and 'stale inputs' in st[-1]['plan_reason'] \
+        and 'zmp' in st[-1]['plan_reason'], st[-1]
+    assert all(s['plan_state'] != 'executing' for s in st if 'zmp' in s['stale_inputs'])
+    goal = [status_values(m) for m in probe.messages['/trajectory_status']]
+    goal = [g for g in goal if g['goal_id'] == goal_id]
+    assert goal[-1]['state'] == 'aborted' and 'zmp' in goal[-1]['reason'], goal[-1]
     plant = [status_values(m) for m in probe.messages['/plant/status']]
     print(f"plant tipped flag: {plant[-1]['tipped']} (wheel normal forces "
           f"{plant[-1]['normal_force.left_wheel_link']}, {plant[-1]['normal_force.right_wheel_link']} N;"
