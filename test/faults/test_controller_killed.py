@@ -4,8 +4,8 @@ without a torque jump beyond its rate limit."""
 import numpy as np
 
 from fault_helpers import (DT_NS, arrays, assert_not_tipped, first_braked_state, kill, ns,
-                           restart, sim_now, start_moving, unexpected_dead, wait_sim, wait_status,
-                           watchdog_command_stamp)
+                           restart, sim_now, start_moving, status_values, unexpected_dead,
+                           wait_sim, wait_status, watchdog_command_stamp)
 from zmp_mm_control.core.controller import ControllerConfig
 
 WATCHDOG_NS = 20_000_000      # [ns sim time] the plant's default watchdog_timeout
@@ -54,9 +54,11 @@ def test_controller_sigkill_brakes_within_the_watchdog_and_restart_is_smooth(gra
     assert arm[k1] < 0.05                             # and holds the arm
     assert st['tipped'] == 'false'
 
-    # Restart: the goal is over by now; a new trajectory generator holds the current pose and
-    # the controller (same parameters) takes over from the brake.
-    wait_status(probe, '/trajectory_status', lambda s: s['state'] == 'succeeded', 60)
+    # Restart: the plan died with the controller that held it (the goal stays 'executing':
+    # nobody reports its progress); a new trajectory generator (no plan latched) holds the
+    # current pose and the controller (same parameters) takes over from the brake.
+    goal = [status_values(m) for m in probe.messages['/trajectory_status']]
+    assert [g['state'] for g in goal if g['goal_id'] == goal_id][-1] == 'executing', goal[-1]
     kill(graph.nodes['trajectory_generator'], sig=2)
     restart(graph, specs, 'trajectory_generator', name='trajectory_generator_2')
     t_restart = sim_now(probe)

@@ -2,6 +2,8 @@
 and finishes it; the tool reaches the final waypoint (measured on the plant's ground truth)
 and the plant never brakes. A run in which the plant's watchdog braked (the controller stalled
 on the shared machine) is run again once, and fails the test if it happens again."""
+import re
+
 import numpy as np
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -10,6 +12,9 @@ from fault_helpers import (RT_FACTOR, assert_not_tipped, ee_track, hold_referenc
                            unexpected_dead, wait_sim, wait_status, watchdog_brakes)
 
 OFFSET = (0.3, 0.0, 0.0)     # [m] the goal: the tool 0.3 m ahead
+# The plant at a fiftieth of real time: the plant's watchdog (20 ms of sim time) is then 1 s
+# of wall time, which a controller process on the loaded 2 cores rarely stalls for
+SLOW = RT_FACTOR * 0.4
 # [m] the tool at rest on its final waypoint: the tracking accuracy of test_controller_node's
 # line at constant velocity is 0.2 mm and 1 mm while accelerating; at rest 1 mm
 AT_REST = 1e-3
@@ -30,7 +35,7 @@ def plan_of(probe, start_ns: int, timeout: float = 30.0):
 
 def one_run(graph, probe):
     """Start, kill the generator cruising, wait for the end: (braked lines, figures)."""
-    start_run(graph, realtime=True)
+    start_run(graph, realtime=True, extra={'plant': {'realtime_factor': SLOW}})
     tool = hold_reference(probe)
     wait_status(probe, '/plant/status', lambda s: s['braking'] == 'false', 60)
     send_goal(probe, tool, OFFSET)
@@ -42,8 +47,19 @@ def one_run(graph, probe):
     t_kill = sim_now(probe)
     assert t_kill < end - 200_000_000, 'the generator was killed after the plan ended'
     wait_sim(probe, graph, end + 800_000_000, timeout=240)      # the end, then 0.8 s at rest
-    return watchdog_brakes(graph), dict(start=start, end=end, duration=duration, final=final,
+    return brakes_after(graph, t_goal), dict(start=start, end=end, duration=duration, final=final,
                                         t_kill=t_kill)
+
+
+def brakes_after(graph, t_ns: int) -> list[str]:
+    """The plant's watchdog brakes at sim time after t_ns (those of the start-up, before the
+    controller's first commands, are not the run's)."""
+    out = []
+    for line in watchdog_brakes(graph):
+        m = re.search(r'braking at t = ([0-9.]+) s', line)
+        if m is None or float(m.group(1)) * 1e9 > t_ns:
+            out.append(line)
+    return out
 
 
 def restart_graph(graph, probe):
@@ -59,7 +75,7 @@ def test_generator_sigkill_the_controller_finishes_the_plan(graph, probe):
     brakes, run = one_run(graph, probe)
     if brakes:
         print(f'the plant\'s watchdog braked (the controller stalled > 20 ms of sim time, '
-              f'{0.02 / RT_FACTOR:.1f} s of wall time here): run again: {brakes}')
+              f'{0.02 / SLOW:.1f} s of wall time here): run again: {brakes}')
         restart_graph(graph, probe)
         brakes, run = one_run(graph, probe)
     assert not brakes, f'the plant braked in two runs: {brakes}'
