@@ -33,7 +33,7 @@ def test_idle_gives_no_reference():
 def test_waiting_then_executing_at_the_stamp_then_done():
     traj = line()
     ex = PlanExecutor()
-    start = 5 * 10**9 + 500_000
+    start = 5 * 10**9
     ex.receive(traj, start)
     t = 5 * 10**9 - 10 * DT_NS
     while t < start:
@@ -159,3 +159,25 @@ def test_progress_reports_the_scaling_and_a_stall_aborts():
     assert 'zmp_margin' in p.reason
     # f fell below stall_level within 0.5 s (fall_rate 2/s), then stall_timeout passed
     assert 0.5 <= (k - 1000) * DT <= 0.5 + 0.5 + 0.1
+
+
+def test_a_plan_received_after_its_start_joins_at_the_plan_time_of_now():
+    """The generator plans while sim time goes on: a preempting plan stamped 11 ms ago starts
+    where it is at plan time 11 ms (it continues the plan it replaces from its stamp), not at
+    its start (2.75 mm behind at 0.25 m/s: a step of the reference)."""
+    first = line(offset=(0.4, 0.0, 0.0))
+    ex = PlanExecutor()
+    ex.receive(first, 0)
+    for k in range(800):
+        ex.reference(k * DT_NS, FREE, DT)
+    stamp = 789 * DT_NS
+    start = first.sample(stamp * 1e-9)              # where plan 1 is at the new stamp
+    second = SampledTrajectory(sample_plan(plan(start, [Waypoint(start.position + (0, 0.15, 0),
+                                                                  DOWN)], LIMITS)))
+    ex.receive(second, stamp)
+    ref = ex.reference(800 * DT_NS, FREE, DT)
+    assert ex.started and ex.progress().sample_time == pytest.approx(0.011, abs=1e-12)
+    assert np.allclose(ref.position, second.sample(0.011).position, atol=1e-12)
+    # and that is within the blend's acceleration of where plan 1 would have been
+    jump = np.linalg.norm(ref.position - first.sample(0.8).position)
+    assert jump < 0.5 * LIMITS.linear_acceleration * 0.011 ** 2 + 1e-9, jump

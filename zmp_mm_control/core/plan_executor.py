@@ -1,7 +1,8 @@
 """What the controller tracks each tick: the plan it was handed, sampled with speed scaling.
 
 The policy, without ROS: a plan received with its start time waits until sim time reaches it,
-then replaces the one executing (a preemption); a plan done leaves the tool held at its final
+then replaces the one executing (a preemption; a plan received after its start time joins at the
+plan time of now); a plan done leaves the tool held at its final
 pose; ``abort(reason)`` (the plant reports a tip, the scaling stalled) stops following and holds.
 ``reference(t, signals, dt)`` returns the tick's reference, or None: hold where the tool is.
 """
@@ -66,6 +67,11 @@ class PlanExecutor:
             self._start_ns, trajectory = self._pending
             self._pending = None
             self._follower = PlanFollower(trajectory, self.scaling_config)
+            # a plan that arrives after its start (the generator planned while sim time went
+            # on) joins at the plan time of now: where the plan it replaces was continued to
+            late = (t_ns - self._start_ns) * 1e-9
+            if late > 0:
+                self._follower.t = min(late, max(trajectory.duration, 0.0))
             self._state, self._reason, self._hold = EXECUTING, '', None
             self._halted = False
             self.started = True
