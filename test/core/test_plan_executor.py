@@ -161,10 +161,11 @@ def test_progress_reports_the_scaling_and_a_stall_aborts():
     assert 0.5 <= (k - 1000) * DT <= 0.5 + 0.5 + 0.1
 
 
-def test_a_plan_received_after_its_start_joins_at_the_plan_time_of_now():
+def test_a_late_preempting_plan_joins_at_the_plan_time_of_now():
     """The generator plans while sim time goes on: a preempting plan stamped 11 ms ago starts
     where it is at plan time 11 ms (it continues the plan it replaces from its stamp), not at
-    its start (2.75 mm behind at 0.25 m/s: a step of the reference)."""
+    its start (2.75 mm behind at 0.25 m/s: a step of the reference). A late plan from rest
+    starts at its beginning: the held pose, at rest (a late start, no step)."""
     first = line(offset=(0.4, 0.0, 0.0))
     ex = PlanExecutor()
     ex.receive(first, 0)
@@ -181,3 +182,12 @@ def test_a_plan_received_after_its_start_joins_at_the_plan_time_of_now():
     # and that is within the blend's acceleration of where plan 1 would have been
     jump = np.linalg.norm(ref.position - first.sample(0.8).position)
     assert jump < 0.5 * LIMITS.linear_acceleration * 0.011 ** 2 + 1e-9, jump
+    ex.reference(20000 * DT_NS, FREE, DT)
+    while ex.progress().state == EXECUTING:
+        ex.reference(20000 * DT_NS, FREE, DT)
+    held = second.final_sample
+    third = line(start=held.position)
+    ex.receive(third, 30000 * DT_NS)
+    ref = ex.reference(30011 * DT_NS, FREE, DT)
+    assert ex.started and ex.progress().sample_time == 0.0
+    assert np.allclose(ref.position, held.position, atol=1e-12) and ref.is_at_rest()

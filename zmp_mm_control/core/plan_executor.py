@@ -1,7 +1,7 @@
 """What the controller tracks each tick: the plan it was handed, sampled with speed scaling.
 
 The policy, without ROS: a plan received with its start time waits until sim time reaches it,
-then replaces the one executing (a preemption; a plan received after its start time joins at the
+then replaces the one executing (a preemption; received after its start time, it joins at the
 plan time of now); a plan done leaves the tool held at its final
 pose; ``abort(reason)`` (the plant reports a tip, the scaling stalled) stops following and holds.
 ``reference(t, signals, dt)`` returns the tick's reference, or None: hold where the tool is.
@@ -64,13 +64,15 @@ class PlanExecutor:
         """The reference for the tick at sim time t_ns, or None (hold the present pose)."""
         self.started = False
         if self._pending is not None and t_ns >= self._pending[0]:
+            preempting = self._state == EXECUTING
             self._start_ns, trajectory = self._pending
             self._pending = None
             self._follower = PlanFollower(trajectory, self.scaling_config)
-            # a plan that arrives after its start (the generator planned while sim time went
-            # on) joins at the plan time of now: where the plan it replaces was continued to
+            # a preempting plan that arrives after its start (the generator planned while sim
+            # time went on) joins at the plan time of now, where the plan it replaces was
+            # continued to; from rest it starts at its beginning (the held pose), late
             late = (t_ns - self._start_ns) * 1e-9
-            if late > 0:
+            if late > 0 and preempting:
                 self._follower.t = min(late, max(trajectory.duration, 0.0))
             self._state, self._reason, self._hold = EXECUTING, '', None
             self._halted = False
