@@ -60,10 +60,13 @@ def test_bad_goal_then_preemption_mid_run(graph, probe):
     end_error = np.linalg.norm(p[-1] - target)
     v = np.diff(p, axis=0) / np.diff(t)[:, None]
     around = (t[1:] > t_pre * 1e-9 - 0.2) & (t[1:] < t_pre * 1e-9 + 1.0)
-    dv = np.abs(np.diff(v[around], axis=0)).max() / 1e-3       # [m/s^2] over 1 ms
+    dvs = np.abs(np.diff(v[around], axis=0)).max(axis=1) / 1e-3   # [m/s^2] over 1 ms
+    dv = dvs.max()
+    t_peak = t[1:][around][1:][np.argmax(dvs)] - t_pre * 1e-9      # [s] after the goal
     tilt = assert_not_tipped(probe)
     print(f'preemption: final tool error {end_error * 1e3:.2f} mm; largest tool acceleration '
-          f'within 1 s of the preemption {dv:.2f} m/s^2; max tilt {tilt:.4f} rad')
+          f'within 1 s of the preemption {dv:.2f} m/s^2 ({t_peak:+.3f} s from it); max tilt '
+          f'{tilt:.4f} rad')
     assert end_error < 1e-3
     assert dv < 3.0          # the generator blends: no velocity step (a step would be ~100)
     first_states = [v.get('state') for v in _verdicts(probe, 0) if v.get('goal_id') == first]
