@@ -5,6 +5,7 @@
     scripts/bench --list               # what there is, with each one's first docstring line
     scripts/bench plant -- --steps 5000   # arguments after -- go to each selected benchmark
     scripts/bench soak -- --sim-minutes 3 # bench/soak.py: long runs, only when named
+    scripts/bench random_goals -- --goals 200 --seed 1   # the random-goal campaign, when named
 
 Benchmarks print figures and assert nothing (the machines are shared and noisy: read medians and
 ratios). Each runs in its own process with this interpreter; the exit status is non-zero if any
@@ -20,7 +21,7 @@ from pathlib import Path
 
 BENCH_DIR = Path(__file__).resolve().parents[2] / 'bench'
 # Long runs (minutes to an hour): run only when named, never by a bare `scripts/bench`.
-ON_REQUEST = {'soak': 'soak.py'}
+ON_REQUEST = {'soak': 'soak.py', 'random_goals': 'bench_random_goals.py'}
 
 
 def discover(bench_dir: Path = BENCH_DIR) -> dict[str, Path]:
@@ -53,7 +54,7 @@ def main(argv=None) -> int:
         '(e.g. scripts/bench plant -- --help).', formatter_class=argparse.RawTextHelpFormatter)
     parser.add_argument('names', nargs='*', metavar='NAME',
                         help='benchmarks to run (bench/bench_NAME.py, or soak: bench/soak.py); '
-                        'default: all but soak')
+                        'default: all but soak and random_goals')
     parser.add_argument('--list', action='store_true', help='list the benchmarks and exit')
     args = parser.parse_args(argv)
     if not BENCH_DIR.is_dir():
@@ -61,7 +62,7 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     benches = discover()
-    default = list(benches)
+    default = [n for n in benches if n not in ON_REQUEST]
     benches.update({name: BENCH_DIR / file for name, file in ON_REQUEST.items()
                     if (BENCH_DIR / file).is_file()})
     if args.list:
