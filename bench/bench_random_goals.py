@@ -14,7 +14,9 @@ ClosedLoop: a 2 s hold, the goal, 2 s after its end, stopped once the plant repo
 would not run in parallel); ``--scheduler`` sends them to a running scheduler instead (its
 workers need this package installed).
 
-Printed, per controller: falls (the plant's ``tipped``) and the goals that fell, outcomes, and
+Printed, per controller: falls (the plant's ``tipped``) and the goals that fell, outcomes
+(``edge``: not tipped, but the true CoP reached the support polygon's edge; ``braked``: not
+tipped, but the controller stopped tracking for its safe command), and
 the distributions (median, p90, max) of the completion time over the unscaled plan duration and
 of the tool position error (while accelerating, overall; against the reference the controller
 tracked), and of the least true-CoP margin (min, p10, median). ``--ablation`` also runs the
@@ -103,6 +105,12 @@ def print_summary(name: str, results: list, goals: dict) -> dict:
     for r in fell:
         print(f'  fell at {r.tip_time:.2f} s (margin {_fmt(r.min_margin, 1e3)} mm): '
               f'{goals[r.goal].describe()}')
+    for outcome, label in (('edge', 'on the edge (true CoP out, not tipped)'),
+                           ('braked', 'braked (controller stopped tracking, not tipped)')):
+        some = sorted((r for r in results if r.outcome == outcome),
+                      key=lambda r: goals[r.goal].index)
+        if some:
+            print(f'  {label}: {", ".join(r.goal for r in some)}')
     for r in results:
         if r.outcome in ('error', 'rejected', 'unfinished'):
             print(f'  {r.outcome} {r.goal}: {r.detail}')
@@ -168,11 +176,12 @@ def main(argv=None) -> int:
     if args.ablation:
         print('\n--- ablation, same goals: falls')
         by_goal = {c: {r.goal: r for r in results[c]} for c in controllers}
-        print(f'{"controller":14}{"falls":>7}{"unfinished":>12}{"margin min [mm]":>17}'
-              f'{"margin median [mm]":>20}')
+        print(f'{"controller":14}{"falls":>7}{"braked":>8}{"edge":>6}{"unfinished":>12}'
+              f'{"ok":>5}{"margin min [mm]":>17}{"margin median [mm]":>20}')
         for c in controllers:
-            s = summaries[c]
-            print(f'{c:14}{s["falls"]:>7}{s["outcomes"].get("unfinished", 0):>12}'
+            s, out = summaries[c], summaries[c]['outcomes']
+            print(f'{c:14}{s["falls"]:>7}{out.get("braked", 0):>8}{out.get("edge", 0):>6}'
+                  f'{out.get("unfinished", 0):>12}{out.get("ok", 0):>5}'
                   f'{_fmt(s["min_margin"]["p0"], 1e3):>17}{_fmt(s["min_margin"]["p50"], 1e3):>20}')
         fell_any = sorted({name for c in controllers for name, r in by_goal[c].items() if r.fell},
                           key=lambda n: goals[n].index)

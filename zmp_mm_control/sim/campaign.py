@@ -39,6 +39,13 @@ CONTROLLERS = {
     'paper': {'zmp_shaping': False, 'speed_scaling': False},
     'no_stability': {'stability_enabled': False},
 }
+#: ok: done, upright, the controller tracking and the true CoP inside the support polygon
+#: throughout; edge: as ok, but the true CoP reached the polygon's edge (min_margin < 0: the
+#: robot rocked on it); braked: not tipped, but the controller gave up tracking for its safe
+#: command (mode 'brake': a tick it could not compute); fell: the plant reported tipped;
+#: unfinished: not done max_time_factor x the plan's duration after its start; rejected: by
+#: the validation at run time; error: an exception.
+OUTCOMES = ('ok', 'edge', 'braked', 'fell', 'unfinished', 'rejected', 'error')
 #: Options passed only if ClosedLoop accepts them (features that may not exist yet).
 OPTIONAL_OPTIONS = ('speed_scaling',)
 #: Log fields the completion time is read from, when the loop logs them.
@@ -121,9 +128,10 @@ class GoalResult:
     """One goal's run, in plain numbers against the plant's ground truth."""
     goal: str                        # CampaignGoal.name
     controller: str
-    outcome: str                     # 'ok', 'fell', 'unfinished', 'rejected', 'error'
+    outcome: str                     # OUTCOMES
     fell: bool                       # the plant reported tipped
     tip_time: float                  # [s] sim time of the first tipped report (nan: none)
+    brake_time: float                # [s] sim time the controller first braked (nan: never)
     min_margin: float                # [m] least true-CoP margin to the support polygon
     max_error_accel: float           # [m] tool position error, |ref accel| > ACCEL_THRESHOLD
     max_error: float                 # [m] tool position error from the goal's start on
@@ -347,6 +355,7 @@ def run_goal(goal: CampaignGoal, options: RunOptions | dict | None = None,
         opts = options
     wall0 = time.perf_counter()
     result = dict(goal=goal.name, controller=controller, fell=False, tip_time=math.nan,
+                  brake_time=math.nan,
                   min_margin=math.nan, max_error_accel=math.nan, max_error=math.nan,
                   completion_ratio=math.nan, plan_duration=goal.plan_duration, sim_time=0.0)
     loop = None
@@ -375,6 +384,13 @@ def run_goal(goal: CampaignGoal, options: RunOptions | dict | None = None,
             outcome = 'fell'
             if np.any(arrays['tipped']):
                 result['tip_time'] = float(arrays['t'][np.argmax(arrays['tipped'])])
+        braked = np.asarray(arrays['mode']) == 'brake'
+        if braked.any():
+            result['brake_time'] = float(arrays['t'][np.argmax(braked)])
+        if not result['fell'] and braked.any() and outcome in ('ok', 'unfinished'):
+            outcome = 'braked'
+        elif outcome == 'ok' and result['min_margin'] < 0:
+            outcome = 'edge'
         result['sim_time'] = float(loop.state.t)
     except Exception as exc:  # noqa: BLE001 -- one goal's failure is a result, not the end
         outcome, detail = 'error', repr(exc)
