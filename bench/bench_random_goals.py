@@ -37,6 +37,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # run from a checkout
 
+#: sim.campaign.CONTROLLERS' names (not imported here: --help stays light)
 ABLATION = ('default', 'paper', 'no_stability')
 
 
@@ -52,7 +53,6 @@ def parse_option(text: str) -> tuple[str, object]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from zmp_mm_control.sim.campaign import CONTROLLERS
     p = argparse.ArgumentParser(
         prog='bench_random_goals.py', description=__doc__.split('\n')[0],
         epilog='See docs/campaign.md.')
@@ -60,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--seed', type=int, default=1, help='campaign seed (default 1)')
     p.add_argument('--first', type=int, default=0,
                    help='index of the first goal (default 0): goals first .. first+N-1')
-    p.add_argument('--controller', default='default', choices=sorted(CONTROLLERS),
+    p.add_argument('--controller', default='default', choices=ABLATION,
                    help='the controller preset (default: default; ignored with --ablation)')
     p.add_argument('--option', action='append', default=[], type=parse_option,
                    metavar='KEY=VALUE', help='an extra ClosedLoop keyword argument for every '

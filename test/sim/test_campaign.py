@@ -151,3 +151,14 @@ def test_the_default_errors_are_within_the_ranges():
     assert all(r.inertia_scale[0] <= s <= r.inertia_scale[1] for s in d.inertia_scale.values())
     assert r.payload_mass[0] <= d.payload_mass <= r.payload_mass[1]
     assert r.payload_offset_z[0] <= d.payload_offset[2] <= r.payload_offset_z[1]
+
+
+def test_the_bench_offers_every_controller_preset():
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[2] / 'bench' / 'bench_random_goals.py'
+    spec = importlib.util.spec_from_file_location('bench_random_goals', path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    assert set(bench.ABLATION) == set(CONTROLLERS)
+    assert bench.parse_option('zmp_shaping=false') == ('zmp_shaping', False)
