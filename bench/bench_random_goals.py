@@ -125,8 +125,7 @@ def main(argv=None) -> int:
     from distributed import Client, LocalCluster, as_completed
     from tqdm import tqdm
 
-    from zmp_mm_control.sim.campaign import (RunOptions, controller_options, draw_goal,
-                                             run_goal)
+    from zmp_mm_control.sim.campaign import RunOptions, controller_options, draw_goal, run_goal
     controllers = ABLATION if args.ablation else (args.controller,)
     extra = dict(args.option)
     t0 = time.perf_counter()

@@ -200,7 +200,7 @@ def main(argv=None) -> int:
     print(f'| with viewer | {med_view:.3f} | {", ".join(f"{x:.3f}" for x in viewed)} | '
           f'{tick[True]:.0f} us | {cpu * 100:.0f} % of a core | {fps:.1f} |')
     ratio = med_view / med_plain
-    pair_ratios = [v / p for p, v in zip(plain, viewed)]
+    pair_ratios = [v / p for p, v in zip(plain, viewed, strict=False)]
     print(f'\nper pair, with / without: {", ".join(f"{x:.3f}" for x in pair_ratios)} (median '
           f'{statistics.median(pair_ratios):.3f})')
     print(f'\nreal-time factor with / without: {ratio:.3f} ({(ratio - 1) * 100:+.1f} %; target: '

@@ -13,14 +13,13 @@ A node that exits is reported and the others run on (ros2 launch's default); wit
 realtime it tracks the generator's reference from where the plant braked). The plant's exit
 shuts the launch down. ``--duration`` brakes the plant at that sim time (Ctrl-C ends the launch).
 """
-from launch import LaunchDescription
-from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction,
-                            RegisterEventHandler)
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from launch import LaunchDescription
 from zmp_mm_control.graph import RESPAWNABLE, GraphOptions, node_specs
 from zmp_mm_control.paths import scenario_path
 

@@ -12,9 +12,10 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Iterable
+from typing import IO
 
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'zmp_mm_control_domains'
 # Fast DDS maps a domain id to UDP ports; ids up to 232 are valid. 0 is left to the user.
@@ -49,7 +50,7 @@ class DomainLease:
             self._handle.close()
             self._handle = None
 
-    def __enter__(self) -> 'DomainLease':
+    def __enter__(self) -> DomainLease:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -179,7 +180,7 @@ class ProcessGraph:
     def stop(self, timeout: float = 5.0) -> dict[str, int]:
         return {name: node.stop(timeout) for name, node in reversed(list(self.nodes.items()))}
 
-    def __enter__(self) -> 'ProcessGraph':
+    def __enter__(self) -> ProcessGraph:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -14,8 +14,15 @@ from pathlib import Path
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import (Point32, PointStamped, PolygonStamped, PoseStamped, Transform,
-                               Twist, TwistStamped)
+from geometry_msgs.msg import (
+    Point32,
+    PointStamped,
+    PolygonStamped,
+    PoseStamped,
+    Transform,
+    Twist,
+    TwistStamped,
+)
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
@@ -115,12 +122,13 @@ def _status(k_ns, name, values):
         values=[KeyValue(key=k, value=v) for k, v in values.items()])])
 
 
-def write_run(path: Path, injected: Injected = Injected(), duration: float = 4.0,
+def write_run(path: Path, injected: Injected | None = None, duration: float = 4.0,
               dt: float = 0.002, topics: set[str] | None = None,
               duplicate_at: float | None = 1.0, flush_interval_ns: int = 100_000_000,
               scenario: str | None = 'paper') -> Truth:
     """Write a synthetic run to the bag ``path`` (a new folder); the truth it was made from.
     ``scenario``: the recorder's custom_data (None: none, as a bag from elsewhere)."""
+    injected = Injected() if injected is None else injected
     inj = injected
     n = int(round(duration / dt))
     k_ns = np.arange(n, dtype=np.int64) * int(round(dt * 1e9))

@@ -5,11 +5,19 @@ import math
 
 import numpy as np
 import pytest
-
 from synthetic_run import BASE_Y, POLYGON, cached_run, reference
-from zmp_mm_control.analysis.arrays import (Series, align, interpolate, load_run, match,
-                                            odom_to_base, quaternion_matrix, time_derivative,
-                                            yaw_from_quaternion)
+
+from zmp_mm_control.analysis.arrays import (
+    Series,
+    align,
+    interpolate,
+    load_run,
+    match,
+    odom_to_base,
+    quaternion_matrix,
+    time_derivative,
+    yaw_from_quaternion,
+)
 
 
 @pytest.fixture(scope='module')

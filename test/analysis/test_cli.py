@@ -7,8 +7,8 @@ import subprocess
 import sys
 
 import pytest
-
 from synthetic_run import Injected, cached_run, truncated_copy
+
 from zmp_mm_control.cli.analyse import main
 
 

@@ -6,8 +6,8 @@ import re
 
 import numpy as np
 import pytest
-
 from synthetic_run import Injected, cached_run, write_run
+
 from zmp_mm_control.analysis.arrays import load_run
 from zmp_mm_control.analysis.figures import FIGURES, make_figures, save_figures
 from zmp_mm_control.analysis.metrics import derive

@@ -7,11 +7,16 @@ import math
 
 import numpy as np
 import pytest
-
 from synthetic_run import Injected, cached_run, write_run
+
 from zmp_mm_control.analysis.arrays import load_run
-from zmp_mm_control.analysis.metrics import (PAPER, Settings, compute_metrics, format_table,
-                                             phases_of)
+from zmp_mm_control.analysis.metrics import (
+    PAPER,
+    Settings,
+    compute_metrics,
+    format_table,
+    phases_of,
+)
 
 DT = 0.002          # [s] the synthetic runs' tick
 N_ACCEL = 4 * 50    # accelerating samples: four 0.1 s segments at 2 ms

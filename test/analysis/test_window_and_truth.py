@@ -7,8 +7,8 @@ import json
 import math
 
 import pytest
-
 from synthetic_run import POLYGON, Injected, cached_run
+
 from zmp_mm_control.analysis.arrays import load_run
 from zmp_mm_control.analysis.metrics import Settings, compute_metrics, format_table
 from zmp_mm_control.cli.analyse import main

@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import time
 
+from bag_helpers import exact_cdr, stamp_ns, wait_exit
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from bag_helpers import exact_cdr, stamp_ns, wait_exit
 from zmp_mm_control.bag.types import default_qos_dict
 from zmp_mm_control.bag.writer import BagWriter
 from zmp_mm_control.nodes.player import schedule

@@ -2,11 +2,11 @@
 state and exit 0: hours for a 16 s bag)."""
 from __future__ import annotations
 
+from bag_helpers import exact_cdr, wait_exit
 from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
-from bag_helpers import exact_cdr, wait_exit
 from zmp_mm_control.bag.types import default_qos_dict
 from zmp_mm_control.bag.writer import BagWriter
 

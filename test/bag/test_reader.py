@@ -6,11 +6,11 @@ import subprocess
 import sys
 
 import pytest
+from bag_helpers import exact_cdr
 from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader as RosbagsReader
 from sensor_msgs.msg import JointState
 
-from bag_helpers import exact_cdr
 from zmp_mm_control.bag.reader import BagReader, NotMcapError
 from zmp_mm_control.bag.repair import repair_bag
 from zmp_mm_control.bag.types import default_qos_dict

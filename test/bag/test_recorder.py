@@ -5,6 +5,7 @@ import signal
 
 import pytest
 import yaml
+from bag_helpers import stamp_ns, status_counts, wait_exit, wait_traffic_done
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
@@ -12,7 +13,6 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from bag_helpers import stamp_ns, status_counts, wait_exit, wait_traffic_done
 from zmp_mm_control.bag.reader import BagReader
 from zmp_mm_control.bag.repair import repair_bag
 

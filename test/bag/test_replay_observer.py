@@ -223,11 +223,11 @@ def _stamped(cls, t_ns: int):
 def _lockstep_bag(path):
     """States 1..4 ms; file order with a repeated state (a lockstep plant's re-publication),
     two states interleaved (a realtime recording) and a last state without /odom."""
+    from bag_helpers import exact_cdr
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
 
-    from bag_helpers import exact_cdr
     from zmp_mm_control.bag.types import default_qos_dict
     from zmp_mm_control.bag.writer import BagWriter
 

@@ -1,8 +1,10 @@
 """The writer's bags are rosbag2 bags: rosbags and mcap + mcap-ros2-support read them."""
 from __future__ import annotations
 
-import yaml
 import pytest
+import yaml
+from bag_helpers import exact_cdr
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, Transform, Twist
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -11,10 +13,8 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from bag_helpers import exact_cdr
 from zmp_mm_control.bag.reader import BagReader
 from zmp_mm_control.bag.types import default_qos_dict, message_definition, type_hash
 from zmp_mm_control.bag.writer import BagExistsError, BagWriter
@@ -118,7 +118,7 @@ def test_round_trip_with_rosbags_and_mcap_ros2(tmp_path):
             assert channel.metadata['topic_type_hash'] == type_hash(
                 summary.schemas[channel.schema_id].name)
         decoded = {}
-        for schema, channel, message, msg in reader.iter_decoded_messages():
+        for _schema, channel, _message, msg in reader.iter_decoded_messages():
             decoded.setdefault(channel.topic, []).append(msg)
         assert {k: len(v) for k, v in decoded.items()} == counts
         assert decoded['/plant/status'][3].status[0].values[1].value == 'lockstep'
@@ -132,7 +132,7 @@ def test_round_trip_with_rosbags_and_mcap_ros2(tmp_path):
     assert reader.warnings == []
     got = list(reader.messages())
     assert [(t, lt) for t, lt, _ in got] == [(t, lt) for t, _, lt, _ in messages]
-    assert all(m == orig for (_, _, m), (_, _, _, orig) in zip(got, messages))
+    assert all(m == orig for (_, _, m), (_, _, _, orig) in zip(got, messages, strict=False))
 
 
 def test_definition_is_rosbag2_full_text():

@@ -5,8 +5,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from zmp_mm_control.core.controller import (ControllerConfig, Observation, Reference,
-                                            WholeBodyController)
+from zmp_mm_control.core.controller import (
+    ControllerConfig,
+    Observation,
+    Reference,
+    WholeBodyController,
+)
 from zmp_mm_control.core.model import RobotModel
 
 ARM_HOME = np.array([0.0, 0.032, 0.0, 1.286, 0.0, 1.824, 0.0])
@@ -84,7 +88,7 @@ def test_the_dob_is_told_the_break_away_torque_is_not_a_disturbance(model):
     assert np.abs(first[0].effort - first[2].effort).max() > 0.2
     forgot._breakaway = None
     second = [c.step(_tick(model, f.effort)[0], ref, None, 1e-3)
-              for c, f in zip((with_ba, forgot, without), first)]
+              for c, f in zip((with_ba, forgot, without), first, strict=False)]
     told, untold, plain = (s.disturbance for s in second)
     expected_gap = (1 - np.exp(-config.dob_cutoff * 1e-3)) * config.breakaway_friction
     print(f'\nDOB estimate (arm) {np.round(plain[2:], 3)} N m; a DOB not told differs by '

@@ -15,9 +15,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from zmp_mm_control.core.controller import (NU, BaseCommand, ControllerConfig, Observation,
-                                            Reference, WholeBodyController,
-                                            feedforward_base_command)
+from zmp_mm_control.core.controller import (
+    NU,
+    BaseCommand,
+    ControllerConfig,
+    Observation,
+    Reference,
+    WholeBodyController,
+    feedforward_base_command,
+)
 from zmp_mm_control.core.model import ARM, NQ, RobotModel
 from zmp_mm_control.core.opspace import SingularTaskError, task_bias_force, task_dynamics
 

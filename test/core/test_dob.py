@@ -49,7 +49,7 @@ def test_a_configuration_dependent_inertia_leaves_no_bias():
     m, dt, cutoff = 2.0, 1e-3, 200.0
     dob = JointDisturbanceObserver(1, cutoff)
     q, qd, d_true = 0.2, 1.5, 0.4
-    for k in range(3000):
+    for _k in range(3000):
         M, h = m * (1 + q * q), m * q * qd * qd
         est = dob.update(np.array([[M]]), np.array([h]), np.array([tau := 0.5]), np.array([qd]),
                          dt).copy()

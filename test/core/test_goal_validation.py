@@ -4,9 +4,17 @@ import math
 import numpy as np
 import pytest
 
-from zmp_mm_control.core.goal_validation import (Code, Context, Goal, GoalPoint, Workspace,
-                                                 check_workspace, goal_digest, validate_goal,
-                                                 waypoints_of)
+from zmp_mm_control.core.goal_validation import (
+    Code,
+    Context,
+    Goal,
+    GoalPoint,
+    Workspace,
+    check_workspace,
+    goal_digest,
+    validate_goal,
+    waypoints_of,
+)
 from zmp_mm_control.core.model import RobotModel
 from zmp_mm_control.core.trajectory import Limits, ReferenceSample, Waypoint
 

@@ -44,7 +44,7 @@ def place(client, body, q):
     com_pos, com_orn = p.multiplyTransforms([q[0], q[1], 0.0], orn, dyn[3], dyn[4])
     p.resetBasePositionAndOrientation(body, com_pos, com_orn, physicsClientId=client)
     jm = joint_map(client, body)
-    for name, angle in zip(ARM_JOINTS, q[3:]):
+    for name, angle in zip(ARM_JOINTS, q[3:], strict=False):
         p.resetJointState(body, jm[name][0], angle, physicsClientId=client)
 
 
@@ -86,7 +86,7 @@ def test_arm_mass_matrix_matches_pybullet_with_base_fixed(model, bullet):
     for _ in range(25):
         q = model.random_configuration(rng)
         positions = [0.0] * len(movable)
-        for name, angle in zip(ARM_JOINTS, q[3:]):
+        for name, angle in zip(ARM_JOINTS, q[3:], strict=False):
             positions[names.index(name)] = float(angle)
         M_bullet = np.array(p.calculateMassMatrix(body, positions, physicsClientId=client))
         M_arm_bullet = M_bullet[np.ix_(arm_cols, arm_cols)]

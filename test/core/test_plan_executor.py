@@ -3,8 +3,7 @@ abort holds at rest where the tool was; a second plan preempts at its own stamp.
 import numpy as np
 import pytest
 
-from zmp_mm_control.core.plan_executor import (ABORTED, DONE, EXECUTING, IDLE, WAITING,
-                                               PlanExecutor)
+from zmp_mm_control.core.plan_executor import ABORTED, DONE, EXECUTING, IDLE, WAITING, PlanExecutor
 from zmp_mm_control.core.sampled_trajectory import SampledTrajectory, sample_plan
 from zmp_mm_control.core.speed_scaling import SpeedScalingConfig, StabilitySignals
 from zmp_mm_control.core.trajectory import Limits, ReferenceSample, Waypoint, plan

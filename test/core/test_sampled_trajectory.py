@@ -6,8 +6,12 @@ import numpy as np
 import pytest
 
 from zmp_mm_control.core.model import RobotModel
-from zmp_mm_control.core.sampled_trajectory import (DEFAULT_SPACING, PlanSamples,
-                                                    SampledTrajectory, sample_plan)
+from zmp_mm_control.core.sampled_trajectory import (
+    DEFAULT_SPACING,
+    PlanSamples,
+    SampledTrajectory,
+    sample_plan,
+)
 from zmp_mm_control.core.trajectory import Limits, ReferenceSample, Waypoint, plan
 from zmp_mm_control.sim.scenario import load_scenario
 

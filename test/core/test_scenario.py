@@ -6,9 +6,16 @@ import yaml
 from zmp_mm_control.core.goal_spec import GoalSpec
 from zmp_mm_control.core.trajectory import Limits
 from zmp_mm_control.sim.model_errors import ModelErrors
-from zmp_mm_control.sim.scenario import (GENERATOR_BLEND, GENERATOR_LIMITS,
-                                         GENERATOR_QUATERNION_TOLERANCE, GENERATOR_WORKSPACE,
-                                         ScenarioError, goal_of, load_scenario, run_in_process)
+from zmp_mm_control.sim.scenario import (
+    GENERATOR_BLEND,
+    GENERATOR_LIMITS,
+    GENERATOR_QUATERNION_TOLERANCE,
+    GENERATOR_WORKSPACE,
+    ScenarioError,
+    goal_of,
+    load_scenario,
+    run_in_process,
+)
 
 PAPER_HOME = (0.0, 0.032, 0.0, 1.286, 0.0, 1.824, 0.0)
 
@@ -94,7 +101,7 @@ def test_goal_of_keeps_orientations_and_makes_relative_goals_absolute():
     start = np.array([0.6, 0.0, 0.9])
     quat = (0.0, 1.0, 0.0, 0.0)
     goal = goal_of(s.goal, start, quat)
-    for wp, pt in zip(s.goal.waypoints, goal.points):
+    for wp, pt in zip(s.goal.waypoints, goal.points, strict=False):
         np.testing.assert_allclose(pt.positions[0], start + np.array(wp.position))
         assert pt.quaternions[0] == quat
         assert pt.time_from_start_ns == round(wp.time_from_start * 1e9)

@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 
 from zmp_mm_control.core.sampled_trajectory import PlanSamples, SampledTrajectory
-from zmp_mm_control.core.speed_scaling import (PlanFollower, SpeedScaling, SpeedScalingConfig,
-                                               StabilitySignals, scale_sample, scaling_target)
+from zmp_mm_control.core.speed_scaling import (
+    PlanFollower,
+    SpeedScaling,
+    SpeedScalingConfig,
+    StabilitySignals,
+    scale_sample,
+    scaling_target,
+)
 from zmp_mm_control.core.trajectory import Limits, ReferenceSample, Waypoint, plan, rest_to_rest
 
 CFG = SpeedScalingConfig()

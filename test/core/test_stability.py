@@ -99,7 +99,8 @@ def test_it_drives_the_zmp_to_the_desired_point_on_a_simple_model():
     COM_b = c0 - mu x, ZMP_b = COM_b - kappa xdd (kappa = (h/g)(1 - mu)). The base follows
     v0_cmd through a first-order velocity loop (tau_v) and the ZMP it is given is one sample
     old (as in lockstep). The delayed acceleration feedback has the loop gain
-    (K_ps - K_ds) kappa / tau_v: it must stay below 1 (here 0.56). From 5 cm off, the ZMP error decays
+    (K_ps - K_ds) kappa / tau_v: it must stay below 1 (here 0.56). From 5 cm off, the ZMP error
+    decays
     below 0.5 mm within 6 s, and with the sign reversed (the base pushed away from the ZMP) it
     would grow: the sign convention is the stabilising one."""
     mu, kappa, tau_v, dt = 0.3, 0.045, 0.2, 1e-3

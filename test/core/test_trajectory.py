@@ -7,8 +7,16 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from zmp_mm_control.core import trajectory as tr
-from zmp_mm_control.core.trajectory import (InfeasibleTiming, Limits, ReferenceSample, Waypoint,
-                                            plan, quat_from_rotvec, quat_multiply, rotate)
+from zmp_mm_control.core.trajectory import (
+    InfeasibleTiming,
+    Limits,
+    ReferenceSample,
+    Waypoint,
+    plan,
+    quat_from_rotvec,
+    quat_multiply,
+    rotate,
+)
 
 DT = 1e-3           # [s] sampling step of the checks
 SLACK = 1e-6        # relative, floating point only

@@ -11,11 +11,20 @@ from hypothesis import strategies as st
 
 from zmp_mm_control.core.model import RobotModel
 from zmp_mm_control.core.robot_parameters import ARM_HOME, RobotParameters
-from zmp_mm_control.core.support_polygon import (SupportPolygon, force_angle,
-                                                 force_angle_from_zmp, polygon_from_points,
-                                                 support_polygon_from_urdf)
-from zmp_mm_control.core.zmp import (AccelerationEstimator, ZmpCalculator, to_base_frame,
-                                     to_odom_frame, wheel_momentum_rate)
+from zmp_mm_control.core.support_polygon import (
+    SupportPolygon,
+    force_angle,
+    force_angle_from_zmp,
+    polygon_from_points,
+    support_polygon_from_urdf,
+)
+from zmp_mm_control.core.zmp import (
+    AccelerationEstimator,
+    ZmpCalculator,
+    to_base_frame,
+    to_odom_frame,
+    wheel_momentum_rate,
+)
 from zmp_mm_control.core.zmp_dob import ZmpObserver
 from zmp_mm_control.paths import scenario_path
 from zmp_mm_control.sim.world import PlantConfig, World
@@ -199,7 +208,7 @@ def test_support_polygon_from_the_urdf_contacts():
     assert set(POLY.names) == {'left_wheel_link', 'right_wheel_link', 'caster_1_link',
                                'caster_2_link'}
     q = MODEL.configuration([0, 0, 0], np.zeros(7))
-    for name, vertex in zip(POLY.names, POLY.vertices):
+    for name, vertex in zip(POLY.names, POLY.vertices, strict=False):
         frame = MODEL.frame_placement(q, name).translation   # pinocchio's own kinematics
         np.testing.assert_allclose(vertex, frame[:2], atol=1e-12)
     left = POLY.vertices[POLY.names.index('left_wheel_link')]

@@ -15,8 +15,13 @@ import yaml
 from zmp_mm_control.core.model import RobotModel
 from zmp_mm_control.core.robot_parameters import RobotParameters
 from zmp_mm_control.core.zmp import ZmpSums, to_base_frame
-from zmp_mm_control.core.zmp_dob import (WindowAcceleration, ZmpObserver, ZmpObserverParams,
-                                         corrected_zmp, tool_wrench)
+from zmp_mm_control.core.zmp_dob import (
+    WindowAcceleration,
+    ZmpObserver,
+    ZmpObserverParams,
+    corrected_zmp,
+    tool_wrench,
+)
 from zmp_mm_control.paths import scenario_path
 from zmp_mm_control.sim.model_errors import ModelErrors, apply_model_errors
 from zmp_mm_control.sim.world import PlantConfig, World

@@ -2,10 +2,23 @@
 the robot does not tip, /plant/status says why; the restarted controller takes over from hold
 without a torque jump beyond its rate limit."""
 import numpy as np
+from fault_helpers import (
+    DT_NS,
+    arrays,
+    assert_not_tipped,
+    first_braked_state,
+    kill,
+    ns,
+    restart,
+    sim_now,
+    start_moving,
+    status_values,
+    unexpected_dead,
+    wait_sim,
+    wait_status,
+    watchdog_command_stamp,
+)
 
-from fault_helpers import (DT_NS, arrays, assert_not_tipped, first_braked_state, kill, ns,
-                           restart, sim_now, start_moving, status_values, unexpected_dead,
-                           wait_sim, wait_status, watchdog_command_stamp)
 from zmp_mm_control.core.controller import ControllerConfig
 
 WATCHDOG_NS = 20_000_000      # [ns sim time] the plant's default watchdog_timeout

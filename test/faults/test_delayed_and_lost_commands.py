@@ -1,11 +1,19 @@
 """Delayed and lost /joint_commands through a relay (zmp_mm_control.testing.relay): the realtime
 watchdog fires; lockstep stays correct and deterministic (identical /joint_states)."""
 import numpy as np
+from fault_helpers import (
+    DT_NS,
+    arrays,
+    ns,
+    start_run,
+    subscribe_all,
+    unexpected_dead,
+    wait_sim,
+    wait_status,
+    watchdog_command_stamp,
+)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-
-from fault_helpers import (DT_NS, arrays, ns, start_run, subscribe_all, unexpected_dead, wait_sim,
-                           wait_status, watchdog_command_stamp)
 
 RELAY = 'zmp_mm_control.testing.relay'
 RAW = {'controller': {'joint_commands': 'joint_commands_raw'}}
@@ -50,7 +58,7 @@ def run_lockstep(graph, probe, steps: int, relay: dict | None):
     _, v = arrays(probe.messages['/joint_states'], 'velocity')
     _, e = arrays(probe.messages['/joint_states'], 'effort')
     keep = stamps <= steps * DT_NS
-    out = dict(zip(stamps[keep].tolist(), np.hstack([q, v, e])[keep]))
+    out = dict(zip(stamps[keep].tolist(), np.hstack([q, v, e])[keep], strict=False))
     graph.stop(timeout=3.0)
     graph.nodes.clear()
     return out

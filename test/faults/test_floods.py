@@ -12,18 +12,29 @@ import math
 import time
 
 import numpy as np
+from fault_helpers import (
+    assert_not_tipped,
+    goal_msg,
+    hold_reference,
+    plant_statuses,
+    send_goal,
+    sim_now,
+    start_run,
+    status_values,
+    subscribe_all,
+    tool_after_the_end,
+    unexpected_dead,
+    wait_sim,
+    wait_status,
+)
 from geometry_msgs.msg import Quaternion
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from fault_helpers import (assert_not_tipped, goal_msg, hold_reference,
-                           plant_statuses, send_goal, sim_now, start_run, status_values,
-                           subscribe_all, tool_after_the_end, unexpected_dead, wait_sim,
-                           wait_status)
 from zmp_mm_control.core.goal_validation import goal_digest
 from zmp_mm_control.core.model import JOINT_NAMES
-from zmp_mm_control.ros.common import STATE_QOS, ns_to_stamp
 from zmp_mm_control.nodes.trajectory_generator import goal_from_msg
+from zmp_mm_control.ros.common import STATE_QOS, ns_to_stamp
 
 N_COMMANDS = 2000
 PACED_BURST = 50             # commands a paced burst sends before it waits for their count
@@ -125,7 +136,7 @@ def test_command_flood_is_counted_and_dropped_and_the_goals_succeed(graph, probe
             for msg in msgs[k:k + PACED_BURST]:
                 pub.publish(msg)
             assert probe.spin_until(
-                lambda: _plant_counts(probe)[0] - n0 >= k + PACED_BURST, 30), \
+                lambda k=k: _plant_counts(probe)[0] - n0 >= k + PACED_BURST, 30), \
                 (k, _plant_counts(probe)[0] - n0)
         figures['paced'] = (_wait_counted(probe, n0 + N_COMMANDS + 1) - n0, t)
 
@@ -244,7 +255,7 @@ def test_goal_flood_every_goal_gets_a_verdict_and_the_last_accepted_runs(graph, 
           f"{last['goal_id']}); preempted {sum(1 for s in finals.values() if s == 'preempted')}; "
           f'final tool error vs the last accepted goal {error * 1e3:.2f} mm; max tilt '
           f'{max_tilt:.5f} rad')
-    for (msg, valid), d in zip(goals, digests):
+    for (_msg, valid), d in zip(goals, digests, strict=True):
         assert got[d]['state'] == ('accepted' if valid else 'rejected'), (valid, got[d])
         if not valid:
             assert got[d]['reason'] and got[d]['code'] not in ('OK', ''), got[d]

@@ -5,11 +5,24 @@ on the shared machine) is run again once, and fails the test if it happens again
 import re
 
 import numpy as np
+from fault_helpers import (
+    RT_FACTOR,
+    assert_not_tipped,
+    ee_track,
+    hold_reference,
+    kill,
+    ns,
+    send_goal,
+    sim_now,
+    start_run,
+    status_values,
+    subscribe_all,
+    unexpected_dead,
+    wait_sim,
+    wait_status,
+    watchdog_brakes,
+)
 from trajectory_msgs.msg import MultiDOFJointTrajectory
-
-from fault_helpers import (RT_FACTOR, assert_not_tipped, ee_track, hold_reference, kill, ns,
-                           send_goal, sim_now, start_run, status_values, subscribe_all,
-                           unexpected_dead, wait_sim, wait_status, watchdog_brakes)
 
 OFFSET = (0.3, 0.0, 0.0)     # [m] the goal: the tool 0.3 m ahead
 # The plant at a fiftieth of real time: the plant's watchdog (20 ms of sim time) is then 1 s

@@ -10,13 +10,12 @@ The graph: plant (lockstep, no controller: it publishes t = 0 and re-publishes i
 trajectory generator, which holds the current pose and validates goals at sim time 0.
 """
 from diagnostic_msgs.msg import DiagnosticArray
+from fault_helpers import hold_reference, start_run, status_values, unexpected_dead
 from geometry_msgs.msg import Transform, Twist
 from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from fault_helpers import hold_reference, start_run, status_values, unexpected_dead
-from zmp_mm_control.core.goal_validation import (MAX_GOAL_BYTES, MAX_GOAL_POINTS, Code,
-                                                 check_size)
+from zmp_mm_control.core.goal_validation import MAX_GOAL_BYTES, MAX_GOAL_POINTS, Code, check_size
 
 
 def line_goal(start: Transform, n: int, step: float = 0.001, stops: bool = True):

@@ -14,11 +14,26 @@ import struct
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from fault_helpers import (
+    DT_NS,
+    arrays,
+    assert_not_tipped,
+    goal_end_ns,
+    hold_reference,
+    kill,
+    ns,
+    plant_statuses,
+    send_goal,
+    sim_now,
+    start_run,
+    status_values,
+    subscribe_all,
+    tool_after_the_end,
+    unexpected_dead,
+    wait_sim,
+    wait_status,
+)
 
-from fault_helpers import (DT_NS, arrays, assert_not_tipped, goal_end_ns, hold_reference,
-                           kill, ns, plant_statuses, send_goal, sim_now, start_run,
-                           status_values, subscribe_all, tool_after_the_end, unexpected_dead,
-                           wait_sim, wait_status)
 from zmp_mm_control.bag.reader import BagReader
 from zmp_mm_control.bag.repair import repair_bag
 

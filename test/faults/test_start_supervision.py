@@ -12,12 +12,19 @@ from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from fault_helpers import (
+    DT_NS,
+    RT_FACTOR,
+    arrays,
+    first_braked_state,
+    goal_msg,
+    status_values,
+    watchdog_command_stamp,
+)
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from fault_helpers import (DT_NS, RT_FACTOR, arrays, first_braked_state, goal_msg,
-                           status_values, watchdog_command_stamp)
 from zmp_mm_control.bag.reader import BagReader
 from zmp_mm_control.core.controller import ControllerConfig
 
@@ -207,14 +214,14 @@ def test_observer_and_generator_sigkill_respawned_the_controller_carries_on(
         t_released = plant_sim_ns(probe)
         report = []
         controller_log = tmp_path / 'logs' / 'controller.log'
-        for name, stale in (('zmp_observer', 'zmp'), ('trajectory_generator', 'ref')):
+        for name, _stale in (('zmp_observer', 'zmp'), ('trajectory_generator', 'ref')):
             os.kill(start.pid(name), signal.SIGKILL)
             t_kill = plant_sim_ns(probe)
-            assert probe.spin_until(lambda: f'respawned {name}' in start.text(), 120), \
+            assert probe.spin_until(lambda name=name: f'respawned {name}' in start.text(), 120), \
                 start.text()[-3000:]
             t_respawn = plant_sim_ns(probe)
             # the respawned node's input is fresh again: the controller tracks with it
-            assert probe.spin_until(lambda: any(
+            assert probe.spin_until(lambda t_respawn=t_respawn: any(
                 s['stale_inputs'] == 'none' and s['mode'] == 'tracking'
                 for s in controller_statuses(probe, t_respawn)), 180), \
                 (name, t_respawn, [(s.get('mode'), s.get('stale_inputs'), s.get('reason'))

@@ -2,10 +2,18 @@
 /zmp, aborts the plan, ramps the base down at no more than base_stop_deceleration, holds the
 tool and reports zmp in stale_inputs; the generator reports the goal aborted."""
 import numpy as np
+from fault_helpers import (
+    DT_NS,
+    ee_track,
+    kill,
+    ns,
+    sim_now,
+    start_moving,
+    status_values,
+    unexpected_dead,
+    wait_sim,
+)
 from geometry_msgs.msg import AccelStamped
-
-from fault_helpers import (DT_NS, ee_track, kill, ns, sim_now, start_moving, status_values,
-                           unexpected_dead, wait_sim)
 
 WATCHDOG_NS = 20_000_000    # [ns sim time] the controller's default watchdog_timeout
 BASE_STOP_DECELERATION = 0.5   # [m/s^2] the controller's default base_stop_deceleration
@@ -22,8 +30,8 @@ def test_zmp_observer_sigkill_aborts_the_plan_ramps_the_base_down_and_holds(grap
     wait_sim(probe, graph, t_kill + 1_600_000_000, timeout=240)   # a 0.5 m/s^2 stop: ~1 s
     t_zmp = max(ns(m) for m in probe.messages['/zmp'])
     accel = {ns(m): m.accel.linear.x for m in probe.messages['/controller/base_acceleration']}
-    base = sorted(((ns(m), m.twist.linear.x, m.twist.angular.z, accel.get(ns(m), np.nan))
-                   for m in probe.messages['/controller/base_command']))
+    base = sorted((ns(m), m.twist.linear.x, m.twist.angular.z, accel.get(ns(m), np.nan))
+                   for m in probe.messages['/controller/base_command'])
     before = [v for s, v, _, _ in base if t_zmp - 50_000_000 < s <= t_zmp]
     stop = [(s, v, a) for s, v, _, a in base if s > t_zmp]
     # the stop ramp commands exactly -base_stop_deceleration (the shaping's own accelerations
@@ -57,7 +65,8 @@ def test_zmp_observer_sigkill_aborts_the_plan_ramps_the_base_down_and_holds(grap
     assert goal[-1]['state'] == 'aborted' and 'zmp' in goal[-1]['reason'], goal[-1]
     plant = [status_values(m) for m in probe.messages['/plant/status']]
     print(f"plant tipped flag: {plant[-1]['tipped']} (wheel normal forces "
-          f"{plant[-1]['normal_force.left_wheel_link']}, {plant[-1]['normal_force.right_wheel_link']} N;"
+          f"{plant[-1]['normal_force.left_wheel_link']}, "
+          f"{plant[-1]['normal_force.right_wheel_link']} N;"
           ' an open finding, docs/faults.md)')
     assert max(float(s['tilt']) for s in plant) < 0.1
     assert not unexpected_dead(graph)

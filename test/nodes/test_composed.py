@@ -11,8 +11,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from zmp_mm_control.graph import GraphOptions, composed_args, node_specs, start_graph
-from zmp_mm_control.ros.common import stamp_to_ns
 from zmp_mm_control.nodes.composed import ProtocolError, split_argv
+from zmp_mm_control.ros.common import stamp_to_ns
 
 DURATION = 1.5          # [s sim time] of each lockstep run: long enough to outlast discovery
 END_NS = int(round(DURATION * 1e9))
@@ -41,7 +41,7 @@ def run_and_collect(graph, probe, composed: bool) -> dict:
                  np.array(m.effort))
         ns = stamp_to_ns(m.header.stamp)
         if ns in out:   # a lockstep re-publication says the same again
-            assert all(np.array_equal(a, b) for a, b in zip(out[ns][1:], value[1:]))
+            assert all(np.array_equal(a, b) for a, b in zip(out[ns][1:], value[1:], strict=False))
         out[ns] = value
     return out
 
@@ -60,7 +60,7 @@ def test_composed_and_separate_processes_give_identical_joint_states(graph, prob
     for ns in common:
         a, b = separate[ns], composed[ns]
         assert a[0] == b[0]
-        for what, x, y in zip(('position', 'velocity', 'effort'), a[1:], b[1:]):
+        for what, x, y in zip(('position', 'velocity', 'effort'), a[1:], b[1:], strict=False):
             assert np.array_equal(x, y), f'{what} differs at {ns} ns: {x} vs {y}'
     # and the robot did move under control (the effort is not a constant hold)
     efforts = np.array([composed[ns][3] for ns in common])

@@ -7,8 +7,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from zmp_mm_control.ros.common import stamp_to_ns
 from zmp_mm_control.paths import config_path
+from zmp_mm_control.ros.common import stamp_to_ns
 
 
 def ns(msg):
@@ -149,7 +149,7 @@ class _Feed:
             status_publish = c.pub_status.publish
             c.pub_status.publish = lambda m, st=statuses, pub=status_publish: (
                 st.append((ns(m), status_values(m))), pub(m))
-            c.get_logger = lambda logger=c.get_logger(), logs=logs: _Logged(logger, logs)
+            c.get_logger = lambda logger=c.get_logger(), logs=logs: _Logged(logger, logs)  # noqa: B008
             step = c.core.step
 
             def counted(*a, steps=steps, step=step, **k):
@@ -463,7 +463,8 @@ def test_a_tip_reported_by_the_plant_latches_the_safe_mode(feed_context, respons
     c._on_plan(plan_msg(traj, f.plant.sim_time_ns))          # ignored
     for _ in range(60):
         js = f.plant._js_msg                    # the state this tick's command answers
-        answered = dict(zip(list(js.name), list(js.velocity)))   # (the message is reused)
+        # (the message is reused)
+        answered = dict(zip(list(js.name), list(js.velocity), strict=False))
         f.step()
     sts = [v for stamp, v in f.statuses[0] if stamp >= t_tip]
     assert sts and all(v['mode'] == 'brake' and v['tipped'] == 'true' for v in sts), sts[-1]

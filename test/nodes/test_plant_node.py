@@ -18,8 +18,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from zmp_mm_control.core.model import JOINT_NAMES, parse_urdf
-from zmp_mm_control.ros.common import ns_to_stamp, stamp_to_ns
 from zmp_mm_control.paths import urdf_path
+from zmp_mm_control.ros.common import ns_to_stamp, stamp_to_ns
 
 DT_NS = 1_000_000            # [ns] the default 1 ms step
 UP_TIMEOUT = 30.0            # [s wall] generous: shared machines; never a pass/fail on speed
@@ -248,7 +248,7 @@ def test_realtime_brakes_without_commands_and_recovers(graph, probe):
     assert st['mode'] == 'realtime' and st['braking'] == 'true'
     assert 'no command' in st['braking_reason']
     clock = [stamp_to_ns(m.clock) for m in c.m['/clock']]
-    assert clock[-1] > clock[0] and all(b > a for a, b in zip(clock, clock[1:]))
+    assert clock[-1] > clock[0] and all(b > a for a, b in zip(clock, clock[1:], strict=False))
     assert float(st['real_time_factor']) > 0
 
     # Fresh commands (stamped with the newest state): the brake is released.

@@ -140,7 +140,7 @@ def test_zmp_is_stamped_with_the_state_and_matches_the_core(graph, probe):
         np.testing.assert_allclose([com.x, com.y, com.z], est.com_base, atol=1e-9)
         stab = plant.last('/stability', t_ns)
         assert tuple(stab.name) == STABILITY_FIELDS
-        values = dict(zip(stab.name, stab.position))
+        values = dict(zip(stab.name, stab.position, strict=False))
         margin, edge = poly.margin(est.zmp_exact_base)
         assert values['margin'] == pytest.approx(margin, abs=1e-9)
         assert values['least_stable_edge'] == edge

@@ -5,12 +5,21 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from zmp_mm_control.core.trajectory import quat_conjugate, quat_multiply, rotvec_from_quat
-from zmp_mm_control.sim.campaign import (CONTROLLERS, GoalRanges, _completion_time,
-                                         closed_loop_kwargs, controller_options, draw_goal,
-                                         draw_goals, start_pose, validate)
+from zmp_mm_control.sim.campaign import (
+    CONTROLLERS,
+    GoalRanges,
+    _completion_time,
+    closed_loop_kwargs,
+    controller_options,
+    draw_goal,
+    draw_goals,
+    start_pose,
+    validate,
+)
 from zmp_mm_control.sim.closed_loop import ClosedLoop
 from zmp_mm_control.sim.model_errors import ModelErrors, apply_model_errors
 
@@ -64,7 +73,7 @@ def test_limits_waypoints_and_orientations_stay_within_the_ranges(goals):
         counts.add(n)
         assert 1 <= n <= 6 and len(g.quaternions) == len(g.stops) == n
         assert g.stops[-1]
-        for p, q in zip(g.positions, g.quaternions):
+        for p, q in zip(g.positions, g.quaternions, strict=False):
             assert np.linalg.norm(np.subtract(p, p0)) <= r.radius
             assert abs(p[1] - p0[1]) <= r.lateral and r.height[0] <= p[2] <= r.height[1]
             assert np.linalg.norm(q) == pytest.approx(1.0, abs=1e-12)

@@ -37,7 +37,8 @@ def run_demo(out_dir: Path, *args: str, timeout: float = 900.0) -> DemoResult:
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)       # the demo and every node it started
         output, _ = proc.communicate()
-        raise AssertionError(f'demo {args} did not end in {timeout} s:\n{output[-3000:]}')
+        raise AssertionError(f'demo {args} did not end in {timeout} s:\n{output[-3000:]}') \
+            from None
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

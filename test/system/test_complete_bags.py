@@ -153,7 +153,7 @@ def test_two_lockstep_runs_give_the_same_bag(ros_domain, tmp_path):
         else:
             assert sa[0] == 0, (topic, sa)        # latched: published at t = 0
         assert ma == mb, (topic, len(ma), len(mb),
-                          next(i for i, (x, y) in enumerate(zip(ma, mb)) if x != y))
+                          next(i for i, (x, y) in enumerate(zip(ma, mb, strict=False)) if x != y))
         report.append(f'{topic}: {len(ma)} identical from {sa[0] * 1e-9:.3f} s'
                       + (f' (re-published duplicates dropped: {da} / {db})' if da or db else ''))
     for topic in WALL_TIMED:

@@ -9,9 +9,19 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'faults'))
-from fault_helpers import (assert_not_tipped, ee_track, goal_msg, hold_reference,  # noqa: E402
-                           send_goal, sim_now, start_run, status_values, subscribe_all,
-                           wait_sim, wait_status)
+from fault_helpers import (  # noqa: E402
+    assert_not_tipped,
+    ee_track,
+    goal_msg,
+    hold_reference,
+    send_goal,
+    sim_now,
+    start_run,
+    status_values,
+    subscribe_all,
+    wait_sim,
+    wait_status,
+)
 from trajectory_msgs.msg import MultiDOFJointTrajectory  # noqa: E402
 
 

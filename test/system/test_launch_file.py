@@ -84,7 +84,7 @@ def test_the_launch_file_starts_graph_py_s_nodes(monkeypatch, arguments, options
     specs = node_specs(options)
     assert [n.kwargs['executable'] for n in nodes] == [s.executable for s in specs]
     respawn = arguments.get('respawn') == 'true'
-    for node, spec in zip(nodes, specs):
+    for node, spec in zip(nodes, specs, strict=False):
         kw = node.kwargs
         assert kw['package'] == 'zmp_mm_control' and kw['name'] == spec.executable
         assert kw['parameters'] == [*(str(p) for p in spec.params_files), spec.params]

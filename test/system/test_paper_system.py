@@ -4,7 +4,6 @@ a leased ROS domain, localhost discovery), sends config/scenarios/paper.yaml, st
 process and analyses the bag. The paper's bounds are checked on the bag's numbers, against the
 plant's ground truth (zmp_mm_control/analysis/metrics.py says how each is measured)."""
 import pytest
-
 from demo_runner import run_demo
 
 

@@ -41,9 +41,9 @@ DiagnosticArray                      ``values``: object array of ``{key: str}`` 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 
@@ -108,7 +108,7 @@ class Series:
         raise AttributeError(f"series '{self.__dict__.get('topic')}' has no field '{name}'"
                              + (f"; it has {sorted(fields_)}" if fields_ else ''))
 
-    def take(self, index) -> 'Series':
+    def take(self, index) -> Series:
         """A new series holding the samples ``index`` (indices or boolean mask)."""
         return Series(self.topic, self.type, self.t_ns[index],
                       {k: v[index] for k, v in self.fields.items()}, self.frame_id,
@@ -266,7 +266,7 @@ class _Collector:
                 arr = np.full((n, j), np.nan)
                 for r, row in enumerate(self.name_rows):
                     values = row[k + 1]
-                    for name, v in zip(row[0], values):
+                    for name, v in zip(row[0], values, strict=False):
                         arr[r, col[name]] = v
                 fields_[key] = arr
         else:

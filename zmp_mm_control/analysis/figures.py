@@ -17,8 +17,8 @@ A figure whose data no run holds raises :class:`Unavailable` (its reason says wh
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -70,7 +70,7 @@ def _spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
     m = np.concatenate([[False], mask, [False]]).astype(np.int8)
     starts = np.flatnonzero(np.diff(m) == 1)
     ends = np.flatnonzero(np.diff(m) == -1) - 1
-    return [(t[a], t[b]) for a, b in zip(starts, ends)]
+    return [(t[a], t[b]) for a, b in zip(starts, ends, strict=False)]
 
 
 def _shade(ax, items: Items) -> None:
@@ -119,7 +119,7 @@ def fig5_position(items: Items) -> Figure:
     for k, ax in enumerate(axes):
         _commands(ax, items, have, lambda d: _t(d, d.tracking.t_ns),
                   lambda d, k=k: d.tracking.ref_position[:, k], f'{AXES[k]} command')
-        for i, label, d in have:
+        for i, _label, d in have:
             ax.plot(_t(d, d.tracking.t_ns), d.tracking.position[:, k], color=_colour(i),
                     linewidth=1.0, label=_name(items, i, f'{AXES[k]} response'))
         ax.set_ylabel(f'{AXES[k]} [m]')
@@ -135,7 +135,7 @@ def fig6_velocity(items: Items) -> Figure:
     for k, ax in enumerate(axes):
         _commands(ax, items, have, lambda d: _t(d, d.tracking.t_ns),
                   lambda d, k=k: d.tracking.ref_velocity[:, k], f'v{AXES[k]} command')
-        for i, label, d in have:
+        for i, _label, d in have:
             ax.plot(_t(d, d.tracking.t_ns), d.tracking.velocity[:, k], color=_colour(i),
                     linewidth=1.0, label=_name(items, i, f'v{AXES[k]} response'))
         ax.set_ylabel(f'v{AXES[k]} [m/s]')
@@ -153,7 +153,7 @@ def _error_figure(items, title, get, unit, scale, bound, bound_text, ylabel):
         if bound is not None:
             ax.axhline(bound, label=bound_text, **PAPER)
             ax.axhline(-bound, **PAPER)
-        for i, label, d in have:
+        for i, _label, d in have:
             ax.plot(_t(d, d.tracking.t_ns), get(d.tracking)[:, k] * scale, color=_colour(i),
                     linewidth=1.0, label=_name(items, i, f'{ylabel}{AXES[k]}'))
         ax.set_ylabel(f'{ylabel}{AXES[k]} [{unit}]')
@@ -188,7 +188,7 @@ def fig9_acceleration(items: Items) -> Figure:
         ax.axhline(thr, color='0.4', linestyle='-.', linewidth=0.9, gid='threshold',
                    label=f'phase threshold on |a_ref|: {thr:g} m/s²')
         ax.axhline(-thr, color='0.4', linestyle='-.', linewidth=0.9, gid='threshold')
-        for i, label, d in have:
+        for i, _label, d in have:
             ref = d.run.reference
             ax.plot(_t(d, ref.t_ns), ref.acceleration[:, k], color=_colour(i), linewidth=1.1,
                     label=_name(items, i, f'a{AXES[k]} command'), gid='desired')
@@ -233,7 +233,7 @@ def fig10_zmp_x(items: Items) -> Figure:
     ax_b.axhline(0.0, label='desired (0)', **DESIRED)
     ax_b.axhline(5.0, label='paper: < 5 mm at 1 m/s² peaks', **PAPER)
     ax_b.axhline(-5.0, **PAPER)
-    for i, label, d, s, name, style, colour in rows:
+    for i, _label, d, s, name, style, colour in rows:
         t = _t(d, s.t_ns)
         zx = s.position[:, 0] * 1000.0
         des = d.settings.zmp_des[0] * 1000.0
@@ -260,7 +260,7 @@ def fig11_zmp_angle(items: Items) -> Figure:
     ax_b.axhline(0.0, label='desired (0)', **DESIRED)
     for sign in (1, -1):
         ax_b.axhline(sign * 0.01, label='paper: ~0.01 rad' if sign > 0 else None, **PAPER)
-    for i, label, d, s, name, style, colour in rows:
+    for i, _label, d, s, name, style, colour in rows:
         t = _t(d, s.t_ns)
         angle = np.arctan2(s.position[:, 1], s.position[:, 0])
         dd = d.settings.zmp_des
@@ -289,7 +289,7 @@ def fig12_base_velocity(items: Items) -> Figure:
     ax_b.axhline(0.0, label='desired (0)', **DESIRED)
     ax_b.axhline(0.051, label='paper: < 0.051 m/s', **PAPER)
     ax_b.axhline(-0.051, **PAPER)
-    for i, label, d in have:
+    for i, _label, d in have:
         t = _t(d, d.base_t_ns)
         ax_a.plot(t, d.base_v, color=_colour(i), linewidth=1.0,
                   label=_name(items, i, 'v0 response (/odom)'))
@@ -319,7 +319,7 @@ def fig13_zmp_path(items: Items) -> Figure:
                   label='support polygon')
     com_done = False
     spread = []
-    for i, label, d, s, name, style, colour in rows:
+    for i, _label, d, s, name, style, colour in rows:
         xy = s.position[:, :2]
         finite = xy[np.all(np.isfinite(xy), axis=1)]     # a falling robot has no ZMP
         spread.append(float(np.abs(finite - (zx, zy)).max()) if len(finite) else 0.0)
@@ -366,7 +366,7 @@ def fig_zmp_estimate(items: Items) -> Figure:
                         'and classic (eqs. 9-10) vs the centre of pressure', height=8.0)
     styles = {'zmp_dob': ('DOB', '--'), 'zmp_classic': ('classic', ':')}
     single = len(items) == 1
-    for i, label, d in have:
+    for i, _label, d in have:
         true = d.zmp_true
         for k, ax in enumerate(axes[:2]):
             ax.plot(_t(d, true.t_ns), true.position[:, k] * 1000.0,
@@ -409,7 +409,7 @@ def fig_stability(items: Items) -> Figure:
     ax = axes[0]
     _shade(ax, items)
     ax.axhline(0.0, color='tab:red', linewidth=1.2, gid='limit', label='tipping limit (0)')
-    for i, label, d in have:
+    for i, _label, d in have:
         st = d.run.stability
         ax.plot(_t(d, st.t_ns), st.value('margin') * 1000.0, color=_colour(i), linewidth=1.0,
                 label=_name(items, i, 'margin'))
@@ -430,7 +430,7 @@ def fig_speed_scaling(items: Items) -> Figure:
                         height=4.0)
     ax = axes[0]
     _shade(ax, items)
-    for i, label, d, (t_ns, f, why) in have:
+    for i, _label, d, (t_ns, f, why) in have:
         ax.plot(_t(d, t_ns), f, color=_colour(i), linewidth=1.0, drawstyle='steps-post',
                 label=_name(items, i, 'f'))
         for reason, marker in (('zmp_margin', 'v'), ('reach', 'o'), ('bearing', 's'),
@@ -460,7 +460,7 @@ def fig_orientation_error(items: Items) -> Figure:
     ax = axes[0]
     _shade(ax, items)
     ax.axhline(0.0, label='desired (0)', **DESIRED)
-    for i, label, d in have:
+    for i, _label, d in have:
         tr = d.tracking
         ax.plot(_t(d, tr.t_ns), tr.orientation_error * 1000.0, color=_colour(i),
                 linewidth=1.0, label=_name(items, i, 'orientation error'))
@@ -483,7 +483,7 @@ def fig_top_view(items: Items) -> Figure:
     fig.suptitle('Top view (odom; not in the paper): base path with heading arrows, tool path '
                  'and its reference', fontsize=12)
     reference_done = False
-    for i, label, d in have:
+    for i, _label, d in have:
         colour = _colour(i)
         tr = d.tracking
         if tr is not None:

@@ -139,7 +139,7 @@ def replay_observer(rec: dict, params=None) -> dict:
     obs = ZmpObserver(RobotModel.from_urdf(), params or ZmpObserverParams())
     rows = {k: [] for k in ('zmp_exact_base', 'zmp_paper_base', 'wrench', 'disturbance')}
     for q, v, tau, wheels, dt in zip(rec['obs_q'], rec['obs_v'], rec['obs_tau'],
-                                     rec['obs_wheels'], rec['obs_dt']):
+                                     rec['obs_wheels'], rec['obs_dt'], strict=False):
         est = obs.update(q, v, tau, float(dt), None if np.isnan(wheels).any() else wheels)
         rows['zmp_exact_base'].append(est.zmp_exact_base)
         rows['zmp_paper_base'].append(est.zmp_base)

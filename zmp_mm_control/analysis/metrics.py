@@ -46,7 +46,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from .arrays import Run, Series, match, odom_to_base, time_derivative, TOPICS
+from .arrays import TOPICS, Run, Series, match, odom_to_base, time_derivative
 
 
 @dataclass(frozen=True)
@@ -457,7 +457,8 @@ def speed_scaling_series(run: Run) -> tuple[np.ndarray, np.ndarray, list[str]] |
         return None
     f, state, why = (st.status_value(k) for k in ('speed_scaling', 'plan_state',
                                                    'scaling_reason'))
-    keep = [i for i, (v, s) in enumerate(zip(f, state)) if v is not None and s == 'executing']
+    keep = [i for i, (v, s) in enumerate(zip(f, state, strict=True))
+            if v is not None and s == 'executing']
     if not keep:
         return None
     return (st.t_ns[keep], np.array([float(f[i]) for i in keep]),
@@ -482,7 +483,7 @@ def speed_scaling_metrics(run: Run) -> list[Metric]:
         m.details['reasons'] = ', '.join(reasons)
     st = run.controller_status
     lost, starts = {}, st.status_value('plan_start')
-    for start, value in zip(starts, st.status_value('time_lost')):
+    for start, value in zip(starts, st.status_value('time_lost'), strict=False):
         if start and value is not None:
             lost[start] = float(value)
     return [m, Metric('time_lost', 'Time lost to speed scaling', 's', float(sum(lost.values())),
@@ -537,7 +538,8 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
                   f'no {phase} sample (|a_ref| threshold {settings.accel_threshold} m/s^2)')
         if m.available:
             axis = np.abs(err[mask]) * scale
-            m.details['per_axis_max'] = dict(zip('xyz', map(float, np.nanmax(axis, axis=0))))
+            m.details['per_axis_max'] = dict(zip('xyz', map(float, np.nanmax(axis, axis=0)),
+                                                 strict=False))
             if kind == 'max':
                 i = np.flatnonzero(mask)[int(np.nanargmax(np.linalg.norm(err[mask], axis=1)))]
                 m.details['at_s'] = float((tr.t_ns[i] - d.t0_ns) * 1e-9)
@@ -586,7 +588,7 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
                 add(_unavailable(key, label, 'mm', 'no /reference: phases unknown'))
                 continue
             masks = dict(zip(('known', 'accelerating', 'constant', 'peak', 'guard', 'moving'),
-                             d.phases.masks(src.t_ns)))
+                             d.phases.masks(src.t_ns), strict=False))
             err = src.position[:, 0] - zx_des
             m = _stat(key, label, 'mm', err, masks[phase], kind, 1000.0,
                       f'no {phase} sample at a /reference stamp')

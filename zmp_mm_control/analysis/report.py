@@ -66,10 +66,10 @@ def render_report(sets: list[MetricSet], figures: dict[str, Path], skipped: dict
     header, rows = table_rows(sets)
     out.append('<table><tr>' + ''.join(f'<th>{_e(h)}</th>' for h in header) + '</tr>')
     keys = list(sets[0].metrics)
-    for key, row in zip(keys, rows):
+    for key, row in zip(keys, rows, strict=False):
         na = all(not s.metrics[key].available for s in sets if key in s.metrics)
         cells = [f'<td>{_e(row[0])}</td>', f'<td>{_e(row[1])}</td>']
-        for s, cell in zip(sets, row[2:2 + len(sets)]):
+        for s, cell in zip(sets, row[2:2 + len(sets)], strict=False):
             m = s.metrics.get(key)
             tip = f' title="{_e(m.reason)}"' if m is not None and not m.available else ''
             cells.append(f'<td class="num"{tip}>{_e(cell)}</td>')

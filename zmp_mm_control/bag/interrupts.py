@@ -53,8 +53,12 @@ def defer_sigint_during_writes() -> bool:
     # back on top, so that it still shuts the contexts down and then chains to this one.
     options = None
     try:
-        from rclpy.signals import (SignalHandlerOptions, get_current_signal_handlers_options,
-                                   install_signal_handlers, uninstall_signal_handlers)
+        from rclpy.signals import (
+            SignalHandlerOptions,
+            get_current_signal_handlers_options,
+            install_signal_handlers,
+            uninstall_signal_handlers,
+        )
         options = get_current_signal_handlers_options()
         if options == SignalHandlerOptions.NO:
             options = None

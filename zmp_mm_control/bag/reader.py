@@ -20,10 +20,10 @@ from __future__ import annotations
 import mmap
 import struct
 import zlib
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
-from typing import Iterable, Iterator
 
 import yaml
 from mcap.data_stream import ReadDataStream

@@ -16,8 +16,14 @@ from mcap.writer import CompressionType, Writer
 
 from .reader import BagReader, find_mcap_file
 from .types import yaml_lines
-from .writer import (DEFAULT_CHUNK_SIZE, LIBRARY, ROS_DISTRO, TopicInfo, metadata_document,
-                     write_metadata_file)
+from .writer import (
+    DEFAULT_CHUNK_SIZE,
+    LIBRARY,
+    ROS_DISTRO,
+    TopicInfo,
+    metadata_document,
+    write_metadata_file,
+)
 
 
 @dataclass

@@ -16,7 +16,7 @@ geometry_msgs definitions (:func:`~zmp_mm_control.bag.types.definition_from_text
 from __future__ import annotations
 
 import struct
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 from ..core.link_poses import LinkPoses, Transform
 from ..ros.cdr import CdrError, JointStateReader, read_odometry
@@ -74,7 +74,7 @@ class TfSerializer:
         for at in self._stamps:
             _STAMP.pack_into(out, at, sec, nanosec)
         n = 0
-        for at, v in zip(self._values, values):
+        for at, v in zip(self._values, values, strict=False):
             _D7.pack_into(out, at, *v)
             n += 1
         if n != len(self.frames):

@@ -21,7 +21,7 @@ import json
 import os
 import re
 import sys
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 DELIMITER = '=' * 80 + '\n'
@@ -66,7 +66,8 @@ def message_class(type_name: str):
         module = importlib.import_module(f'{package}.{namespace}')
         cls = getattr(module, name)
     except (ImportError, AttributeError) as exc:
-        raise UnknownMessageType(type_name, [f'python module {package}.{namespace} ({exc})'])
+        raise UnknownMessageType(type_name,
+                                 [f'python module {package}.{namespace} ({exc})']) from None
     if not hasattr(cls, '_TYPE_SUPPORT') and not hasattr(type(cls), '_TYPE_SUPPORT'):
         raise UnknownMessageType(type_name, [f'{package}.{namespace}.{name} is no message'])
     return cls
@@ -84,7 +85,7 @@ def _share_dirs(package: str) -> list[Path]:
     return [Path(p) / 'share' / package for p in prefixes]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _interface_file(type_name: str, extension: str) -> Path:
     package, namespace, name = split_type(type_name)
     searched = []
@@ -107,7 +108,7 @@ def msg_dependencies(text: str, package: str) -> list[str]:
     return sorted(deps)
 
 
-@lru_cache(maxsize=None)
+@cache
 def message_definition(type_name: str) -> str:
     """The complete ``ros2msg`` definition of a type, byte for byte as rosbag2 writes it.
 
@@ -138,7 +139,7 @@ def definition_from_text(type_name: str, root_text: str | None) -> str:
     return append(type_name, 50, root_text)
 
 
-@lru_cache(maxsize=None)
+@cache
 def type_hash(type_name: str) -> str:
     """The ``RIHS01_<sha256>`` type description hash of a type, or ``''`` if not installed."""
     try:

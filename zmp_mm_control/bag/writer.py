@@ -26,8 +26,7 @@ from mcap.writer import CompressionType, Writer
 
 from . import interrupts
 from .interrupts import GUARD
-from .types import (full_type_name, message_definition, qos_profiles_yaml, type_hash,
-                    yaml_lines)
+from .types import full_type_name, message_definition, qos_profiles_yaml, type_hash, yaml_lines
 
 ROSBAG2_VERSION = 9
 STORAGE_IDENTIFIER = 'mcap'
@@ -283,7 +282,7 @@ class BagWriter:
                 interrupts.leave()
         return info
 
-    def __enter__(self) -> 'BagWriter':
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     from zmp_mm_control.analysis.arrays import ANALYSIS_TOPICS, load_run
     from zmp_mm_control.bag.reader import NotMcapError
     runs = []
-    for path, label in zip(paths, labels):
+    for path, label in zip(paths, labels, strict=False):
         try:
             run = load_run(path, topics=ANALYSIS_TOPICS, name=label)
         except (FileNotFoundError, NotMcapError, OSError) as exc:
@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from zmp_mm_control.analysis.metrics import compute_metrics, derive, format_table
     derived = [derive(run, settings) for run in runs]
-    sets = [compute_metrics(run, settings, d) for run, d in zip(runs, derived)]
+    sets = [compute_metrics(run, settings, d) for run, d in zip(runs, derived, strict=False)]
     print(format_table(sets))
 
     out_dir = Path(args.output) if args.output else _default_output(paths, labels)
@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     figures, skipped = {}, {}
     if not args.no_figures:
         from zmp_mm_control.analysis.figures import save_figures
-        figures, skipped = save_figures(list(zip(labels, derived)), out_dir)
+        figures, skipped = save_figures(list(zip(labels, derived, strict=False)), out_dir)
     from zmp_mm_control.analysis.report import write_report
     report = write_report(out_dir / 'report.html', sets, figures, skipped)
     json_path = Path(args.json) if args.json else out_dir / 'metrics.json'

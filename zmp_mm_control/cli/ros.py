@@ -190,7 +190,7 @@ def rate_figures(stamps: list[float]) -> dict | None:
     """Rate [Hz] and period statistics [s] of receive times `stamps` [s]; None if < 2."""
     if len(stamps) < 2:
         return None
-    periods = [b - a for a, b in zip(stamps, stamps[1:])]
+    periods = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
     mean = sum(periods) / len(periods)
     std = math.sqrt(sum((p - mean) ** 2 for p in periods) / len(periods))
     return {'rate': 1.0 / mean if mean > 0 else math.inf, 'min': min(periods),

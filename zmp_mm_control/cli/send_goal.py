@@ -17,8 +17,7 @@ import os
 import sys
 import time
 
-from ..core.goal_spec import (LIMIT_NAMES, GoalSpec, GoalSpecError, WaypointSpec,  # noqa: F401
-                               goal_spec_from_dict)
+from ..core.goal_spec import LIMIT_NAMES, GoalSpec, GoalSpecError, WaypointSpec, goal_spec_from_dict  # noqa: F401
 
 VERDICTS = ('accepted', 'rejected')
 FINAL = ('succeeded', 'aborted', 'preempted')
@@ -91,7 +90,7 @@ def build_goal_msg(spec: GoalSpec, current_position=None, current_orientation=No
     for i, wp in enumerate(spec.waypoints):
         pos = wp.position
         if spec.relative:
-            pos = tuple(c + d for c, d in zip(current_position, wp.position))
+            pos = tuple(c + d for c, d in zip(current_position, wp.position, strict=False))
         if wp.orientation is not None:
             orientation = wp.orientation
         if orientation is None:
@@ -237,7 +236,7 @@ def _send(spec: GoalSpec, args) -> int:
             if not spin_until(future.done):
                 print('send_goal: set_parameters timed out', file=sys.stderr)
                 return EXIT_TIMEOUT
-            for param, result in zip(request.parameters, future.result().results):
+            for _param, result in zip(request.parameters, future.result().results, strict=False):
                 if not result.successful:
                     print(f'send_goal: limit refused: {result.reason}', file=sys.stderr)
                     return EXIT_LIMITS

@@ -37,8 +37,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from zmp_mm_control.graph import (COMPOSED, RESPAWNABLE, GraphOptions, NodeSpec, node_specs,
-                                  start_composed, start_spec)
+from zmp_mm_control.graph import (
+    COMPOSED,
+    RESPAWNABLE,
+    GraphOptions,
+    NodeSpec,
+    node_specs,
+    start_composed,
+    start_spec,
+)
 from zmp_mm_control.launch import DomainLease, NodeProcess, ProcessGraph
 from zmp_mm_control.view import view_url
 

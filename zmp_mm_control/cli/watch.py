@@ -31,8 +31,9 @@ class GraphWatcher:
         self.ee_first = self.ee_last = None
         self.streams = streams
         self.node.create_subscription(DiagnosticArray, 'plant/status', self._on_status, 10)
-        from zmp_mm_control.ros.common import LATCHED_QOS
         from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        from zmp_mm_control.ros.common import LATCHED_QOS
         self.trajectory: dict | None = None
         self.references = 0
         self.node.create_subscription(DiagnosticArray, 'trajectory_status',

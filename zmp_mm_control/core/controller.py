@@ -41,21 +41,21 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, fields, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from . import diffdrive as dd
 from .dob import JointDisturbanceObserver
-from .small_arrays import all_finite, floats
 from .manipulability import ManipulabilityConfig, ManipulabilityObserver
-from .model import ARM, NQ, RobotModel
-from .zmp import PlanarPose
-from .zmp_feedforward import zmp_shift_rows
-from .support_polygon import support_polygon_from_urdf
+from .model import ARM, ARM_FRICTION, NQ, RobotModel
 from .opspace import SingularTaskError, TaskDynamics, task_bias_force, task_dynamics
 from .robot_parameters import RobotParameters
+from .small_arrays import all_finite, floats
+from .support_polygon import support_polygon_from_urdf
+from .zmp import PlanarPose
+from .zmp_feedforward import zmp_shift_rows
 
 NU = 9   # reduced coordinates [v0, psi0_dot, q1..q7]
 
@@ -64,8 +64,8 @@ NU = 9   # reduced coordinates [v0, psi0_dot, q1..q7]
 class ControllerConfig:
     """Gains and limits; units in brackets. ``validate()`` names the culprit."""
     task: str = 'pose'                 # 'pose' (6) or 'position' (3)
-    kp_position: float = 2500.0        # [1/s^2] K_Pr (1600: the tool velocity error reached
-                                       # 0.0099-0.0102 m/s under the ZMP-shaping base; 2500: 0.008-0.009)
+    kp_position: float = 2500.0        # [1/s^2] K_Pr: stiff enough for the shaped base's
+                                       # accelerations (docs/zmp.md)
     kd_position: float = 100.0         # [1/s] K_Dr (2 sqrt(K_Pr): critically damped)
     kp_orientation: float = 400.0      # [1/s^2]
     kd_orientation: float = 40.0       # [1/s]
@@ -112,7 +112,7 @@ class ControllerConfig:
     # Break-away: an arm joint at rest that is to accelerate gets its identified friction in
     # that direction at once (the DOB alone needs several ms to build it up, and the joint then
     # breaks away with a jerk that moves the ZMP sideways: 15-20 mrad peaks of the ZMP angle).
-    breakaway_friction: float = 0.3      # [N m] identified arm friction (plant: 0.3 moving); 0 = off
+    breakaway_friction: float = ARM_FRICTION.dynamic  # [N m] identified arm friction; 0 = off
     breakaway_acceleration: float = 0.3  # [rad/s^2] commanded joint acceleration that counts
     breakaway_velocity: float = 1e-3     # [rad/s] slower = at rest (the plant's stiction speed)
 
@@ -278,7 +278,7 @@ class WholeBodyController:
         self._v_shaped: tuple | None = None
         self._zmp_predicted: tuple | None = None
         self._zmp_offset = (0.0, 0.0)
-        self._zmp_goal: tuple | None = None
+        self._zmp_goal: Any = None
         self._yaw_rate_slow = 0.0
         self._reach_rate = 0.0
         self._reach_ref: tuple | None = None   # (reach [m], bearing [rad]) when tracking began
@@ -367,7 +367,7 @@ class WholeBodyController:
         self._breakaway = None
         return Command(effort=effort, mode='brake', reason=reason, saturated=saturated)
 
-    def reduced_dynamics(self, q: np.ndarray, nu: np.ndarray) -> 'ReducedDynamics':
+    def reduced_dynamics(self, q: np.ndarray, nu: np.ndarray) -> ReducedDynamics:
         """Nominal dynamics in reduced coordinates nu = [v0, psi0_dot, qd_arm] at q (10).
 
         ``M nud + h = tau_r`` with ``qdot = S nu``, ``qdd = S nud + Sdot nu``; J, drift: the
@@ -375,7 +375,7 @@ class WholeBodyController:
         """
         return ReducedDynamics(*self._reduced_dynamics(q, nu))
 
-    def _reduced_dynamics(self, q: np.ndarray, nu: np.ndarray) -> '_Dynamics':
+    def _reduced_dynamics(self, q: np.ndarray, nu: np.ndarray) -> _Dynamics:
         """reduced_dynamics as a named tuple (cheaper to build than the frozen dataclass)."""
         model, data, frame = self.model.model, self.model.data, self.model.ee_frame_id
         yaw = float(q[2])
@@ -484,11 +484,12 @@ class WholeBodyController:
         velocity = floats(ref.linear_velocity) + floats(ref.angular_velocity)
         acceleration = floats(ref.linear_acceleration) + floats(ref.angular_acceleration)
         return np.array([a + kd * (v - w) + kp * e for a, v, w, e, kp, kd in zip(
-            acceleration, velocity, ee_twist.tolist(), error, self._kp_floats, self._kd_floats)])
+            acceleration, velocity, ee_twist.tolist(), error, self._kp_floats, self._kd_floats,
+            strict=True)])
 
     def _base_acceleration(self, obs: Observation, base_cmd: BaseCommand, task: TaskDynamics,
                            M_inv: np.ndarray, nud_task: np.ndarray, q: np.ndarray,
-                           rd: '_Dynamics', dt: float
+                           rd: _Dynamics, dt: float
                            ) -> tuple[np.ndarray, np.ndarray, BaseCommand]:
         """Priority 2 (eqs. 21-27, 33): (nud with the base's share, the null space left, the
         base command the velocity loop followed)."""
@@ -526,7 +527,7 @@ class WholeBodyController:
 
     def _shaped_base_command(self, obs: Observation, base_cmd: BaseCommand,
                              base_task: TaskDynamics, nud_task: np.ndarray, q: np.ndarray,
-                             rd: '_Dynamics', dt: float) -> BaseCommand:
+                             rd: _Dynamics, dt: float) -> BaseCommand:
         """Base accelerations that put the predicted ZMP at the target.
 
         The ZMP in base_link is ``COM + R nud + r0`` (core/zmp_feedforward.py), affine in the
@@ -639,7 +640,7 @@ class WholeBodyController:
         return BaseCommand(v0=v_ref_x, psi0_dot=v_ref_y, v0_dot=a_x, psi0_ddot=a_y,
                            zmp_shaping=True, zmp_target=base_cmd.zmp_target)
 
-    def _reach(self, obs: Observation, rd: '_Dynamics') -> tuple[float, float, float, float]:
+    def _reach(self, obs: Observation, rd: _Dynamics) -> tuple[float, float, float, float]:
         """The tool's horizontal reach [m] from the arm's mount, its bearing from the heading
         [rad] and their rates [m/s, rad/s], from the nominal model's tool placement and twist."""
         yaw = float(obs.base_pose[2])
@@ -776,7 +777,7 @@ def _band_box(vertices: np.ndarray, band: float) -> tuple[float, float, float, f
 
     def half_width(x: float) -> float:
         ys = []
-        for (ax, ay), (bx, by) in zip(v, np.roll(v, -1, axis=0)):
+        for (ax, ay), (bx, by) in zip(v, np.roll(v, -1, axis=0), strict=False):
             if min(ax, bx) <= x <= max(ax, bx) and ax != bx:
                 ys.append(abs(ay + (by - ay) * (x - ax) / (bx - ax)))
         return float(max(0.0, min(ys) - band)) if ys else 0.0

@@ -23,6 +23,7 @@ differentiated twice. A controller adds dhat to its command.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -36,9 +37,9 @@ class JointDisturbanceObserver:
         self.n = n
         self.cutoff = float(cutoff)
         self.estimate = np.zeros(n)      # dhat [N, N m]
-        self._M = None                   # M, h, qd of the last sample
-        self._h = None
-        self._qd = None
+        self._M: Any = None              # M, h, qd of the last sample (None before the first)
+        self._h: Any = None
+        self._qd: Any = None
 
     def reset(self) -> None:
         self.estimate = np.zeros(self.n)

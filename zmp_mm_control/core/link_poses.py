@@ -10,8 +10,8 @@ matter there).
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -43,14 +43,14 @@ def parse_urdf_tree(urdf_text: str) -> tuple[str, list[str], list[UrdfJoint]]:
         robot = ET.fromstring(urdf_text)
     except ET.ParseError as exc:
         raise ValueError(f'the robot description is not valid XML ({exc})') from None
-    links = [e.get('name') for e in robot.findall('link')]
+    links = [str(e.get('name')) for e in robot.findall('link')]
     joints = []
     for e in robot.findall('joint'):
         parent, child = e.find('parent'), e.find('child')
         if parent is None or child is None:
             raise ValueError(f"URDF joint '{e.get('name')}' lacks a parent or child link")
-        joints.append(UrdfJoint(e.get('name'), e.get('type'), parent.get('link'),
-                                child.get('link')))
+        joints.append(UrdfJoint(str(e.get('name')), str(e.get('type')),
+                                str(parent.get('link')), str(child.get('link'))))
     children = {j.child for j in joints}
     roots = [link for link in links if link not in children]
     if len(roots) != 1:
@@ -66,10 +66,10 @@ def _transform(parent: str, child: str, placement: pin.SE3) -> Transform:
 class LinkPoses:
     """The link transforms of a URDF robot as functions of its joint positions.
 
-        poses = LinkPoses(urdf_text)
-        poses.static_transforms()                     # fixed joints, once
-        poses.moving_transforms(names, positions)     # every moving joint, per state
-        poses.link_placements(names, positions, base_position, base_orientation)  # in odom
+    poses = LinkPoses(urdf_text)
+    poses.static_transforms()                     # fixed joints, once
+    poses.moving_transforms(names, positions)     # every moving joint, per state
+    poses.link_placements(names, positions, base_position, base_orientation)  # in odom
     """
 
     def __init__(self, urdf_text: str):
@@ -146,8 +146,9 @@ class LinkPoses:
     def moving_transforms(self, names: Sequence[str], positions: Sequence[float]
                           ) -> list[Transform]:
         """parent_T_child of every moving joint at the given joint positions."""
-        return [Transform(j.parent, j.child, tuple(v[:3]), tuple(v[3:]))
-                for j, v in zip(self.moving, self.moving_xyzquat(names, positions))]
+        return [Transform(j.parent, j.child, (v[0], v[1], v[2]), (v[3], v[4], v[5], v[6]))
+                for j, v in zip(self.moving, self.moving_xyzquat(names, positions),
+                                strict=True)]
 
     def moving_xyzquat(self, names: Sequence[str], positions: Sequence[float]
                        ) -> list[list[float]]:

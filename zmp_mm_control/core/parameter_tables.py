@@ -113,25 +113,25 @@ def _scaling(unit: str, description: str, **kwargs: Any) -> Param:
 
 
 SPEED_SCALING: dict[str, Param | None] = {
-    name: _scaling(unit, text, ros_name=f'speed_scaling.{name}', **extra)
-    for name, unit, text, extra in (
-        ('enabled', '-', 'stability slows the task (false: the plan at its own pace)', {}),
-        ('margin_slow', 'm', 'ZMP margin below which the task slows', {}),
-        ('margin_stop', 'm', 'ZMP margin at which it stops', {}),
-        ('reach_slow', 'm', "projected change of the tool's reach beyond which it slows", {}),
-        ('reach_stop', 'm', '... at which it stops', {}),
+    name: _scaling(unit, text, ros_name=f'speed_scaling.{name}')
+    for name, unit, text in (
+        ('enabled', '-', 'stability slows the task (false: the plan at its own pace)'),
+        ('margin_slow', 'm', 'ZMP margin below which the task slows'),
+        ('margin_stop', 'm', 'ZMP margin at which it stops'),
+        ('reach_slow', 'm', "projected change of the tool's reach beyond which it slows"),
+        ('reach_stop', 'm', '... at which it stops'),
         ('bearing_slow', 'rad', "projected change of the tool's bearing beyond which it "
-         'slows', {}),
-        ('bearing_stop', 'rad', '... at which it stops', {}),
+         'slows'),
+        ('bearing_stop', 'rad', '... at which it stops'),
         ('acceleration_limit', 'm/s^2', "the plan's tool acceleration is scaled to at most "
-         'this', {}),
-        ('preview', 's', 'plan time looked ahead for that', {}),
-        ('preview_rate', '1/s', 'largest rate at which the scaling falls for the preview', {}),
-        ('fall_rate', '1/s', 'largest rate at which the scaling falls', {}),
-        ('rise_rate', '1/s', 'largest rate at which it recovers', {}),
-        ('max_f_acceleration', '1/s^2', "bound on the scaling's second derivative", {}),
-        ('time_constant', 's', "the scaling's approach to its target", {}),
-        ('stall_timeout', 's', 'scaling below stall_level this long aborts the plan', {}),
-        ('stall_level', '-', 'see stall_timeout', {}),
+         'this'),
+        ('preview', 's', 'plan time looked ahead for that'),
+        ('preview_rate', '1/s', 'largest rate at which the scaling falls for the preview'),
+        ('fall_rate', '1/s', 'largest rate at which the scaling falls'),
+        ('rise_rate', '1/s', 'largest rate at which it recovers'),
+        ('max_f_acceleration', '1/s^2', "bound on the scaling's second derivative"),
+        ('time_constant', 's', "the scaling's approach to its target"),
+        ('stall_timeout', 's', 'scaling below stall_level this long aborts the plan'),
+        ('stall_level', '-', 'see stall_timeout'),
     )
 }

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .speed_scaling import PlanFollower, SpeedScalingConfig, StabilitySignals
+from .speed_scaling import Plan, PlanFollower, SpeedScalingConfig, StabilitySignals
 from .trajectory import ReferenceSample
 
 IDLE, WAITING, EXECUTING, DONE, ABORTED = 'idle', 'waiting', 'executing', 'done', 'aborted'
@@ -34,7 +34,7 @@ class PlanExecutor:
     def __init__(self, scaling: SpeedScalingConfig = SpeedScalingConfig()):
         scaling.validate()
         self.scaling_config = scaling
-        self._pending: tuple[int, object] | None = None      # (start [ns], trajectory)
+        self._pending: tuple[int, Plan] | None = None      # (start [ns], trajectory)
         self._follower: PlanFollower | None = None
         self._start_ns: int | None = None
         self._state = IDLE
@@ -44,7 +44,7 @@ class PlanExecutor:
         self._sample_time = 0.0    # [s] plan time of the last reference returned
         self.started = False       # True on the tick a plan began (the caller resets loops)
 
-    def receive(self, trajectory, start_ns: int) -> None:
+    def receive(self, trajectory: Plan, start_ns: int) -> None:
         """A plan [Trajectory-like: duration, sample, sample_many] that starts at `start_ns`."""
         self._pending = (int(start_ns), trajectory)
         if self._state != EXECUTING:

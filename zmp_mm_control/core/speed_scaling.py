@@ -14,10 +14,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Protocol
 
 import numpy as np
 
-from .trajectory import ReferenceSample, Trajectory
+from .trajectory import ReferenceSample
+
+
+class Plan(Protocol):
+    """What a plan offers (core.trajectory.Trajectory, core.sampled_trajectory's)."""
+    duration: float
+    final_sample: ReferenceSample
+
+    def sample(self, t: float) -> ReferenceSample: ...
+
+    def sample_many(self, ts) -> dict: ...
 
 
 @dataclass(frozen=True)
@@ -46,7 +57,8 @@ class SpeedScalingConfig:
             v = getattr(self, f.name)
             if f.name == 'enabled':
                 if not isinstance(v, bool):
-                    raise ValueError(f'speed scaling parameter enabled must be a boolean, got {v!r}')
+                    raise ValueError(f'speed scaling parameter enabled must be a boolean, '
+                                     f'got {v!r}')
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                     or v <= 0:
@@ -145,7 +157,7 @@ class PlanFollower:
 
     GRID = 0.01     # [s] plan-time spacing of the acceleration preview
 
-    def __init__(self, trajectory: Trajectory, config: SpeedScalingConfig = SpeedScalingConfig()):
+    def __init__(self, trajectory: Plan, config: SpeedScalingConfig = SpeedScalingConfig()):
         self.trajectory = trajectory
         self.scaling = SpeedScaling(config)
         self.t = 0.0
@@ -168,7 +180,7 @@ class PlanFollower:
         return sample
 
 
-def _acceleration_caps(trajectory: Trajectory, cfg: SpeedScalingConfig,
+def _acceleration_caps(trajectory: Plan, cfg: SpeedScalingConfig,
                        grid: float) -> np.ndarray:
     """f's cap on a plan-time grid: sqrt(limit / |a|) of the largest planned linear
     acceleration within the preview ahead (1 where that is within the limit)."""

@@ -84,7 +84,8 @@ class StabilityGains:
             raise ValueError('stability gain heading_min_distance must be > 0 [m]')
         des = np.asarray(self.zmp_des, float)
         if des.shape != (2,) or not np.all(np.isfinite(des)):
-            raise ValueError(f'stability zmp_des must be 2 finite numbers [m], got {self.zmp_des!r}')
+            raise ValueError(f'stability zmp_des must be 2 finite numbers [m], '
+                             f'got {self.zmp_des!r}')
         if np.hypot(*des) < self.heading_min_distance:
             raise ValueError(f'stability zmp_des {tuple(des)} must be at least '
                              f'heading_min_distance = {self.heading_min_distance} m from the '
@@ -120,12 +121,13 @@ class StabilityController:
         des = np.asarray(gains.zmp_des, float)
         self._des = des
         self._psi_des = math.atan2(des[1], des[0])
-        self._damping_dc = None    # low-passed (COM_x - ZMP_x, psi_z - psi_c): the washout
+        # low-passed (COM_x - ZMP_x, psi_z - psi_c): the washout
+        self._damping_dc: np.ndarray | None = None
 
     def reset(self) -> None:
         self._damping_dc = None
 
-    def _washout(self, damping: np.ndarray, dt: float) -> np.ndarray:
+    def _washout(self, damping: np.ndarray, dt: float | None) -> np.ndarray:
         """The damping terms less their slow part.
 
         (COM - ZMP) is the ZMP's dynamic shift only for a perfect model: a payload or COM error

@@ -93,7 +93,7 @@ class ReferenceSample:
     angular_acceleration: np.ndarray    # [rad/s^2] (3,)
 
     @classmethod
-    def at_rest(cls, position, quaternion) -> 'ReferenceSample':
+    def at_rest(cls, position, quaternion) -> ReferenceSample:
         z = np.zeros(3)
         q = np.asarray(quaternion, float)
         return cls(np.asarray(position, float).copy(), q / np.linalg.norm(q), z, z.copy(),
@@ -661,10 +661,10 @@ def plan(start: ReferenceSample, waypoints: list[Waypoint], limits: Limits,
         raise ValueError('; '.join(problems))
     if not waypoints:
         raise ValueError('no waypoints')
-    timed = [w.time_from_start is not None for w in waypoints]
-    if any(timed) and not all(timed):
+    given = [w.time_from_start is not None for w in waypoints]
+    if any(given) and not all(given):
         raise ValueError('either every waypoint has a time_from_start or none has')
-    timed = all(timed)
+    timed = all(given)
     traj = Trajectory(start_state=start, limits=limits)
     comps = _braking(start, limits)
     traj.components = comps
@@ -693,6 +693,7 @@ def plan(start: ReferenceSample, waypoints: list[Waypoint], limits: Limits,
         vs, as_, js = _segment_rate_limits(length, angle, limits)
         moves = math.isfinite(vs)
         if timed:
+            assert wp.time_from_start is not None    # every waypoint is timed
             t_begin = max(prev_time, brake_end)
             duration = wp.time_from_start - t_begin
             if moves:

@@ -53,15 +53,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from .dob import JointDisturbanceObserver
-from .small_arrays import all_finite
 from .model import ARM, ARM_FRICTION, NQ, RobotModel
-from .zmp import (PlanarPose, ZmpCalculator, ZmpSums, xyz_floats, vector_to_base_frame,
-                  wheel_momentum_rate)
+from .small_arrays import all_finite
+from .zmp import (
+    PlanarPose,
+    ZmpCalculator,
+    ZmpSums,
+    vector_to_base_frame,
+    wheel_momentum_rate,
+    xyz_floats,
+)
 
 ZMP_FORMS = ('paper', 'exact', 'classic')   # classic: no DOB correction (ablation)
 
@@ -294,11 +301,11 @@ class ZmpObserver:
         self.g = self.calc.g
         self.dob = JointDisturbanceObserver(7, params.dob_cutoff)
         self.accel = WindowAcceleration(params.acceleration_window, params.acceleration_cutoff)
-        self._prev = None          # (q, v, wheel_rates) of the previous sample
+        self._prev: Any = None     # (q, v, wheel_rates) of the previous sample
         self._samples = 0
         self._weight = np.array([0.0, 0.0, self.mass * self.g])   # [N] (read only)
         self._strictly_lower = np.tri(NQ, k=-1, dtype=bool)       # mask below the diagonal
-        self._regulariser_cache = None   # (wrench_damping, wrench_hold, the 6 x 6 matrix)
+        self._regulariser_cache: Any = None   # (wrench_damping, wrench_hold, the 6 x 6 matrix)
         self._wrench_arm = np.zeros(6)   # u_prev: the last wrench the arm applied [N, N m]
         self._since_stuck = np.zeros(7)  # [s] per arm joint since it was last at rest
 

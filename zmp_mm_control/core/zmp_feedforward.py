@@ -4,7 +4,8 @@ acceleration that cancels the shift the rest of the motion causes.
 With the centroidal momentum ``h_G = [p; L_G]`` (pinocchio's ccrba / dccrba, COM, odom axes),
 ``h_G' = A_G qdd + Adot_G qdot`` and, for ground height 0 (eqs. 9-10 in centroidal form),
 
-    ZMP_x = c_x - (c_z p'_x + L'_Gy) / (m g + p'_z),  ZMP_y = c_y - (c_z p'_y - L'_Gx) / (m g + p'_z)
+    ZMP_x = c_x - (c_z p'_x + L'_Gy) / (m g + p'_z)
+    ZMP_y = c_y - (c_z p'_y - L'_Gx) / (m g + p'_z)
 
 Dropping ``p'_z`` from the denominator (|p'_z| << m g) makes the shift from the COM's ground
 projection linear in the reduced accelerations ``nud``: ``shift = R nud + r0`` (base_link axes).

@@ -28,16 +28,28 @@ from dataclasses import fields
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import (AccelStamped, PointStamped, PoseStamped, Transform, Twist,
-                               TwistStamped)
+from geometry_msgs.msg import (
+    AccelStamped,
+    PointStamped,
+    PoseStamped,
+    Transform,
+    Twist,
+    TwistStamped,
+)
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from ..core.controller import (BaseCommand, Command, ControllerConfig, Observation, Reference,
-                               WholeBodyController)
+from ..core.controller import (
+    BaseCommand,
+    Command,
+    ControllerConfig,
+    Observation,
+    Reference,
+    WholeBodyController,
+)
 from ..core.model import JOINT_NAMES, RobotModel, yaw_from_quaternion
 from ..core.parameter_tables import CONTROLLER, SPEED_SCALING
 from ..core.plan_executor import EXECUTING, PlanExecutor
@@ -46,9 +58,20 @@ from ..core.speed_scaling import SpeedScalingConfig, StabilitySignals
 from ..core.support_polygon import support_polygon_from_urdf
 from ..core.trajectory import ReferenceSample
 from ..ros import cdr
-from ..ros.common import (LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
-                          dataclass_specs, dataclass_values, declare_parameters, is_bool,
-                          one_of, positive, run_node, stamp_to_ns)
+from ..ros.common import (
+    LATCHED_QOS,
+    STATE_QOS,
+    ParameterError,
+    ParameterSpec,
+    dataclass_specs,
+    dataclass_values,
+    declare_parameters,
+    is_bool,
+    one_of,
+    positive,
+    run_node,
+    stamp_to_ns,
+)
 from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'controller'
@@ -671,7 +694,7 @@ def plan_from_msg(msg: MultiDOFJointTrajectory) -> PlanSamples:
                      (v.linear.x, v.linear.y, v.linear.z), (v.angular.x, v.angular.y, v.angular.z),
                      (a.linear.x, a.linear.y, a.linear.z),
                      (a.angular.x, a.angular.y, a.angular.z)))
-    cols = list(zip(*rows))
+    cols = list(zip(*rows, strict=False))
     return PlanSamples(*(np.array(c, float) for c in cols))
 
 

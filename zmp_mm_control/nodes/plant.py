@@ -38,13 +38,27 @@ from std_msgs.msg import String
 
 from ..core.model import JOINT_NAMES, parse_urdf
 from ..paths import urdf_path
+from ..ros.common import (
+    CLOCK_QOS,
+    LATCHED_QOS,
+    STATE_QOS,
+    ParameterError,
+    ParameterSpec,
+    dataclass_specs,
+    dataclass_values,
+    declare_parameters,
+    is_bool,
+    non_negative,
+    ns_to_stamp,
+    one_of,
+    positive,
+    run_node,
+    stamp_to_ns,
+)
+from ..ros.diagnostics import Diagnostics
 from ..sim.model_errors import ModelErrors, apply_model_errors
 from ..sim.plant_conditions import PlantConditions, load_plant_conditions
 from ..sim.world import CASTER_LINKS, WHEEL_LINKS, PlantConfig, PlantState, World
-from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
-                      dataclass_specs, dataclass_values, declare_parameters, is_bool,
-                      non_negative, ns_to_stamp, one_of, positive, run_node, stamp_to_ns)
-from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'plant'
 N_JOINTS = len(JOINT_NAMES)

@@ -67,7 +67,6 @@ from zmp_mm_control.bag.reader import BagReader, NotMcapError
 from zmp_mm_control.bag.types import UnknownMessageType, message_class, qos_from_dicts
 from zmp_mm_control.ros.common import ParameterError, ns_to_stamp
 
-
 LOCKSTEP_WINDOW = 64        # stamps a lockstep replay keeps pending while a state completes
 LOCKSTEP_REPUBLISH = 0.5    # [s wall] lockstep: re-publish the waiting state this often
 LOCKSTEP_MATCH_TIMEOUT = 30.0   # [s wall] lockstep: default wait for the downstream to match
@@ -216,8 +215,8 @@ class Player(Node):
             self._make_answer_subscription(str(g('lockstep_type')))
         self.clock_pub = None
         if self.publish_clock:
-            from rosgraph_msgs.msg import Clock
             from rclpy.qos import QoSProfile, ReliabilityPolicy
+            from rosgraph_msgs.msg import Clock
             self._clock_type = Clock
             self.clock_pub = self.create_publisher(
                 Clock, '/clock', QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))

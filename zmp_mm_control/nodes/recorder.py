@@ -41,7 +41,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from zmp_mm_control.bag.interrupts import defer_sigint_during_writes
 from zmp_mm_control.bag.tf import TF_STATIC_TOPIC, TF_TOPIC, attach_tf
@@ -177,7 +177,8 @@ class Recorder(Node):
         try:
             return re.compile(text)
         except re.error as exc:
-            raise ParameterError(f"parameter '{name}': '{text}' is not a valid regex ({exc})")
+            raise ParameterError(f"parameter '{name}': '{text}' is not a valid regex "
+                                 f'({exc})') from None
 
     def _resolve(self, topic: str) -> str:
         return self.resolve_topic_name(topic)

@@ -25,14 +25,35 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from ..core.goal_validation import (Code, Context, Goal, GoalPoint, Problem, Verdict,
-                                    Workspace, check_size, goal_digest, validate_goal)
+from ..core.goal_validation import (
+    Code,
+    Context,
+    Goal,
+    GoalPoint,
+    Problem,
+    Verdict,
+    Workspace,
+    check_size,
+    goal_digest,
+    validate_goal,
+)
 from ..core.model import ARM_JOINTS, RobotModel, yaw_from_quaternion
 from ..core.sampled_trajectory import sample_plan
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
-from ..ros.common import (CLOCK_QOS, LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
-                          declare_parameters, in_range, is_bool, ns_to_stamp, positive,
-                          run_node, stamp_to_ns)
+from ..ros.common import (
+    CLOCK_QOS,
+    LATCHED_QOS,
+    STATE_QOS,
+    ParameterError,
+    ParameterSpec,
+    declare_parameters,
+    in_range,
+    is_bool,
+    ns_to_stamp,
+    positive,
+    run_node,
+    stamp_to_ns,
+)
 from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'trajectory_generator'
@@ -208,7 +229,7 @@ class TrajectoryGenerator(Node):
     def _on_joint_states(self, msg: JointState) -> None:
         if not msg.name or len(msg.position) != len(msg.name):
             return
-        positions = dict(zip(msg.name, msg.position))
+        positions = dict(zip(msg.name, msg.position, strict=False))
         if not all(n in positions for n in ARM_JOINTS):
             self.get_logger().warn('/joint_states without every arm joint: ignored',
                                    throttle_duration_sec=5.0)
@@ -465,7 +486,7 @@ class TrajectoryGenerator(Node):
         path = Path()
         path.header.stamp = ns_to_stamp(start_ns)
         path.header.frame_id = 'odom'
-        for t, p, q in zip(ts, s['position'], s['quaternion']):
+        for t, p, q in zip(ts, s['position'], s['quaternion'], strict=False):
             ps = PoseStamped()
             ps.header.frame_id = 'odom'
             ps.header.stamp = ns_to_stamp(start_ns + int(round(t * 1e9)))

@@ -38,8 +38,15 @@ from sensor_msgs.msg import JointState
 
 from ..core.model import ARM_JOINTS, WHEEL_JOINTS
 from ..paths import urdf_path
-from ..ros.common import (LATCHED_QOS, ParameterError, ParameterSpec, declare_parameters,
-                          one_of, run_node, stamp_to_ns)
+from ..ros.common import (
+    LATCHED_QOS,
+    ParameterError,
+    ParameterSpec,
+    declare_parameters,
+    one_of,
+    run_node,
+    stamp_to_ns,
+)
 from ..view import foxglove_scene as scene
 from ..view.robot_shapes import RobotPoser
 
@@ -132,7 +139,7 @@ def odom_transform(msg: Odometry) -> np.ndarray:
 def joint_angles(msg: JointState) -> tuple[np.ndarray, np.ndarray]:
     """(arm angles in ARM_JOINTS order, wheel angles in WHEEL_JOINTS order, 0 where absent);
     raises ValueError naming the arm joints /joint_states lacks."""
-    position = dict(zip(msg.name, msg.position))
+    position = dict(zip(msg.name, msg.position, strict=False))
     missing = [n for n in ARM_JOINTS if n not in position]
     if missing:
         raise ValueError(f'/joint_states lacks positions of {missing}')

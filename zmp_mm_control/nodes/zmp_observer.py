@@ -35,13 +35,23 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.model import ARM_JOINTS, WHEEL_JOINTS, RobotModel, yaw_from_quaternion
-from ..core.support_polygon import force_angle_from_zmp, support_polygon_from_urdf
 from ..core.parameter_tables import ZMP_OBSERVER
+from ..core.support_polygon import force_angle_from_zmp, support_polygon_from_urdf
 from ..core.zmp_dob import ZmpObserver, ZmpObserverParams
 from ..ros import cdr
-from ..ros.common import (LATCHED_QOS, STATE_QOS, ParameterError, ParameterSpec,
-                      dataclass_specs, dataclass_values, declare_parameters, non_negative,
-                      ns_to_stamp, run_node, stamp_to_ns)
+from ..ros.common import (
+    LATCHED_QOS,
+    STATE_QOS,
+    ParameterError,
+    ParameterSpec,
+    dataclass_specs,
+    dataclass_values,
+    declare_parameters,
+    non_negative,
+    ns_to_stamp,
+    run_node,
+    stamp_to_ns,
+)
 from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'zmp_observer'

@@ -21,10 +21,10 @@ import numpy as np
 
 from ..core.goal_validation import Context, Goal, GoalPoint, Workspace, validate_goal
 from ..core.stability import StabilityGains
-from ..core.trajectory import (Limits, ReferenceSample, hold, quat_from_rotvec, quat_multiply)
+from ..core.trajectory import Limits, ReferenceSample, hold, quat_from_rotvec, quat_multiply
 from .closed_loop import ClosedLoop
 from .model_errors import ModelErrors
-from .scenario import (GENERATOR_BLEND, GENERATOR_QUATERNION_TOLERANCE, GENERATOR_WORKSPACE)
+from .scenario import GENERATOR_BLEND, GENERATOR_QUATERNION_TOLERANCE, GENERATOR_WORKSPACE
 
 #: The paper's start pose (config/scenarios/paper.yaml): arm_joint_1..7 [rad], base x, y, yaw.
 START_ARM = (0.0, 0.032, 0.0, 1.286, 0.0, 1.824, 0.0)
@@ -49,7 +49,7 @@ OUTCOMES = ('ok', 'edge', 'braked', 'fell', 'unfinished', 'rejected', 'error')
 #: Options passed only if ClosedLoop accepts them (features that may not exist yet).
 OPTIONAL_OPTIONS = ('speed_scaling',)
 #: Log fields the completion time is read from, when the loop logs them.
-LOG_TRAJECTORY_TIME = 'trajectory_time'     # [s] the plan's time the controller tracked
+LOG_TRAJECTORY_TIME = 'plan_time'      # LoopLog: the plan time each tick's reference is at
 LOG_SPEED_SCALING = 'speed_scaling'         # [-] d(trajectory time) / d(sim time)
 
 
@@ -110,7 +110,7 @@ class CampaignGoal:
         return Goal(joint_names=('ee_link',), frame_id='odom', stamp_ns=0, points=tuple(
             GoalPoint(positions=(p,), quaternions=(q,), velocities=zero if s else (),
                       accelerations=zero if s else ())
-            for p, q, s in zip(self.positions, self.quaternions, self.stops)))
+            for p, q, s in zip(self.positions, self.quaternions, self.stops, strict=False)))
 
     def describe(self) -> str:
         lim = self.limits

@@ -12,14 +12,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.controller import (BaseCommand, ControllerConfig, Observation, Reference,
-                               WholeBodyController)
+from ..core.base_stabilizer import stabilizing_base_command
+from ..core.controller import (
+    BaseCommand,
+    ControllerConfig,
+    Observation,
+    Reference,
+    WholeBodyController,
+)
 from ..core.model import RobotModel
 from ..core.speed_scaling import PlanFollower, SpeedScalingConfig, StabilitySignals
-from ..core.trajectory import Limits, ReferenceSample, Trajectory, Waypoint, plan
-from ..core.base_stabilizer import stabilizing_base_command
 from ..core.stability import StabilityController, StabilityGains
 from ..core.support_polygon import support_polygon_from_urdf
+from ..core.trajectory import Limits, ReferenceSample, Trajectory, Waypoint, plan
 from ..core.zmp import to_base_frame
 from ..core.zmp_dob import ZmpObserver, ZmpObserverParams
 from .model_errors import ModelErrors, apply_model_errors
@@ -117,6 +122,7 @@ class ClosedLoop:
             speed_scaling = SpeedScalingConfig(enabled=speed_scaling)
         self.speed_scaling = speed_scaling
         self.follower: PlanFollower | None = None
+        self._followed: tuple | None = None    # (id of the plan, its start time) followed
         self._applied = None
         self.estimate = None
 
@@ -146,7 +152,10 @@ class ClosedLoop:
         [s] (before it: hold), sampled with speed scaling. seconds None: until the plan is done
         and `tail` [s] more, at most `max_seconds`. Ticks with a trajectory sample are logged."""
         log = LoopLog() if log is None else log
-        self.follower = None
+        if self._followed != (id(trajectory), start_time):
+            # a new plan (a run that continues the same plan from the same start, in pieces,
+            # keeps its follower: plan time and speed scaling go on)
+            self.follower, self._followed = None, (id(trajectory), start_time)
         n = None if seconds is None else int(round(seconds / self.dt))
         limit = None if max_seconds is None else int(round(max_seconds / self.dt))
         ticks, tail_left = 0, int(round(tail / self.dt))

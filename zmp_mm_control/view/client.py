@@ -52,7 +52,7 @@ class FoxgloveClient:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=lambda: asyncio.run(self._run()), daemon=True)
 
-    def start(self) -> 'FoxgloveClient':
+    def start(self) -> FoxgloveClient:
         self._thread.start()
         return self
 
@@ -69,7 +69,7 @@ class FoxgloveClient:
                 while not self._stop.is_set():
                     try:
                         frame = await asyncio.wait_for(ws.recv(), 0.2)
-                    except asyncio.TimeoutError:
+                    except TimeoutError:
                         continue
                     if isinstance(frame, str):
                         await self._on_text(ws, json.loads(frame), channels)

@@ -11,10 +11,23 @@ Channels (Foxglove topics) and what each draws; docs/view.md:
 from __future__ import annotations
 
 import numpy as np
-from foxglove.messages import (Color, CubePrimitive, CylinderPrimitive, FrameTransform,
-                               FrameTransforms, LinePrimitive, LinePrimitiveLineType, Point3,
-                               Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive,
-                               Timestamp, Vector3)
+from foxglove.messages import (
+    Color,
+    CubePrimitive,
+    CylinderPrimitive,
+    FrameTransform,
+    FrameTransforms,
+    LinePrimitive,
+    LinePrimitiveLineType,
+    Point3,
+    Pose,
+    Quaternion,
+    SceneEntity,
+    SceneUpdate,
+    SpherePrimitive,
+    Timestamp,
+    Vector3,
+)
 
 from .robot_shapes import LinkShape, quaternion_xyzw
 

@@ -154,7 +154,7 @@ class RobotPoser:
         pin.framesForwardKinematics(model, data, self._q)
         base_inv = data.oMf[self._base_id].inverse()
         poses = {n: (base_inv * data.oMf[f]).homogeneous for n, f in self._frame_ids.items()}
-        for (link, axis), angle in zip(self._wheels.items(), wheel_angles):
+        for (link, axis), angle in zip(self._wheels.items(), wheel_angles, strict=False):
             if link in poses and np.isfinite(angle):
                 spin = np.eye(4)
                 spin[:3, :3] = pin.exp3(axis * float(angle))
