@@ -16,8 +16,9 @@ MIN_MARGIN = 0.01       # [m] least true-CoP margin to the support polygon's edg
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason='the default controller falls on 14 of these 20 goals '
-                   'and rocks on an edge on 2 more (true CoP outside); fixes under way')
+@pytest.mark.xfail(strict=True, reason='not met: 5 of these 20 goals still fall (1:15, 1:19, '
+                   '1:69, 1:108, 1:132: the tool error grows at a fixed scaling, then the base '
+                   'tips); docs/campaign.md')
 def test_default_controller_survives_short_random_goals():
     goals = [draw_goal(SEED, i) for i in GOALS]
     assert all(g.plan_duration <= MAX_PLAN for g in goals)     # the subset is what it says
