@@ -232,8 +232,13 @@ def write_run(path: Path, injected: Injected | None = None, duration: float = 4.
                 put('/plant/status', ks, _status(ks, 'plant', {
                     'mode': 'lockstep', 'tipped': 'true' if tipped else 'false',
                     'braking': 'false'}))
+                # a plan from t = 0 to the end, slowed to 0.8 in the middle third
+                f = 0.8 if duration / 3 <= t[i] < 2 * duration / 3 else 1.0
                 put('/controller/status', ks, _status(ks, 'controller', {
-                    'mode': 'tracking', 'saturated': 'false'}))
+                    'mode': 'tracking', 'saturated': 'false', 'plan_state': 'executing',
+                    'plan_start': '0', 'speed_scaling': f'{f:.4f}',
+                    'scaling_reason': 'reach' if f < 1 else 'none',
+                    'time_lost': f'{0.2 * min(max(t[i] - duration / 3, 0.0), duration / 3):.4f}'}))
     return Truth(t, a_ref, accelerating, p_ref, gt, zmp, margin, Path(path))
 
 

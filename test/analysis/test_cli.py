@@ -31,7 +31,7 @@ def test_single_run_table_figures_report_and_json(bags, tmp_path, capsys):
     assert doc['metrics']['ee_position_error_accel_max']['value'] == pytest.approx(0.5)
     assert doc['truncated'] is False
     pngs = sorted(p.name for p in out.glob('*.png'))
-    assert len(pngs) == 13 and 'fig13_zmp_path.png' in pngs and 'top_view.png' in pngs
+    assert len(pngs) == 14 and 'fig13_zmp_path.png' in pngs and 'speed_scaling.png' in pngs
     page = (out / 'report.html').read_text()
     for name in pngs:
         assert f'<img src="{name}"' in page

@@ -127,7 +127,8 @@ def test_figures_are_written_as_png_and_missing_data_is_skipped_with_a_reason(tm
               topics={'/reference', '/ground_truth/ee_pose', '/zmp', '/odom'})
     items = [('part', derive(load_run(tmp_path / 'part')))]
     paths, skipped = save_figures(items, tmp_path / 'out', dpi=50)
-    assert set(skipped) == {'fig12_base_velocity', 'zmp_estimate', 'stability_margin'}
+    assert set(skipped) == {'fig12_base_velocity', 'zmp_estimate', 'stability_margin',
+                            'speed_scaling'}
     assert '/controller/base_command' in skipped['fig12_base_velocity']
     assert {'fig05_position', 'fig10_zmp_x', 'fig13_zmp_path'} <= set(paths)
     for path in paths.values():

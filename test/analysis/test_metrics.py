@@ -189,3 +189,13 @@ def test_table_and_json_carry_the_paper_beside_ours(default):
     assert doc['settings']['zmp_des'] == [0.2, 0.0]
     assert set(PAPER) <= set(doc['metrics'])
     assert doc['metrics']['tipped']['value'] is False
+
+
+def test_speed_scaling_least_factor_and_time_lost_from_the_controller_status(default):
+    """The synthetic run's /controller/status: f 0.8 over the middle third of 4 s (reason
+    reach), time_lost rising to 0.2 x 4/3 s."""
+    m, _ = default
+    f = m.metrics['speed_scaling_min']
+    assert f.value == pytest.approx(0.8)
+    assert f.details['reasons'] == 'reach'
+    assert m.metrics['time_lost'].value == pytest.approx(0.2 * 4.0 / 3, abs=0.02)

@@ -10,8 +10,9 @@ The graph: plant (lockstep, no controller: it publishes t = 0 and re-publishes i
 trajectory generator, which holds the current pose and validates goals at sim time 0.
 """
 from diagnostic_msgs.msg import DiagnosticArray
-from fault_helpers import hold_reference, start_run, status_values, unexpected_dead
+from fault_helpers import start_run, status_values, unexpected_dead
 from geometry_msgs.msg import Transform, Twist
+from nav_msgs.msg import Path
 from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
@@ -84,9 +85,15 @@ def test_check_size_names_the_limit():
 
 def test_goals_at_and_beyond_the_maximum(graph, probe):
     start_run(graph, realtime=False, skip=('controller', 'zmp_observer'))
-    probe.subscribe('/reference', MultiDOFJointTrajectory)
+    probe.subscribe('/planned_path', Path, depth=10, latched=True)
     probe.subscribe('/trajectory_status', DiagnosticArray, depth=100, latched=True)
-    start = hold_reference(probe)
+    # no controller (no /reference): the generator's hold path names the tool's pose
+    assert probe.spin_until(lambda: len(probe.messages['/planned_path']) > 0, 60), 'no path'
+    pose = probe.messages['/planned_path'][-1].poses[0].pose
+    start = Transform()
+    start.translation.x, start.translation.y, start.translation.z = (
+        pose.position.x, pose.position.y, pose.position.z)
+    start.rotation = pose.orientation
     pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
     assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
 

@@ -121,7 +121,7 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
         code = start.stop()
     out = start.text()
     assert f'controller (pid {controller}) exited with status -9' in out, out[-3000:]
-    assert 'respawned trajectory_generator' in out and 'respawned controller' in out, out
+    assert 'respawned controller' in out, out     # alone: the plan lived in the old one
     assert code == 1, out[-3000:]         # a node exited on its own during the run
 
     # the plant braked within its watchdog plus one step after its last command (the bag)
@@ -220,9 +220,10 @@ def test_observer_and_generator_sigkill_respawned_the_controller_carries_on(
             assert probe.spin_until(lambda name=name: f'respawned {name}' in start.text(), 120), \
                 start.text()[-3000:]
             t_respawn = plant_sim_ns(probe)
-            # the respawned node's input is fresh again: the controller tracks with it
+            # the respawned node's input is fresh again: the controller runs on with it (it
+            # holds: no goal is executing, and a stale /zmp aborts one)
             assert probe.spin_until(lambda t_respawn=t_respawn: any(
-                s['stale_inputs'] == 'none' and s['mode'] == 'tracking'
+                s['stale_inputs'] == 'none' and s['mode'] in ('hold', 'tracking')
                 for s in controller_statuses(probe, t_respawn)), 180), \
                 (name, t_respawn, [(s.get('mode'), s.get('stale_inputs'), s.get('reason'))
                                    for s in controller_statuses(probe, 0)[-4:]])
@@ -233,12 +234,8 @@ def test_observer_and_generator_sigkill_respawned_the_controller_carries_on(
                           f'{t_respawn * 1e-9:.3f} s, controller tracking with fresh inputs by '
                           f'{plant_sim_ns(probe) * 1e-9:.3f} s (stale inputs in its statuses '
                           f'since the kill: {seen})')
-        log = controller_log.read_text()
-        stale_at = [float(t) for t in re.findall(r'/reference stale at t = ([0-9.]+) s', log)]
-        fresh_at = [float(t) for t in re.findall(r'fresh /reference at t = ([0-9.]+) s', log)]
-        report.append(f'controller log: /reference stale at {stale_at}, fresh at {fresh_at}')
-        assert stale_at and fresh_at and fresh_at[-1] > stale_at[-1] >= t_kill * 1e-9 - 0.05, \
-            log
+        # the controller holds its plan itself: a dead generator is no stale input of its
+        assert '/reference stale' not in controller_log.read_text()
         assert start.proc.poll() is None, start.text()[-3000:]
     finally:
         code = start.stop()

@@ -487,8 +487,13 @@ def test_a_tip_reported_by_the_plant_latches_the_safe_mode(feed_context, respons
     assert np.allclose(effort[7:], wheel_expected, rtol=1e-9, atol=1e-9)
     limit = np.asarray(c.core.effort_limit)[:7]
     arm_damped = np.clip(-cfg.brake_arm_damping * vel[:7], -limit, limit)
-    if response == 'limp':      # no gravity compensation: damping only (within the limits)
-        assert np.allclose(effort[:7], arm_damped, rtol=1e-9, atol=1e-9)
+    if response == 'limp':      # no gravity compensation: damping only, within the effort
+        # limits and the torque rate limit from the command before (a limp arm flails)
+        last_stamp = f.sent[0][-1][0]
+        before = np.array(next(e for stamp, e in reversed(f.sent[0]) if stamp != last_stamp))
+        step = cfg.torque_rate_limit * c.dt
+        expected = np.clip(arm_damped, before[:7] - step, before[:7] + step)
+        assert np.allclose(effort[:7], expected, rtol=1e-9, atol=1e-9)
     else:   # held: gravity compensation on top (the shoulder and elbow carry the arm)
         assert np.abs(effort[:7] - arm_damped).max() > 1.0
     f.close()

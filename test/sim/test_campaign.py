@@ -146,9 +146,9 @@ def test_completion_time_is_read_from_the_log_when_it_has_the_trajectory_time():
     assert _completion_time({'t': t, 'speed_scaling': scaling}, start, duration, dt) == \
         pytest.approx(2 * duration, abs=2 * dt)
     tau = np.clip(0.5 * (t - start), 0.0, None)
-    assert _completion_time({'t': t, 'trajectory_time': tau}, start, duration, dt) == \
+    assert _completion_time({'t': t, 'plan_time': tau}, start, duration, dt) == \
         pytest.approx(2 * duration, abs=2 * dt)
-    assert math.isnan(_completion_time({'t': t, 'trajectory_time': 0.1 * tau}, start,
+    assert math.isnan(_completion_time({'t': t, 'plan_time': 0.1 * tau}, start,
                                        duration, dt))
 
 

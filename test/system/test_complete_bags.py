@@ -27,7 +27,7 @@ GOAL_STAMP_NS = 1_000_000_000
 DURATION = 1.8            # [s sim] the 5 cm goal runs from 1.0 s to ~1.45 s
 DT_NS = 1_000_000
 # published on wall-clock timers: their number of messages differs from run to run
-WALL_TIMED = ('/plant/status', '/controller/status', '/zmp_observer/status')
+WALL_TIMED = ('/plant/status', '/controller/status', '/zmp_observer/status', '/diagnostics')
 UNSTAMPED = ('/robot_description',)
 _STAMP = struct.Struct('<iI')
 
@@ -125,7 +125,9 @@ def test_two_lockstep_runs_give_the_same_bag(ros_domain, tmp_path):
     bags = [one_run(tmp_path / f'run{i}', ros_domain)[0] for i in (1, 2)]
     a, b = contents(bags[0]), contents(bags[1])
     # the graph's topics and the test's goal (the recorder had discovered the probe by then)
-    expected = set(recorded_topics(GraphOptions(record='bag'))) | {'/goal_trajectory'}
+    # ... plus what the recorder writes itself (TF) and every node's /diagnostics
+    expected = set(recorded_topics(GraphOptions(record='bag'))) | {
+        '/goal_trajectory', '/tf', '/tf_static', '/diagnostics'}
     assert set(a) == expected == set(b), (set(a) ^ expected, set(b) ^ expected)
     end = int(round(DURATION * 1e9))
     report = []

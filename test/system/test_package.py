@@ -37,6 +37,11 @@ PIP_TO_KEYS = {
     'hypothesis': ('python3-hypothesis',),
     'setuptools': ('python3-setuptools',),
     'wheel': (),                        # the venv's editable install only; colcon needs none
+    # No rosdep keys: the optional live view (foxglove-sdk; websockets and protobuf for its
+    # protocol client in the tests), the random-goal benchmark (dask, distributed, tqdm) and
+    # the lint tools (ruff, mypy) come from pip in a ROS workspace too (README, colcon).
+    'foxglove-sdk': (), 'websockets': (), 'protobuf': (), 'dask': (), 'distributed': (),
+    'tqdm': (), 'ruff': (), 'mypy': (),
 }
 ROSDEP_KEYS = {'python3-pybullet-pip', 'python3-numpy', 'python3-yaml', 'mcap-ros2-support',
                'python3-rosbags-pip', 'python3-matplotlib', 'python3-pytest',
@@ -46,11 +51,13 @@ IMPORT_TO_PIP = {
     'numpy': 'numpy', 'yaml': 'PyYAML', 'pinocchio': 'pin', 'pybullet': 'pybullet',
     'mcap': 'mcap', 'mcap_ros2': 'mcap-ros2-support', 'rosbags': 'rosbags',
     'matplotlib': 'matplotlib', 'pytest': 'pytest', 'hypothesis': 'hypothesis',
-    'setuptools': 'setuptools',
+    'setuptools': 'setuptools', 'foxglove': 'foxglove-sdk', 'websockets': 'websockets',
+    'google': 'protobuf', 'dask': 'dask', 'distributed': 'distributed', 'tqdm': 'tqdm',
     **{m: pip for pip, keys in PIP_TO_KEYS.items() if pip.startswith('ros-jazzy-')
        for m in keys},
 }
-LOCAL = {'zmp_mm_control', 'bag_helpers', 'demo_runner', 'fault_helpers', 'soak',
+LOCAL = {'zmp_mm_control', 'bag_helpers', 'demo_runner', 'fault_helpers', 'soak', 'bench_loop',
+         'test_aggressive',
          'synthetic_run'}
 
 
@@ -133,7 +140,7 @@ def test_license_is_the_full_apache_2_text():
 
 def test_node_executables_are_on_the_scripts_path():
     setup = (ROOT / 'setup.py').read_text()
-    nodes = ast.literal_eval(re.search(r'NODES = (\[.*?\])', setup).group(1))
+    nodes = ast.literal_eval(re.search(r'NODES = (\[.*?\])', setup, re.S).group(1))
     lib = Path(sys.prefix) / 'lib' / 'zmp_mm_control'
     out = subprocess.run(
         ['bash', '-c', f'source "{ROOT}/scripts/_bootstrap.sh" && for n in {" ".join(nodes)}; '
@@ -141,7 +148,9 @@ def test_node_executables_are_on_the_scripts_path():
     assert out.returncode == 0, out.stderr
     found = out.stdout.split()
     assert [Path(p).name for p in found] == nodes, out.stdout
-    assert all(Path(p).parent == lib for p in found), (found, lib)
+    # the venv's own (pip's editable install puts console scripts in bin/; setup.cfg's
+    # lib/zmp_mm_control is where colcon puts them for ros2 run)
+    assert all(Path(p).parent in (lib, Path(sys.prefix) / 'bin') for p in found), (found, lib)
 
 
 def _graph_topics() -> set[str]:

@@ -123,9 +123,6 @@ class ControllerNode(Node):
             ParameterSpec('stop_angular_deceleration', 2.0, '[rad/s^2] realtime: angular '
                           'deceleration of the base to a stop when /zmp goes stale',
                           positive),
-            ParameterSpec('plan_max_lateness', 0.5, '[s sim time] a plan whose start is older '
-                          'than this when it arrives is not followed (a restarted controller)',
-                          positive),
             ParameterSpec('tip_response', 'hold', "the plant reports tipped: wheels braked and "
                           "the arm 'hold' (gravity-compensated, damped) or 'limp' (damped only)",
                           one_of('hold', 'limp')),
@@ -150,6 +147,9 @@ class ControllerNode(Node):
                                                            SPEED_SCALING))
         self.polygon = support_polygon_from_urdf(self.model.urdf_text)
         self._tipped = ''             # the plant's tip report (latched): safe mode
+        self._first_state_ns: int | None = None     # the first state this controller saw
+        self._idle_hold: Reference | None = None    # the pose held while no plan is followed
+        self._unchecked_plan: tuple | None = None   # a plan received before that state
         self._tracked: ReferenceSample | None = None   # the last tick's reference
         self._base_stop_from = None   # (stamp [ns], v0 [m/s], psi0_dot [rad/s]) on a stale ZMP
         self._zmp_hold = None         # the tool pose held while the ZMP is stale
@@ -308,6 +308,11 @@ class ControllerNode(Node):
     def _state_arrived(self, stamp: int, parsed) -> None:
         if parsed is None:
             return
+        if self._first_state_ns is None:
+            self._first_state_ns = stamp
+            if self._unchecked_plan is not None:
+                plan, self._unchecked_plan = self._unchecked_plan, None
+                self._receive_plan(*plan)
         if self._answered is not None and stamp < self._answered[0]:
             # sim time went back (a restarted plant): answer the new time line from scratch
             self.get_logger().warning(
@@ -341,16 +346,20 @@ class ControllerNode(Node):
             self.get_logger().error('/planned_trajectory ignored: the robot tipped')
             return
         start = stamp_to_ns(msg.header.stamp)
-        now = self._latest['state'][0] if 'state' in self._latest else None
-        lateness = int(self.values['plan_max_lateness'] * 1e9)
-        if now is not None and start + lateness < now:
-            # a plan that began long before (a restarted controller reading the latched plan)
-            # is not resumed from its start: the tool holds
-            self.get_logger().warning(f'/planned_trajectory from t = {start * 1e-9:.3f} s is '
-                                      f'{(now - start) * 1e-9:.3f} s old: not followed, holding')
+        if self._first_state_ns is None:
+            self._unchecked_plan = (plan, start, len(msg.points))   # decided on the first state
+            return
+        self._receive_plan(plan, start, len(msg.points))
+
+    def _receive_plan(self, plan: SampledTrajectory, start: int, points: int) -> None:
+        if start < self._first_state_ns:
+            # a plan that began before this controller came up (a respawned controller reading
+            # the latched plan) is not resumed: the tool holds where it is
+            self.get_logger().warning(f'/planned_trajectory from t = {start * 1e-9:.3f} s began '
+                                      'before this controller came up: not followed, holding')
             return
         self.plan_executor.receive(plan, start)
-        self.get_logger().info(f'plan of {len(msg.points)} samples, {plan.duration:.3f} s, '
+        self.get_logger().info(f'plan of {points} samples, {plan.duration:.3f} s, '
                                f'from t = {start * 1e-9:.3f} s')
 
     def _on_plant_status(self, msg: DiagnosticArray) -> None:
@@ -504,7 +513,15 @@ class ControllerNode(Node):
                   if self.values['use_reference'] else None)
         if self.plan_executor.started:
             self.core.begin_plan()
+            self._idle_hold = None
         reference = reference_from_sample(sample) if sample is not None else None
+        idle = reference is None and self.values['use_reference']
+        if idle:
+            # no plan: hold the pose of now as a reference, with the stability controller on,
+            # so that the ZMP settles at ZMP_des before a goal comes (as a plan's hold does)
+            if self._idle_hold is None:
+                self._idle_hold = self.core.hold_reference(obs)
+            reference = self._idle_hold
         base_command = None
         if zmp_stale:
             # stale ZMP: brake the base at a bounded deceleration (a step to zero speed pitches
@@ -521,6 +538,8 @@ class ControllerNode(Node):
                 base_command = self.stability.command(inputs['zmp'], inputs['com'],
                                                       reference, float(odom[0][2]), stamp)
         command = self.core.step(obs, reference, base_command, self.dt)
+        if idle and command.mode == 'tracking':
+            command.mode = 'hold'
         if stale and command.mode != 'brake':
             command.reason = f'stale inputs: {stale}'
             if self._zmp_hold is not None and command.mode == 'tracking':
