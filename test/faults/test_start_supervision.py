@@ -133,7 +133,15 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
     latency = (first_braked - DT_NS) - t_cmd
     wheels = np.abs(s_vel[:, 7:9]).max(axis=1)         # [rad/s]
     at_kill = wheels[np.searchsorted(s_stamps, t_cmd)]
-    after = wheels[np.searchsorted(s_stamps, first_braked + 100_000_000)]
+    # the brake alone: 100 ms after it began, or just before the respawned controller's first
+    # command if that came sooner (it then holds with the stability controller, which moves the
+    # base to settle the ZMP)
+    respawned = c_stamps[c_stamps > t_cmd + WATCHDOG_NS]
+    t_after = first_braked + 100_000_000
+    if respawned.size and respawned[0] - DT_NS < t_after:
+        t_after = respawned[0] - DT_NS
+    after = wheels[np.searchsorted(s_stamps, t_after)]
+    braked_for = (t_after - first_braked) * 1e-9
     # the bag is complete across the kill and the respawn: a state every step, none twice
     gaps = np.diff(s_stamps)
     # the hand-over: the new controller's commands change by at most its torque rate limit
@@ -155,7 +163,11 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
           f'{new.sum()} commands, max change {d_cmd.max():.3f} N m per tick (limit '
           f'{step:.1f}); applied effort across the hand-over max step {window.max():.3f} N m')
     assert WATCHDOG_NS <= latency <= WATCHDOG_NS + DT_NS
-    assert at_kill > 0.1 and after < 0.1 * at_kill      # it was moving; the brake held it
+    # it was moving; the brake held it (wheel damping 20 N m s/rad: down to 10 % within 100 ms;
+    # a respawn sooner than that: at least halved within 20 ms)
+    assert at_kill > 0.1
+    assert after < (0.1 if braked_for >= 0.1 else 0.5) * at_kill, (at_kill, after, braked_for)
+    assert braked_for >= 0.02, braked_for
     assert np.all(gaps == DT_NS)
     assert s_stamps[-1] >= t_free + 500_000_000 - 200_000_000
     assert new.sum() > 100

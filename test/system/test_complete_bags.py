@@ -149,13 +149,23 @@ def test_two_lockstep_runs_give_the_same_bag(ros_domain, tmp_path):
             assert ma == mb and len(ma) == 1, (len(ma), len(mb))
             report.append(f'{topic}: the goal, identical')
             continue
-        if len(ma) > 2:   # the 1 kHz topics: every tick from t = 0 to the end
+        if topic == '/markers':   # 20 Hz of sim time, not every tick: compared whole below
+            pass
+        elif len(ma) > 2:   # the 1 kHz topics: every tick from t = 0 to the end
             assert sa == list(range(0, end + DT_NS, DT_NS))[:len(sa)], (topic, sa[:5])
             assert sa[-1] >= end - DT_NS, (topic, sa[-1])
         else:
             assert sa[0] == 0, (topic, sa)        # latched: published at t = 0
-        assert ma == mb, (topic, len(ma), len(mb),
-                          next(i for i, (x, y) in enumerate(zip(ma, mb, strict=False)) if x != y))
+        if topic == '/tf':
+            # written per state whose /joint_states and /odom were both recorded: the run's last
+            # state may miss its pair when the plant stops; identical up to there
+            n = min(len(ma), len(mb))
+            assert abs(len(ma) - len(mb)) <= 1 and ma[:n] == mb[:n], (topic, len(ma), len(mb))
+            report.append(f'{topic}: {n} identical')
+            continue
+        first = next((i for i, (x, y) in enumerate(zip(ma, mb, strict=False)) if x != y),
+                     min(len(ma), len(mb)))
+        assert ma == mb, (topic, len(ma), len(mb), first)
         report.append(f'{topic}: {len(ma)} identical from {sa[0] * 1e-9:.3f} s'
                       + (f' (re-published duplicates dropped: {da} / {db})' if da or db else ''))
     for topic in WALL_TIMED:

@@ -41,7 +41,9 @@ from ..core.model import ARM_JOINTS, RobotModel, yaw_from_quaternion
 from ..core.sampled_trajectory import sample_plan
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
 from ..ros.common import (
+    CLOCK_QOS,
     LATCHED_QOS,
+    STATE_QOS,
     ParameterError,
     ParameterSpec,
     declare_parameters,
@@ -59,10 +61,6 @@ NODE_NAME = 'trajectory_generator'
 # full drops the oldest goal before the callback takes it (no verdict, no goal id). With depth
 # 10, 50 of a burst of 60 goals got no verdict (test/faults/test_floods.py).
 GOAL_QOS = QoSProfile(depth=1000, reliability=QoSReliabilityPolicy.RELIABLE)
-# The generator needs only the newest clock, state and reference: a reader that keeps one
-# sample never falls behind the graph (a queue of 1 kHz messages made its "now" lag under load,
-# and a plan then started in the past)
-NEWEST_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE)
 
 # Status states (the ``state`` value of /trajectory_status)
 ACCEPTED, REJECTED, EXECUTING = 'accepted', 'rejected', 'executing'
@@ -174,16 +172,16 @@ class TrajectoryGenerator(Node):
         self.pub_status = self.create_publisher(DiagnosticArray, 'trajectory_status',
                                                 LATCHED_QOS)
         self.diagnostics = Diagnostics(self, 'goal', 'ee_link')
-        self.create_subscription(Clock, 'clock', self._on_clock, NEWEST_QOS)
+        self.create_subscription(Clock, 'clock', self._on_clock, CLOCK_QOS)
         # The state is needed only for the pose to start from before the controller tracks
         # anything, and to validate a goal: taken serialized, deserialized only then.
         self.create_subscription(JointState, 'joint_states',
                                  lambda data: self._on_raw_state('joint_states', data),
-                                 NEWEST_QOS, raw=True)
+                                 STATE_QOS, raw=True)
         self.create_subscription(Odometry, 'odom', lambda data: self._on_raw_state('odom', data),
-                                 NEWEST_QOS, raw=True)
+                                 STATE_QOS, raw=True)
         self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference_raw,
-                                 NEWEST_QOS, raw=True)
+                                 STATE_QOS, raw=True)
         self.create_subscription(DiagnosticArray, 'controller/status', self._on_controller,
                                  10)
         self.create_subscription(DiagnosticArray, 'plant/status', self._on_plant, 10)
