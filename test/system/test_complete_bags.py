@@ -149,7 +149,7 @@ def test_two_lockstep_runs_give_the_same_bag(ros_domain, tmp_path):
             assert ma == mb and len(ma) == 1, (len(ma), len(mb))
             report.append(f'{topic}: the goal, identical')
             continue
-        if topic == '/markers':   # 20 Hz of sim time, not every tick: compared whole below
+        if topic in ('/markers', '/planned_trajectory', '/tf', '/tf_static'):   # no tick stamps
             pass
         elif len(ma) > 2:   # the 1 kHz topics: every tick from t = 0 to the end
             assert sa == list(range(0, end + DT_NS, DT_NS))[:len(sa)], (topic, sa[:5])
