@@ -150,7 +150,7 @@ class ControllerNode(Node):
         self._first_state_ns: int | None = None     # the first state this controller saw
         self._idle_hold: Reference | None = None    # the pose held while no plan is followed
         self._unchecked_plan: tuple | None = None   # a plan received before that state
-        self._tracked: ReferenceSample | None = None   # the last tick's reference
+        self._tracked: Reference | None = None   # the last tick's reference
         self._base_stop_from = None   # (stamp [ns], v0 [m/s], psi0_dot [rad/s]) on a stale ZMP
         self._zmp_hold = None         # the tool pose held while the ZMP is stale
         self._zmp_latest = None       # the last tick's ZMP (base_link [m]) for the scaling
@@ -544,7 +544,8 @@ class ControllerNode(Node):
             command.reason = f'stale inputs: {stale}'
             if self._zmp_hold is not None and command.mode == 'tracking':
                 command.mode = 'hold'
-        self._tracked = self._reference_tracked(reference)
+        # what was tracked, for /reference (read only when someone subscribes)
+        self._tracked = reference if reference is not None else self.core.held_reference
         self._publish(stamp, command)
 
     def _signals(self) -> StabilitySignals:
@@ -558,14 +559,6 @@ class ControllerNode(Node):
             margin = min(margin, self.polygon.margin(self.core.predicted_zmp)[0])
         return StabilitySignals(zmp_margin=margin, reach=self.core.projected_reach[0],
                                 bearing=self.core.projected_reach[1])
-
-    def _reference_tracked(self, reference: Reference | None) -> ReferenceSample | None:
-        ref = reference if reference is not None else self.core.held_reference
-        if ref is None:
-            return None
-        return ReferenceSample(ref.position, ref.quaternion, ref.linear_velocity,
-                               ref.angular_velocity, ref.linear_acceleration,
-                               ref.angular_acceleration)
 
     def _safe_mode(self, obs: Observation) -> Command:
         """After a tip: wheels braked; the arm gravity-compensated and damped ('hold') or only
@@ -717,7 +710,7 @@ def plan_from_msg(msg: MultiDOFJointTrajectory) -> PlanSamples:
     return PlanSamples(*(np.array(c, float) for c in cols))
 
 
-def fill_reference(msg: MultiDOFJointTrajectory, s: ReferenceSample, stamp_ns: int,
+def fill_reference(msg: MultiDOFJointTrajectory, s: Reference | ReferenceSample, stamp_ns: int,
                    progress) -> MultiDOFJointTrajectory:
     """/reference: the tick's reference in the reused message; time_from_start = the plan
     time it was sampled at."""
