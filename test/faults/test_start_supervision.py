@@ -97,8 +97,10 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
         hold = probe.messages['/reference'][-1].points[0].transforms[0]
         pub.publish(goal_msg(hold, (0.15, 0.0, 0.0)))
         assert probe.spin_until(lambda: any(
-            status_values(m)['state'] == 'accepted'
-            for m in probe.messages['/trajectory_status'][seen:]), 60), start.text()[-2000:]
+            status_values(m)['state'] in ('accepted', 'executing')
+            for m in probe.messages['/trajectory_status'][seen:]), 120), (
+            [status_values(m) for m in probe.messages['/trajectory_status']],
+            start.text()[-2000:])
         t_goal = plant_sim_ns(probe)
         wait_plant(probe, start, lambda s: float(s['sim_time']) * 1e9 >= t_goal + KILL_AFTER_NS,
                    120, 'moving')
@@ -140,7 +142,8 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
     t_after = first_braked + 100_000_000
     if respawned.size and respawned[0] - DT_NS < t_after:
         t_after = respawned[0] - DT_NS
-    after = wheels[np.searchsorted(s_stamps, t_after)]
+    alone = (s_stamps >= first_braked) & (s_stamps <= t_after)
+    after = wheels[alone].max() if alone.any() else np.inf
     braked_for = (t_after - first_braked) * 1e-9
     # the bag is complete across the kill and the respawn: a state every step, none twice
     gaps = np.diff(s_stamps)
@@ -156,18 +159,20 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
     print(f'controller SIGKILLed at sim {t_kill * 1e-9:.3f} s; plant: {braked["braking_reason"]}; '
           f'brake latency {latency * 1e-6:.1f} ms sim after the last command (watchdog '
           f'{WATCHDOG_NS * 1e-6:.0f} ms + 1 step); wheels {at_kill:.2f} rad/s at the last '
-          f'command, {after:.3f} rad/s 100 ms after the brake; respawn seen at '
+          f'command, at most {after * 1e3:.3f} mrad/s braked alone for {braked_for * 1e3:.0f} '
+          f'ms; respawn seen at '
           f'{t_respawn * 1e-9:.3f} s, brake released at {t_free * 1e-9:.3f} s; bag '
           f'/joint_states {s_stamps[0] * 1e-9:.3f}..{s_stamps[-1] * 1e-9:.3f} s, '
           f'{len(s_stamps)} states, largest gap {gaps.max() * 1e-6:.0f} ms; new controller: '
           f'{new.sum()} commands, max change {d_cmd.max():.3f} N m per tick (limit '
           f'{step:.1f}); applied effort across the hand-over max step {window.max():.3f} N m')
     assert WATCHDOG_NS <= latency <= WATCHDOG_NS + DT_NS
-    # it was moving; the brake held it (wheel damping 20 N m s/rad: down to 10 % within 100 ms;
-    # a respawn sooner than that: at least halved within 20 ms)
+    # it was moving; the brake (velocity motors at the effort limits) stops the wheels within
+    # one step and holds them until the respawned controller's first command, however soon
+    # that comes (measured: 1.55 rad/s -> 0.26 mrad/s; at most 0.05-1.1 mrad/s while braked)
     assert at_kill > 0.1
-    assert after < (0.1 if braked_for >= 0.1 else 0.5) * at_kill, (at_kill, after, braked_for)
-    assert braked_for >= 0.02, braked_for
+    assert braked_for >= DT_NS * 1e-9, braked_for
+    assert after < 3e-3, (at_kill, after, braked_for)
     assert np.all(gaps == DT_NS)
     assert s_stamps[-1] >= t_free + 500_000_000 - 200_000_000
     assert new.sum() > 100

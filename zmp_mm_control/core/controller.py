@@ -306,6 +306,14 @@ class WholeBodyController:
         """The tool's present pose (nominal model) at rest: a reference to hold."""
         return self._hold_reference(obs)
 
+    def take_over(self, effort) -> None:
+        """Rate-limit the next command from `effort` [N m] (9, the torques the plant applies
+        now, e.g. its brake's), not from nothing: no step where a brake hands over."""
+        effort = np.asarray(effort, float)
+        if effort.shape == (9,) and np.all(np.isfinite(effort)):
+            self._last_effort = np.minimum(np.maximum(effort, -self.effort_limit),
+                                           self.effort_limit)
+
     def reset(self) -> None:
         self.dob.reset()
         self.manipulability.reset()

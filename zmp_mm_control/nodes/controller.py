@@ -500,6 +500,9 @@ class ControllerNode(Node):
         obs = Observation(t=stamp * 1e-9, arm_position=pos[:7], arm_velocity=vel[:7],
                           wheel_velocity=vel[7:9], base_pose=odom[0], base_velocity=odom[1],
                           applied_effort=eff)
+        if self.mode == 'realtime' and self._last_command is None:
+            # the realtime plant is braked until the first command: ramp from its brake torques
+            self.core.take_over(eff)
         if self._tipped:
             command = self._safe_mode(obs)
             self._tracked = None
