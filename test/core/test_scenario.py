@@ -116,6 +116,9 @@ def test_generator_defaults_agree_with_the_node():
         assert defaults[f'limits.{name}'] == value
     assert defaults['workspace.min_height'] == GENERATOR_WORKSPACE['min_height']
     assert defaults['workspace.reach_margin'] == GENERATOR_WORKSPACE['margin']
+    assert defaults['workspace.joint_margin'] == GENERATOR_WORKSPACE['joint_margin']
+    assert defaults['workspace.reach_band'] == GENERATOR_WORKSPACE['reach_band']
+    assert defaults['workspace.bearing_band'] == GENERATOR_WORKSPACE['bearing_band']
     assert defaults['quaternion_tolerance'] == GENERATOR_QUATERNION_TOLERANCE
     assert defaults['blend'] == GENERATOR_BLEND
 

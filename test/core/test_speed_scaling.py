@@ -11,6 +11,7 @@ from zmp_mm_control.core.speed_scaling import (
     SpeedScaling,
     SpeedScalingConfig,
     StabilitySignals,
+    joint_limit_slack,
     scale_sample,
     scaling_target,
 )
@@ -208,3 +209,28 @@ def test_config_is_validated_naming_the_field(field, value):
         SpeedScalingConfig(**{field: value}).validate()
     with pytest.raises(ValueError, match='margin_stop'):
         SpeedScalingConfig(margin_stop=0.2).validate()
+
+
+def test_joint_limit_slack_is_the_distance_ahead_less_the_stopping_distance():
+    lower, upper = np.array([-2.0, -2.6, -3.0]), np.array([2.0, 2.6, 3.0])
+    # moving up 1 rad/s 0.5 rad below the limit; moving down; at rest nearer the lower limit
+    q, qd = np.array([1.5, 0.0, -2.7]), np.array([1.0, -2.0, 0.0])
+    a = 5.0
+    expected = min(0.5 - 1.0 / (2 * a), 2.6 - 4.0 / (2 * a), 0.3)
+    assert joint_limit_slack(q, qd, lower, upper, a) == pytest.approx(expected, abs=1e-12)
+    assert expected == pytest.approx(0.3)
+    # beyond its stopping distance: negative
+    assert joint_limit_slack([1.9], [2.0], [-2.0], [2.0], a) == pytest.approx(0.1 - 0.4)
+
+
+def test_the_joint_limit_slack_slows_and_stops_the_task():
+    c = CFG
+    mid = 0.5 * (c.joint_limit_slow + c.joint_limit_stop)
+    for slack, f in ((c.joint_limit_slow + 0.01, 1.0), (mid, 0.5), (c.joint_limit_stop, 0.0),
+                     (-0.1, 0.0)):
+        target, reason = scaling_target(StabilitySignals(joint_limit=slack), c)
+        assert target == pytest.approx(f, abs=1e-12), slack
+        assert reason == ('joint_limit' if f < 1 else '')
+    assert scaling_target(StabilitySignals(joint_limit=math.nan), c) == (0.0, 'not_finite')
+    with pytest.raises(ValueError, match='joint_limit_stop'):
+        SpeedScalingConfig(joint_limit_stop=0.3, joint_limit_slow=0.2).validate()

@@ -9,16 +9,14 @@ from zmp_mm_control.sim.campaign import draw_goal, run_goal
 
 SEED = 1
 #: The first 20 goals of seed 1 whose plan lasts at most MAX_PLAN seconds.
-GOALS = (15, 19, 21, 36, 37, 52, 58, 69, 77, 99, 108, 113, 120, 130, 132, 141, 144, 147, 149,
-         157)
+GOALS = (15, 19, 21, 25, 36, 37, 52, 58, 69, 77, 99, 113, 120, 130, 141, 144, 147, 149, 157,
+         165)
 MAX_PLAN = 2.5          # [s]
-MIN_MARGIN = 0.01       # [m] least true-CoP margin to the support polygon's edges
+MIN_MARGIN = 0.01       # [m] least true-CoP margin to the support polygon's edges (measured:
+                        # 28.0 mm, goal 1:113; the tool error while accelerating at most 2.2 mm)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason='not met: 5 of these 20 goals still fall (1:15, 1:19, '
-                   '1:69, 1:108, 1:132: the tool error grows at a fixed scaling, then the base '
-                   'tips); docs/campaign.md')
 def test_default_controller_survives_short_random_goals():
     goals = [draw_goal(SEED, i) for i in GOALS]
     assert all(g.plan_duration <= MAX_PLAN for g in goals)     # the subset is what it says

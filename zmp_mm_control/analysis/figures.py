@@ -434,7 +434,7 @@ def fig_speed_scaling(items: Items) -> Figure:
         ax.plot(_t(d, t_ns), f, color=_colour(i), linewidth=1.0, drawstyle='steps-post',
                 label=_name(items, i, 'f'))
         for reason, marker in (('zmp_margin', 'v'), ('reach', 'o'), ('bearing', 's'),
-                               ('acceleration', '^')):
+                               ('acceleration', '^'), ('joint_limit', 'x')):
             at = [k for k, w in enumerate(why) if w == reason]
             if at:
                 ax.plot(_t(d, t_ns[at]), f[at], marker, color=_colour(i), markersize=3,

@@ -15,7 +15,10 @@ one-line reason naming the culprit (point index, field, value, limit). The check
    distance from the shoulder, with the base following the end-effector along its heading,
    within the arm's reach;
 4. timing: the plan from the start state within the limits (a timed segment too short is
-   ``INFEASIBLE_TIMING``); a stamp whose whole trajectory lies in the past is ``STAMP_IN_PAST``.
+   ``INFEASIBLE_TIMING``); a stamp whose whole trajectory lies in the past is ``STAMP_IN_PAST``;
+5. joint limits (:mod:`.reachability`): every pose of the plan, sampled, reachable with each arm
+   joint ``joint_margin`` inside its limits for some base pose (``OUT_OF_REACH_JOINT_LIMITS``);
+   a plan may lead out of a pose beyond that margin (the robot is there already), not into one.
 
 Structural and numeric problems are all reported (one line each); the workspace and timing
 checks run only on a goal that passed them.
@@ -31,6 +34,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from .reachability import ReachBand, ReachChecker, ReachConfig
 from .trajectory import InfeasibleTiming, Limits, ReferenceSample, Trajectory, Waypoint, plan
 
 EE_JOINT = 'ee_link'
@@ -61,6 +65,7 @@ class Code(IntEnum):
     INVALID_GOAL = 14
     GOAL_TOO_LARGE = 15
     ROBOT_TIPPED = 16
+    OUT_OF_REACH_JOINT_LIMITS = 17
 
 
 @dataclass(frozen=True)
@@ -106,16 +111,30 @@ class Workspace:
     reach: float                # [m] shoulder to tool point, arm stretched (q = 0)
     min_height: float = 0.05    # [m] ground clearance of the tool point
     margin: float = 0.05        # [m] kept off the fully stretched (singular) arm
+    # check 5 (None: not checked): inverse kinematics within the joint limits less a margin
+    joints: ReachChecker | None = field(default=None, compare=False, repr=False)
+    joint_spacing: float = 0.1  # [s] of plan time between the poses check 5 samples
+    # check 5 with the base where the controller's reach loops keep it: the tool's reach and
+    # bearing from the arm's mount within these of their values at the start (None: any base)
+    reach_band: float | None = 0.12     # [m] (the controller's reach_deadband 0.07 + 0.05)
+    bearing_band: float | None = 0.25   # [rad] (its bearing_deadband 0.15 + 0.10)
+    mount_x: float = 0.2                # [m] the arm's mount ahead of base_link
 
     @classmethod
-    def from_model(cls, model, min_height: float = 0.05, margin: float = 0.05) -> Workspace:
+    def from_model(cls, model, min_height: float = 0.05, margin: float = 0.05,
+                   joint_margin: float | None = 0.25, reach_band: float | None = 0.12,
+                   bearing_band: float | None = 0.25) -> Workspace:
         q0 = np.zeros(model.model.nq)
         shoulder = model.frame_placement(q0, 'arm_link_2').translation
         tool = model.ee_placement(q0).translation
+        mount = model.frame_placement(q0, 'arm_base_link').translation
+        joints = (ReachChecker(model, ReachConfig(joint_margin=joint_margin))
+                  if joint_margin is not None else None)
         return cls(shoulder_height=float(shoulder[2]), shoulder_forward=float(shoulder[0]),
                    shoulder_lateral=float(shoulder[1]),
                    reach=float(np.linalg.norm(tool - shoulder)), min_height=min_height,
-                   margin=margin)
+                   margin=margin, joints=joints, reach_band=reach_band,
+                   bearing_band=bearing_band, mount_x=float(mount[0]))
 
     @property
     def max_height(self) -> float:
@@ -300,6 +319,50 @@ def check_workspace(waypoints: Sequence[Waypoint], start_position, base_pose,
     return out
 
 
+def check_joint_limits(traj: Trajectory, base_pose, ws: Workspace) -> list[Problem]:
+    """Check 5 above: the plan's poses every ``ws.joint_spacing`` of plan time (and its end),
+    each solved from the last one's solution."""
+    checker = ws.joints
+    if checker is None:
+        return []
+    n = max(1, int(math.ceil(traj.duration / ws.joint_spacing)))
+    ts = np.minimum(np.arange(n + 1) * ws.joint_spacing, traj.duration)
+    s = traj.sample_many(ts)
+    band = None
+    if ws.reach_band is not None and ws.bearing_band is not None:
+        r0, b0 = ReachBand.measure(ws.mount_x, base_pose, s['position'][0])
+        band = ReachBand(ws.mount_x, r0, b0, ws.reach_band, ws.bearing_band)
+    q = None
+    leaving = True          # still in the run of unreachable poses the plan starts in
+    for k, t in enumerate(ts.tolist()):
+        r = checker.reach(s['position'][k], s['quaternion'][k], base_pose, start=q, band=band)
+        if r.reached:
+            q, leaving = r.q, False
+            continue
+        if leaving:
+            continue
+        x, y, z = s['position'][k]
+        margin = checker.config.joint_margin
+        return [Problem(
+            Code.OUT_OF_REACH_JOINT_LIMITS,
+            f'plan at {t:.2f} s of {traj.duration:.2f} s: the tool pose at ({x:.3f}, '
+            f'{y:.3f}, {z:.3f}) m with its orientation is beyond the arm with every joint '
+            f'{margin:g} rad inside its limits'
+            + (f', the base keeping the reach {band.reach:.2f} +- {band.reach_band:g} m and '
+               f'bearing {band.bearing:.2f} +- {band.bearing_band:g} rad of the start'
+               if band else ', for any base pose')
+            + f' (nearest: '
+            f'{r.position_error * 1e3:.0f} mm, {r.orientation_error:.3f} rad off'
+            + (f', {r.limiting_joint} at its bound' if r.limiting_joint else '') + ')')]
+    if leaving:
+        x, y, z = s['position'][-1]
+        return [Problem(
+            Code.OUT_OF_REACH_JOINT_LIMITS,
+            f'the final pose at ({x:.3f}, {y:.3f}, {z:.3f}) m is beyond the arm with every '
+            f'joint {checker.config.joint_margin:g} rad inside its limits')]
+    return []
+
+
 def validate_goal(goal: Goal, context: Context, limits: Limits, workspace: Workspace,
                   quaternion_tolerance: float = 1e-3, blend: bool = True) -> Verdict:
     """The verdict on `goal`: accepted with its plan, or rejected with codes and reasons."""
@@ -343,6 +406,9 @@ def validate_goal(goal: Goal, context: Context, limits: Limits, workspace: Works
                 Code.STAMP_IN_PAST,
                 f'header.stamp is {late:.4g} s in the past: the whole trajectory '
                 f'({traj.duration:.4g} s) lies in the past')])
+        problems = check_joint_limits(traj, context.base_pose, workspace)
+        if problems:
+            return _reject(problems)
         return Verdict(code=Code.OK, reason=f'{len(waypoints)} waypoints, '
                        f'{traj.duration:.3f} s{" (timed)" if timed else ""}',
                        trajectory=traj, start_ns=start_ns, waypoints=waypoints, timed=timed)

@@ -123,6 +123,10 @@ SPEED_SCALING: dict[str, Param | None] = {
         ('bearing_slow', 'rad', "projected change of the tool's bearing beyond which it "
          'slows'),
         ('bearing_stop', 'rad', '... at which it stops'),
+        ('joint_limit_slow', 'rad', "an arm joint's projected slack to its limit below which "
+         'it slows'),
+        ('joint_limit_stop', 'rad', '... at which it stops'),
+        ('joint_limit_deceleration', 'rad/s^2', 'the slack is projected at this stopping rate'),
         ('acceleration_limit', 'm/s^2', "the plan's tool acceleration is scaled to at most "
          'this'),
         ('preview', 's', 'plan time looked ahead for that'),

@@ -2,9 +2,9 @@
 
 The controller owns the plan and advances along it by ``f * dt`` of trajectory time a tick, as
 ros2_controllers' joint_trajectory_controller does with its speed scaling factor. ``f`` in [0, 1]
-falls when the ZMP's margin to the support polygon or the tool's reach from the base leave their
-bands, and recovers when they are back; it moves with bounded rate and acceleration so that the
-reference stays smooth and the tool stays on its path:
+falls when the ZMP's margin to the support polygon, the tool's reach from the base or an arm
+joint's slack to its limit leave their bands, and recovers when they are back; it moves with
+bounded rate and acceleration so that the reference stays smooth and the tool stays on its path:
 
     position p(s),  velocity f v(s),  acceleration f^2 a(s) + f' v(s)   (s: trajectory time)
 
@@ -41,6 +41,10 @@ class SpeedScalingConfig:
     reach_stop: float = 0.15        # [m] ... to 0 here
     bearing_slow: float = 0.16      # [rad] projected bearing change likewise
     bearing_stop: float = 0.35      # [rad]
+    joint_limit_slow: float = 0.20  # [rad] an arm joint's projected slack to its limit below
+                                    # which f falls ...
+    joint_limit_stop: float = 0.08  # [rad] ... to 0 here (the generator keeps plans 0.25 rad in)
+    joint_limit_deceleration: float = 5.0  # [rad/s^2] slack projected at this stopping rate
     acceleration_limit: float = 2.0  # [m/s^2] the tool's planned acceleration is scaled to at
                                      # most this (f^2 |a|), f lowered ahead over `preview`
     preview: float = 0.5            # [s] of plan time looked ahead for that
@@ -65,7 +69,8 @@ class SpeedScalingConfig:
                 raise ValueError(f'speed scaling parameter {f.name} must be a finite number > 0, '
                                  f'got {v!r}')
         for slow, stop in (('margin_stop', 'margin_slow'), ('reach_slow', 'reach_stop'),
-                           ('bearing_slow', 'bearing_stop')):
+                           ('bearing_slow', 'bearing_stop'),
+                           ('joint_limit_stop', 'joint_limit_slow')):
             if getattr(self, slow) >= getattr(self, stop):
                 raise ValueError(f'speed scaling parameter {slow} = {getattr(self, slow)} must be '
                                  f'< {stop} = {getattr(self, stop)}')
@@ -80,6 +85,19 @@ class StabilitySignals:
     zmp_margin: float = math.inf       # [m] least margin of the observed and predicted ZMP
     reach: float = 0.0                 # [m] projected change of the tool's reach (signed)
     bearing: float = 0.0               # [rad] projected change of its bearing (signed)
+    joint_limit: float = math.inf      # [rad] least projected slack of an arm joint to a limit
+
+
+def joint_limit_slack(position, velocity, lower, upper, deceleration: float) -> float:
+    """[rad] the least distance of a joint to the limit it moves toward, less the distance it
+    needs to stop at `deceleration` [rad/s^2] (to the nearer limit when at rest)."""
+    q, qd = np.asarray(position, float), np.asarray(velocity, float)
+    ahead = np.where(qd > 0, np.asarray(upper) - q, q - np.asarray(lower))
+    at_rest = qd == 0
+    if at_rest.any():
+        ahead = np.where(at_rest, np.minimum(np.asarray(upper) - q, q - np.asarray(lower)),
+                         ahead)
+    return float((ahead - qd * qd / (2.0 * deceleration)).min())
 
 
 def _ramp(value: float, slow: float, stop: float) -> float:
@@ -92,11 +110,13 @@ def _ramp(value: float, slow: float, stop: float) -> float:
 
 
 def scaling_target(signals: StabilitySignals, cfg: SpeedScalingConfig) -> tuple[float, str]:
-    """(f_target, reason): the most restrictive of the three signals; reason '' at 1."""
+    """(f_target, reason): the most restrictive of the signals; reason '' at 1."""
     candidates = (
         (_ramp(-signals.zmp_margin, -cfg.margin_slow, -cfg.margin_stop), 'zmp_margin'),
         (_ramp(abs(signals.reach), cfg.reach_slow, cfg.reach_stop), 'reach'),
         (_ramp(abs(signals.bearing), cfg.bearing_slow, cfg.bearing_stop), 'bearing'),
+        (_ramp(-signals.joint_limit, -cfg.joint_limit_slow, -cfg.joint_limit_stop),
+         'joint_limit'),
     )
     if not all(math.isfinite(c[0]) for c in candidates):   # min() would pass a NaN over
         return 0.0, 'not_finite'

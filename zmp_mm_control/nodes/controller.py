@@ -54,7 +54,7 @@ from ..core.model import JOINT_NAMES, RobotModel, yaw_from_quaternion
 from ..core.parameter_tables import CONTROLLER, SPEED_SCALING
 from ..core.plan_executor import EXECUTING, PlanExecutor
 from ..core.sampled_trajectory import PlanSamples, SampledTrajectory
-from ..core.speed_scaling import SpeedScalingConfig, StabilitySignals
+from ..core.speed_scaling import SpeedScalingConfig, StabilitySignals, joint_limit_slack
 from ..core.support_polygon import support_polygon_from_urdf
 from ..core.trajectory import ReferenceSample
 from ..ros import cdr
@@ -512,7 +512,7 @@ class ControllerNode(Node):
                                                 or inputs.get('com') is None)
         if zmp_stale and self.plan_executor.progress().state == EXECUTING:
             self.plan_executor.abort(f'stale inputs: {stale}')
-        sample = (self.plan_executor.reference(stamp, self._signals(), self.dt)
+        sample = (self.plan_executor.reference(stamp, self._signals(obs), self.dt)
                   if self.values['use_reference'] else None)
         if self.plan_executor.started:
             self.core.begin_plan()
@@ -551,17 +551,21 @@ class ControllerNode(Node):
         self._tracked = reference if reference is not None else self.core.held_reference
         self._publish(stamp, command)
 
-    def _signals(self) -> StabilitySignals:
-        """The last tick's stability signals for the speed scaling: the observer's ZMP and the
-        core's predicted ZMP and reach (the controller's belief)."""
+    def _signals(self, obs: Observation) -> StabilitySignals:
+        """The stability signals for the speed scaling: the last tick's observed ZMP, the
+        core's predicted ZMP and reach (the controller's belief), the arm's joint-limit slack
+        now."""
         margin = float('inf')
         zmp = self._zmp_latest
         if zmp is not None:
             margin = (self.polygon.margin(zmp)[0] if np.all(np.isfinite(zmp[:2])) else 0.0)
         if self.core.predicted_zmp is not None:
             margin = min(margin, self.polygon.margin(self.core.predicted_zmp)[0])
+        lim, cfg = self.model.limits, self.plan_executor.scaling_config
+        slack = joint_limit_slack(obs.arm_position, obs.arm_velocity, lim.lower, lim.upper,
+                                  cfg.joint_limit_deceleration)
         return StabilitySignals(zmp_margin=margin, reach=self.core.projected_reach[0],
-                                bearing=self.core.projected_reach[1])
+                                bearing=self.core.projected_reach[1], joint_limit=slack)
 
     def _safe_mode(self, obs: Observation) -> Command:
         """After a tip: wheels braked; the arm gravity-compensated and damped ('hold') or only

@@ -96,6 +96,17 @@ def parameter_specs() -> list[ParameterSpec]:
         ParameterSpec('workspace.reach_margin', 0.05,
                       'kept off the fully stretched arm when checking reach [m]',
                       in_range(0.0, 0.5)),
+        ParameterSpec('workspace.joint_margin', 0.25,
+                      'every pose of a plan must be reachable with each arm joint this far '
+                      'inside its limits [rad] (OUT_OF_REACH_JOINT_LIMITS)', in_range(0.0, 1.0)),
+        ParameterSpec('workspace.reach_band', 0.12,
+                      "... with the base where the controller's reach loop keeps it: the tool's "
+                      'reach from the arm mount within this of its start value [m] (the '
+                      "controller's reach_deadband plus what its spring lets pass)",
+                      in_range(0.0, 2.0)),
+        ParameterSpec('workspace.bearing_band', 0.25,
+                      "... and the tool's bearing from the heading within this [rad]",
+                      in_range(0.0, 3.2)),
         ParameterSpec('quaternion_tolerance', 1e-3,
                       'accepted | |q| - 1 | of goal orientations [-]', in_range(1e-9, 0.1)),
         ParameterSpec('blend', True,
@@ -206,7 +217,10 @@ class TrajectoryGenerator(Node):
         self._limits = limits
         self._workspace = Workspace.from_model(self.model,
                                                min_height=float(p['workspace.min_height']),
-                                               margin=float(p['workspace.reach_margin']))
+                                               margin=float(p['workspace.reach_margin']),
+                                               joint_margin=float(p['workspace.joint_margin']),
+                                               reach_band=float(p['workspace.reach_band']),
+                                               bearing_band=float(p['workspace.bearing_band']))
         self._quat_tol = float(p['quaternion_tolerance'])
         self._blend = bool(p['blend'])
         self._plan_spacing = float(p['plan_spacing'])

@@ -21,7 +21,12 @@ from ..core.controller import (
     WholeBodyController,
 )
 from ..core.model import RobotModel
-from ..core.speed_scaling import PlanFollower, SpeedScalingConfig, StabilitySignals
+from ..core.speed_scaling import (
+    PlanFollower,
+    SpeedScalingConfig,
+    StabilitySignals,
+    joint_limit_slack,
+)
 from ..core.stability import StabilityController, StabilityGains
 from ..core.support_polygon import support_polygon_from_urdf
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, Waypoint, plan
@@ -142,8 +147,11 @@ class ClosedLoop:
         c = self.controller
         if c.predicted_zmp is not None:
             margin = min(margin, self.polygon.margin(c.predicted_zmp)[0])
+        lim, cfg = self.model.limits, self.speed_scaling
+        slack = joint_limit_slack(self.state.position[:7], self.state.velocity[:7], lim.lower,
+                                  lim.upper, cfg.joint_limit_deceleration)
         return StabilitySignals(zmp_margin=margin, reach=c.projected_reach[0],
-                                bearing=c.projected_reach[1])
+                                bearing=c.projected_reach[1], joint_limit=slack)
 
     def run(self, trajectory: Trajectory | None, seconds: float | None,
             log: LoopLog | None = None, start_time: float = 0.0, tail: float = 0.0,
