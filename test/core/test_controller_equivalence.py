@@ -175,7 +175,10 @@ class _ReferenceController:
             tau_null_base = np.zeros(NU)
             tau_null_base[:2] = _ref_S_b(yaw).T @ tau_b
             nud_base = nud_task + M_inv @ N.T @ tau_null_base
-            N2 = N
+            # corrected (d26f5e2+1): the posture in the null space of the task and the base
+            # both; with N alone the base torque cancelled out (issue #17)
+            _, _, N_b, _ = _ref_task_dynamics(Jb @ N, M_inv, cfg.max_condition)
+            N2 = N @ N_b
         else:
             alpha_base = _ref_J_k(self.base) @ thetadd_ref
             _, Jtilde_b, N_b, _ = _ref_task_dynamics(Jb @ N, M_inv, cfg.max_condition)
@@ -406,3 +409,21 @@ def test_analytic_gradient_matches_finite_differences(model, measure_rows):
                        for e in np.eye(NQ)[ARM]])
         # the barrier keeps its forward difference (eps 1e-5): O(eps) apart from central
         np.testing.assert_allclose(grad, fd, atol=1e-3 * max(1.0, np.abs(fd).max()))
+
+
+@pytest.mark.parametrize('share', ['consistent', 'paper'])
+def test_the_base_command_moves_the_torques_in_both_base_shares(model, share):
+    """A zero base command and (v0 0.5, v0dot 1, psi0dot 0.3, psi0ddot 0.5) on the same tick:
+    the efforts differ (before the fix the paper share gave efforts 9e-17 apart)."""
+    rng = np.random.default_rng(5)
+    obs, ref, _, q_star, q_star_velocity = _random_tick(model, rng, None)
+    efforts = []
+    for cmd in (BaseCommand(), BaseCommand(v0=0.5, psi0_dot=0.3, v0_dot=1.0, psi0_ddot=0.5)):
+        ctrl = WholeBodyController(model, ControllerConfig(base_share=share,
+                                                           breakaway_friction=0.0))
+        _fix_q_star(ctrl, q_star, q_star_velocity)
+        efforts.append(ctrl.step(obs, ref, cmd, 1e-3).effort)
+    gap = np.abs(efforts[1] - efforts[0])
+    print(f'\n{share}: wheel efforts {np.round(gap[7:], 3)} N m apart, arm at most '
+          f'{gap[:7].max():.3f}')
+    assert gap[7:].max() > 1.0

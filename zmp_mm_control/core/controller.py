@@ -504,6 +504,14 @@ class WholeBodyController:
         cfg = self.config
         wheel_v = obs.wheel_velocity
         wheel_rl = (float(wheel_v[1]), float(wheel_v[0]))
+        # The base task's Jacobian is [I_2 0]: seen through the task's null space it is the
+        # first two rows of N, and its velocity the first two entries.
+        base_task = task_dynamics(task.N[:2], M_inv, cfg.max_condition)
+        if base_cmd.zmp_shaping:
+            base_cmd = self._shaped_base_command(obs, base_cmd, base_task, nud_task, q, rd, dt)
+        else:
+            self._v_shaped = None
+            self.predicted_zmp, self.projected_reach, self.band_active = None, (0.0, 0.0), False
         if cfg.base_share == 'paper':
             thetadd_ref = self.wheel_controller.reference_acceleration(   # eq. 27, [r, l]
                 (base_cmd.v0, base_cmd.psi0_dot), (base_cmd.v0_dot, base_cmd.psi0_ddot),
@@ -513,15 +521,10 @@ class WholeBodyController:
             tau_b = dd.J_d(self.base, yaw) @ tau_w                      # eq. 33
             tau_null_base = np.zeros(NU)
             tau_null_base[:2] = dd.S_b(yaw).T @ tau_b
-            return nud_task + M_inv @ task.NT @ tau_null_base, task.N, base_cmd
-        # The base task's Jacobian is [I_2 0]: seen through the task's null space it is the
-        # first two rows of N, and its velocity the first two entries.
-        base_task = task_dynamics(task.N[:2], M_inv, cfg.max_condition)
-        if base_cmd.zmp_shaping:
-            base_cmd = self._shaped_base_command(obs, base_cmd, base_task, nud_task, q, rd, dt)
-        else:
-            self._v_shaped = None
-            self.predicted_zmp, self.projected_reach, self.band_active = None, (0.0, 0.0), False
+            # the posture acts in what both the task and the base leave free: with the task's
+            # N alone it would cancel the base torque (N M^-1 N^T tau_b is in N's range)
+            return (nud_task + M_inv @ task.NT @ tau_null_base, task.N.dot(base_task.N),
+                    base_cmd)
         # eq. 27's wheel accelerations [right, left] -> the base's [v0dot, psi0ddot] reference,
         # less the task's share: 2-vectors, in floats
         acc_r, acc_l = self.wheel_controller.reference_acceleration_floats(
