@@ -16,6 +16,7 @@ import subprocess
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Path as NavPath
 from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -48,6 +49,12 @@ def goal_msg(hold, stamp_ns):
 
 def status_values(msg) -> dict:
     return {kv.key: kv.value for kv in msg.status[0].values}
+
+
+def _poses(path) -> list:
+    return [(p.pose.position.x, p.pose.position.y, p.pose.position.z, p.pose.orientation.x,
+             p.pose.orientation.y, p.pose.orientation.z, p.pose.orientation.w)
+            for p in path.poses]
 
 
 def one_run(tmp: Path, domain_id: int) -> tuple[Path, str]:
@@ -144,6 +151,18 @@ def test_two_lockstep_runs_give_the_same_bag(ros_domain, tmp_path):
             assert ma[1:] == mb[1:]
             report.append(f'{topic}: {len(ma)} statuses equal (the accepted one stamped '
                           f'{stamps(ma)[0] * 1e-9:.3f} / {stamps(mb)[0] * 1e-9:.3f} s)')
+            continue
+        if topic == '/planned_path':
+            # the hold path is stamped with the sim time the generator first heard the state
+            # (DDS discovery: a reader may match after the plant's first states); its poses and
+            # the goal's path (stamped with the goal's start) are identical
+            pa = [deserialize_message(m, NavPath) for m in ma]
+            pb = [deserialize_message(m, NavPath) for m in mb]
+            assert len(pa) == len(pb) == 2, (len(pa), len(pb))
+            assert [_poses(p) for p in pa] == [_poses(p) for p in pb]
+            assert ma[1] == mb[1]
+            report.append(f'{topic}: the hold (stamped {stamps(ma)[0] * 1e-9:.3f} / '
+                          f'{stamps(mb)[0] * 1e-9:.3f} s) and the goal\'s path, equal')
             continue
         if topic == '/goal_trajectory':
             assert ma == mb and len(ma) == 1, (len(ma), len(mb))

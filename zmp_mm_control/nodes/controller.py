@@ -23,7 +23,6 @@ from __future__ import annotations
 import array
 import math
 import struct
-from collections import OrderedDict
 from dataclasses import fields
 
 import numpy as np
@@ -50,6 +49,7 @@ from ..core.controller import (
     Reference,
     WholeBodyController,
 )
+from ..core.input_sync import REPEAT, InputSync
 from ..core.model import JOINT_NAMES, RobotModel, yaw_from_quaternion
 from ..core.parameter_tables import CONTROLLER, SPEED_SCALING
 from ..core.plan_executor import EXECUTING, PlanExecutor
@@ -76,7 +76,6 @@ from ..ros.diagnostics import Diagnostics
 
 NODE_NAME = 'controller'
 _CDR_ERRORS = (cdr.CdrError, struct.error, ValueError)
-PENDING_LIMIT = 200   # [stamps] inputs kept while waiting for the rest of a tick
 
 
 def _check_config_field(name):
@@ -135,14 +134,13 @@ class ControllerNode(Node):
         self.mode = self.values['mode']
         self.dt = float(self.values['dt'])
         self._joint_index = None
-        self._pending = {name: OrderedDict() for name in ('state', 'odom', 'zmp', 'com')}
+        self.sync = InputSync(self.mode, tuple(self._required()),
+                              int(self.values['watchdog_timeout'] * 1e9))
         self._answered: tuple[int, JointState] | None = None
         self._last_status_ns = None
         self._stats = {'stale_inputs': 0, 'dropped_inputs': 0, 'ticks': 0, 'saturated': 0}
         self._last_command: Command | None = None
         self._stale = ''
-        self._latest = {}
-        self._used: dict = {}     # realtime: kind -> (stamp, value) of the last tick's inputs
         self.plan_executor = PlanExecutor(dataclass_values(SpeedScalingConfig, self.values,
                                                            SPEED_SCALING))
         self.polygon = support_polygon_from_urdf(self.model.urdf_text)
@@ -214,6 +212,8 @@ class ControllerNode(Node):
         return cfg
 
     def _on_change(self, changed: dict) -> None:
+        if 'watchdog_timeout' in changed:
+            self.sync.watchdog_ns = int(float(changed['watchdog_timeout']) * 1e9)
         names = {f.name for f in fields(ControllerConfig)}
         if names & set(changed):
             try:
@@ -241,17 +241,7 @@ class ControllerNode(Node):
 
     # --- inputs -----------------------------------------------------------------------
     def _store(self, kind: str, stamp_ns: int, value) -> None:
-        self._latest[kind] = (stamp_ns, value)
-        if self._answered is not None and stamp_ns <= self._answered[0]:
-            # an input of a tick already answered (the lockstep plant re-publishing the state
-            # it waits on, and the observer's and generator's answers to it): kept out of
-            # the pending inputs, or the next tick would find that stamp complete again and
-            # step the core a second time for it
-            return
-        pending = self._pending[kind]
-        pending[stamp_ns] = value
-        while len(pending) > PENDING_LIMIT:
-            pending.popitem(last=False)
+        self.sync.store(kind, stamp_ns, value)
 
     # serialized inputs (the subscriptions)
     def _decode(self, data: bytes, msg_type, callback) -> None:
@@ -313,14 +303,13 @@ class ControllerNode(Node):
             if self._unchecked_plan is not None:
                 plan, self._unchecked_plan = self._unchecked_plan, None
                 self._receive_plan(*plan)
-        if self._answered is not None and stamp < self._answered[0]:
+        last = self.sync.answered
+        if self.sync.restart_if_back(stamp):
             # sim time went back (a restarted plant): answer the new time line from scratch
             self.get_logger().warning(
                 f'/joint_states stamped {stamp * 1e-9:.6f} s, before the last answered '
-                f'{self._answered[0] * 1e-9:.6f} s: sim time went back, answering anew')
+                f'{last * 1e-9:.6f} s: sim time went back, answering anew')
             self._answered = None
-            for pending in self._pending.values():
-                pending.clear()
         self._store('state', stamp, parsed)
         self._try_answer(state=True)
 
@@ -415,79 +404,17 @@ class ControllerNode(Node):
         return kinds
 
     def _try_answer(self, state: bool = False) -> None:
-        """After an input arrived (`state`: it was /joint_states): answer the newest state
-        once. A state already answered gets its cached answer again only when the state itself
-        comes again (the lockstep plant re-publishing the state whose command was lost); the
-        other inputs of an answered tick (and, realtime, the inputs that arrive after the
-        answer) publish nothing: one command per state stamp."""
-        if 'state' not in self._latest:
+        """After an input arrived (`state`: it was /joint_states): core/input_sync.py says
+        whether a state is to be answered (one command per state stamp) or a re-published
+        state gets its cached answer again."""
+        decision = self.sync.next(state)
+        if decision is None:
             return
-        stamp = self._latest['state'][0]
-        if self._answered is not None and stamp <= self._answered[0]:
-            if state and stamp == self._answered[0]:
+        if decision == REPEAT:
+            if self._answered is not None:
                 self.pub_cmd.publish(self._answered[1])  # a re-published state: same answer
             return
-        if self.mode == 'lockstep':
-            self._answer_lockstep()
-        else:
-            self._answer_realtime(stamp)
-
-    def _answer_lockstep(self) -> None:
-        # the newest state stamp for which every required input is present
-        state_pending = self._pending['state']
-        answered = self._answered[0] if self._answered is not None else None
-        for stamp in reversed(state_pending):
-            if answered is not None and stamp <= answered:
-                break         # never a second answer (and core step) for a stamp
-            if all(stamp in self._pending[k] for k in self._required()):
-                inputs = {k: self._pending[k][stamp] for k in self._required()}
-                self._drop_through(stamp)
-                self._tick(stamp, inputs, stale='')
-                return
-
-    def _answer_realtime(self, stamp: int) -> None:
-        limit = int(self.values['watchdog_timeout'] * 1e9)
-        # The joints and the odometry of one instant: the newest state whose odometry (same
-        # stamp, published with it) is here. Paired with an older odometry, the tool seen from
-        # a base that moved on is millimetres off: kp times that is a jolt (after a stall, the
-        # states and odometries of the backlog arrive as two runs).
-        odoms = self._pending['odom']
-        if 'odom' in self._latest and stamp not in odoms:
-            answered = self._answered[0] if self._answered is not None else -1
-            paired = [s for s in self._pending['state'] if s in odoms and s > answered]
-            if not paired or stamp - paired[-1] > limit:
-                return    # its odometry is on its way (its arrival answers)
-            stamp = paired[-1]
-        inputs, stale = {}, []
-        for kind in self._required():
-            chosen = self._input_at(kind, stamp)
-            if chosen is None or stamp - chosen[0] > limit:
-                stale.append(kind)
-                inputs[kind] = None
-            else:
-                inputs[kind] = chosen[1]
-                self._used[kind] = chosen
-        self._drop_through(stamp)
-        self._tick(stamp, inputs, stale=','.join(stale))
-
-    def _input_at(self, kind: str, stamp: int):
-        """realtime: (stamp, value) of the newest input of `kind` stamped at or before
-        `stamp`, never one from the state's future: a controller that lags the plant (a stall,
-        a backlog) gets references, ZMPs and odometries newer than the state it answers, and
-        a reference 20 ms ahead is 5 mm ahead at 0.25 m/s, a jolt of kp times that."""
-        best = self._used.get(kind)
-        candidates = list(self._pending[kind].items())
-        if kind in self._latest:       # an input may come after its own tick's answer
-            candidates.append(self._latest[kind])
-        for s, value in candidates:
-            if s <= stamp and (best is None or s > best[0]):
-                best = (s, value)
-        return best
-
-    def _drop_through(self, stamp: int) -> None:
-        for pending in self._pending.values():
-            while pending and next(iter(pending)) <= stamp:
-                pending.popitem(last=False)
+        self._tick(decision.stamp, decision.inputs, stale=decision.stale)
 
     def _tick(self, stamp: int, inputs: dict, stale: str) -> None:
         state, odom = inputs['state'], inputs['odom']
@@ -600,6 +527,7 @@ class ControllerNode(Node):
         self.pub_cmd.publish(msg)
         # the message itself is the cached answer: it is not touched until the next answer
         self._answered = (stamp, msg)
+        self.sync.mark_answered(stamp)
         self._last_command = command
         self._stats['ticks'] += 1
         self._stats['saturated'] += int(command.saturated)
