@@ -76,9 +76,8 @@ class ControllerConfig:
     manipulability_period: int = 10    # [ticks] between manipulability observer updates
     joint_damping: float = 2.0         # [1/s] extra damping of the arm's last null space
     dob_enabled: bool = True
-    dob_cutoff: float = 400.0          # [rad/s] joint DOB cut-off (with ZMP shaping the base
-                                       # accelerates at up to ~1.5 m/s^2: at 100 the tool's
-                                       # velocity error reached 0.018 m/s, at 400 0.0095)
+    dob_cutoff: float = 400.0          # [rad/s] joint DOB cut-off: fast enough for the
+                                       # shaped base's accelerations (docs/zmp.md)
     torque_rate_limit: float = 20000.0  # [N m/s] largest change of a joint torque
     max_condition: float = 1e8         # [-] J M^-1 J^T condition beyond which the task is singular
     brake_arm_damping: float = 20.0    # [N m s/rad] arm damping in the safe brake
@@ -88,8 +87,7 @@ class ControllerConfig:
     zmp_damping: float = 0.05          # [s] ZMP target moves by this times (v0 - v0_cmd)
     zmp_damping_filter: float = 0.2    # [s] low-pass of (v0 - v0_cmd) in that term: the
                                        # damping acts on the reach oscillation (~0.5 Hz), less
-                                       # on the 0.1 s pulses (0.01 s unfiltered: peaks 4.1 mm,
-                                       # but goals back and forth pumped it until it tipped)
+                                       # on the 0.1 s pulses (docs/zmp.md)
     zmp_yaw_damping: float = 0.02      # [m s/rad] ... and by this times psi0dot's fast part
     zmp_yaw_washout: float = 0.5       # [s] psi0dot less its low-pass of this time constant
     zmp_offset_filter: float = 0.02    # [s] low-pass of the observer's minus the predicted ZMP
@@ -396,8 +394,7 @@ class WholeBodyController:
         Sdot_nu[0], Sdot_nu[1] = -s * v0w0, c * v0w0
         # One RNEA pass at (q, qdot, Sdot nu) gives h + A Sdot nu directly and leaves the joint
         # velocities and accelerations of (qdot, Sdot nu) in data, which is what the drift
-        # needs; CRBA in world convention also fills the joint Jacobians. (The first version
-        # ran computeAllTerms and then forwardKinematics again for the drift.)
+        # needs; CRBA in world convention also fills the joint Jacobians.
         h_plus = pin.rnea(model, data, q, qdot, Sdot_nu)          # h + A Sdot nu
         pin.updateFramePlacement(model, data, frame)
         acc = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)

@@ -91,7 +91,7 @@ class ZmpObserverParams:
     max_dt: float = 0.1                        # [s] a longer gap between samples resets
     stuck_joint_weight: float = 0.0            # [-] weight of a joint at rest in eq. 15's
                                                # least squares (1 = the paper's pseudo-inverse;
-                                               # 1 made the lateral ZMP 1.2 mm RMS wrong, 0: 0.4)
+                                               # docs/results.md compares the two)
     stuck_memory: float = 0.01                 # [s] a joint counts as at rest this long after
                                                # it was (4 time constants of 400 rad/s)
     wrench_hold: float = 0.03                  # [m] pull toward the last wrench of what the
