@@ -18,7 +18,7 @@ def stabilizing_base_command(stability: StabilityController, zmp_base, com_base,
     and the time since the last call dt [s].
 
     zmp_shaping True: the controller gives the base the accelerations that hold the ZMP at
-    ZMP_des (core/controller.py ``_shaped_base_command``), eq. 28's feed-forward velocity and
+    ZMP_des (core/zmp_shaping.py ``ZmpShaping.command``), eq. 28's feed-forward velocity and
     eq. 29's heading rate as the rates its damping refers to; False: eqs. 28-30 as published."""
     cmd = stability.step(np.asarray(zmp_base, float), np.asarray(com_base, float),
                          reference.linear_velocity, reference.linear_acceleration, yaw, dt)

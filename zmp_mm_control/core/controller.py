@@ -40,8 +40,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, fields, replace
-from typing import Any, NamedTuple
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import pinocchio as pin
@@ -54,10 +53,16 @@ from .opspace import SingularTaskError, TaskDynamics, task_bias_force, task_dyna
 from .robot_parameters import RobotParameters
 from .small_arrays import all_finite, floats
 from .support_polygon import support_polygon_from_urdf
-from .zmp import PlanarPose
-from .zmp_feedforward import zmp_shift_rows
-
-NU = 9   # reduced coordinates [v0, psi0_dot, q1..q7]
+from .types import (
+    NU,
+    BaseCommand,
+    Command,
+    Observation,
+    ReducedDynamics,
+    Reference,
+)
+from .types import Dynamics as _Dynamics
+from .zmp_shaping import ZmpShaping
 
 
 @dataclass(frozen=True)
@@ -82,7 +87,7 @@ class ControllerConfig:
     max_condition: float = 1e8         # [-] J M^-1 J^T condition beyond which the task is singular
     brake_arm_damping: float = 20.0    # [N m s/rad] arm damping in the safe brake
     brake_wheel_damping: float = 20.0  # [N m s/rad] wheel damping in the safe brake
-    # ZMP shaping (BaseCommand.zmp_shaping, _shaped_base_command): the base accelerations
+    # ZMP shaping (BaseCommand.zmp_shaping, core/zmp_shaping.py): the base accelerations
     # that hold the predicted ZMP at zmp_target, with these damping and model-error terms.
     zmp_damping: float = 0.05          # [s] ZMP target moves by this times (v0 - v0_cmd)
     zmp_damping_filter: float = 0.2    # [s] low-pass of (v0 - v0_cmd) in that term: the
@@ -136,85 +141,6 @@ class ControllerConfig:
             raise ValueError('controller parameter manipulability_period must be >= 1')
 
 
-@dataclass
-class Observation:
-    """What the controller reads at one tick (SI units, odom / joint order as docs say)."""
-    t: float                          # [s] sim time
-    arm_position: np.ndarray          # (7,) [rad]
-    arm_velocity: np.ndarray          # (7,) [rad/s]
-    wheel_velocity: np.ndarray        # (2,) [left, right] [rad/s]
-    base_pose: np.ndarray             # (3,) x [m], y [m], yaw [rad] in odom
-    base_velocity: np.ndarray         # (2,) forward speed [m/s], yaw rate [rad/s]
-    applied_effort: np.ndarray | None = None   # (9,) joint order, applied over the last tick
-
-
-@dataclass
-class Reference:
-    """End-effector reference in odom: pose, twist, acceleration."""
-    position: np.ndarray                       # (3,) [m]
-    quaternion: np.ndarray                     # (4,) x y z w
-    linear_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))       # [m/s]
-    angular_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))      # [rad/s]
-    linear_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))   # [m/s^2]
-    angular_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))  # [rad/s^2]
-
-
-@dataclass(frozen=True)
-class BaseCommand:
-    """The base's command (eqs. 28-30): forward speed, yaw rate and their rates."""
-    v0: float = 0.0           # [m/s]
-    psi0_dot: float = 0.0     # [rad/s]
-    v0_dot: float = 0.0       # [m/s^2]
-    psi0_ddot: float = 0.0    # [rad/s^2]
-    zmp_shaping: bool = False        # the base accelerations that hold the predicted ZMP at
-                                     # zmp_target (core/zmp_feedforward.py) instead of
-                                     # following v0_dot; v0 and psi0_dot are then the
-                                     # velocities its damping term refers to
-    zmp_target: tuple = (0.2, 0.0)       # [m] base_link, for zmp_shaping
-    zmp_measured: tuple | None = None    # [m] base_link, the observer's ZMP of the last interval
-
-
-@dataclass
-class Command:
-    effort: np.ndarray            # (9,) joint order [N m], saturated and rate limited
-    mode: str                     # 'hold', 'tracking' or 'brake'
-    reason: str = ''
-    saturated: bool = False
-    base_command: BaseCommand = BaseCommand()
-    ee_position: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
-    ee_quaternion: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
-    ee_twist: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))  # odom [lin; ang]
-    manipulability: float = float('nan')
-    disturbance: np.ndarray = field(default_factory=lambda: np.zeros(NU))     # DOB estimate
-    compute_time: float = 0.0     # [s] wall time of this step
-
-
-@dataclass(frozen=True)
-class ReducedDynamics:
-    M: np.ndarray          # (9, 9) [kg, kg m, kg m^2]
-    h: np.ndarray          # (9,)
-    J: np.ndarray          # (n, 9) tool Jacobian on nu
-    drift: np.ndarray      # (n,)
-    S: np.ndarray          # (10, 9) qdot = S nu
-    Sdot_nu: np.ndarray    # (10,)
-    qdot: np.ndarray       # (10,)
-    J_full: np.ndarray     # (6, 10) tool Jacobian on qdot, odom axes
-    oMe: pin.SE3           # tool placement in odom
-
-
-class _Dynamics(NamedTuple):
-    """ReducedDynamics's fields in its order, for the controller's own use."""
-    M: np.ndarray
-    h: np.ndarray
-    J: np.ndarray
-    drift: np.ndarray
-    S: np.ndarray
-    Sdot_nu: np.ndarray
-    qdot: np.ndarray
-    J_full: np.ndarray
-    oMe: pin.SE3
-
-
 def feedforward_base_command(reference: Reference, yaw: float) -> BaseCommand:
     """Eqs. 28-30 with the ZMP terms zero: follow the reference's motion along the heading."""
     heading = np.array([math.cos(yaw), math.sin(yaw)])
@@ -266,26 +192,12 @@ class WholeBodyController:
         self._kd = np.array([config.kd_position] * 3 + [config.kd_orientation] * 3)[:self.n_task]
         self._kp_floats, self._kd_floats = self._kp.tolist(), self._kd.tolist()
         mount = model.frame_placement(pin.neutral(model.model), 'arm_base_link').translation
-        self._mount_x = float(mount[0])      # [m] the arm's mount on base_link's x axis
-        self._band_box = _band_box(support_polygon_from_urdf(model.urdf_text).vertices,
-                                   config.zmp_band)
+        self.shaping = ZmpShaping(model, float(mount[0]),
+                                  support_polygon_from_urdf(model.urdf_text).vertices,
+                                  config.zmp_band)
         self._hold: Reference | None = None
         self._last_effort: np.ndarray | None = None
         self._ticks = 0
-        # ZMP shaping's state, (x, y) float pairs (base_link [m], or [m/s, rad/s] for v)
-        self._v_shaped: tuple | None = None
-        self._zmp_predicted: tuple | None = None
-        self._zmp_offset = (0.0, 0.0)
-        self._zmp_goal: Any = None
-        self._yaw_rate_slow = 0.0
-        self._reach_rate = 0.0
-        self._reach_ref: tuple | None = None   # (reach [m], bearing [rad]) when tracking began
-        # The last tick's stability signals (the controller's belief): the shaping's predicted
-        # ZMP before the band (base_link [m], None without shaping) and the reach and bearing
-        # changes at which their rates could be stopped [m, rad]
-        self.predicted_zmp: tuple | None = None
-        self.projected_reach = (0.0, 0.0)
-        self.band_active = False        # the ZMP target was moved into the safety band
         self._q_star_velocity = np.zeros(7)
         self._q_star_prev: np.ndarray | None = None
         self._breakaway: np.ndarray | None = None   # the last tick's break-away torque [N m]
@@ -293,7 +205,20 @@ class WholeBodyController:
     # --- public ---------------------------------------------------------------------
     def begin_plan(self) -> None:
         """A new plan starts: the reach loops keep the tool's reach and bearing of now."""
-        self._reach_ref = None
+        self.shaping.begin_plan()
+
+    # the last tick's stability signals (ZmpShaping's): the controller's belief
+    @property
+    def predicted_zmp(self) -> tuple | None:
+        return self.shaping.predicted_zmp
+
+    @property
+    def projected_reach(self) -> tuple:
+        return self.shaping.projected_reach
+
+    @property
+    def band_active(self) -> bool:
+        return self.shaping.band_active
 
     @property
     def held_reference(self) -> Reference | None:
@@ -318,11 +243,7 @@ class WholeBodyController:
         self._hold = None
         self._last_effort = None
         self._ticks = 0
-        self._v_shaped = None
-        self._zmp_predicted = None
-        self._zmp_offset = (0.0, 0.0)
-        self._zmp_goal = None
-        self._reach_ref = None
+        self.shaping.reset()
         self._q_star_prev = None
         self._q_star_velocity[:] = 0.0
         self._breakaway = None
@@ -505,10 +426,9 @@ class WholeBodyController:
         # first two rows of N, and its velocity the first two entries.
         base_task = task_dynamics(task.N[:2], M_inv, cfg.max_condition)
         if base_cmd.zmp_shaping:
-            base_cmd = self._shaped_base_command(obs, base_cmd, base_task, nud_task, q, rd, dt)
+            base_cmd = self.shaping.command(cfg, obs, base_cmd, base_task, nud_task, q, rd, dt)
         else:
-            self._v_shaped = None
-            self.predicted_zmp, self.projected_reach, self.band_active = None, (0.0, 0.0), False
+            self.shaping.off()
         if cfg.base_share == 'paper':
             thetadd_ref = self.wheel_controller.reference_acceleration(   # eq. 27, [r, l]
                 (base_cmd.v0, base_cmd.psi0_dot), (base_cmd.v0_dot, base_cmd.psi0_ddot),
@@ -532,147 +452,6 @@ class WholeBodyController:
                               k10 * acc_r + k11 * acc_l - task_psi0ddot))
         nud_base = nud_task + base_task.Jtilde.dot(shortfall)
         return nud_base, task.N.dot(base_task.N), base_cmd
-
-    def _shaped_base_command(self, obs: Observation, base_cmd: BaseCommand,
-                             base_task: TaskDynamics, nud_task: np.ndarray, q: np.ndarray,
-                             rd: _Dynamics, dt: float) -> BaseCommand:
-        """Base accelerations that put the predicted ZMP at the target.
-
-        The ZMP in base_link is ``COM + R nud + r0`` (core/zmp_feedforward.py), affine in the
-        base's accelerations once the task's are fixed: the base gets the accelerations that
-        put it at ``zmp_target + c (v - v_cmd)``. Held exactly at the target the reach of the
-        arm would oscillate (the COM moves with it: a spring, the dynamic shift: a mass); the
-        velocity term damps that at the cost of a few millimetres. The model's error (a
-        payload the nominal model lacks) is the low-passed difference between the observer's
-        ZMP of the last interval and this method's prediction for it. The velocity reference
-        integrates the accelerations, so eq. 27's loop follows it and does not fight them."""
-        cfg = self.config
-        R, r0 = zmp_shift_rows(self.model.model, self.model.data, q, rd.qdot, rd.S,
-                               rd.Sdot_nu, self.model.total_mass, self.model.gravity)
-        # Everything below is on 2-vectors: plain floats, numpy's per-call overhead would be
-        # most of the cost (x: the forward / reach component, y: the lateral / heading one).
-        com = self.model.data.com[0]
-        com_x, com_y = PlanarPose(q[0], q[1], q[2]).point_to_base_xy(float(com[0]),
-                                                                       float(com[1]))
-        v_x, v_y = float(obs.base_velocity[0]), float(obs.base_velocity[1])    # measured
-        G = R.dot(base_task.Jtilde)                    # base accelerations -> ZMP
-        (g00, g01), (g10, g11) = G.tolist()
-        # the ZMP with the base not accelerating: R (nud_task - Jtilde nud_task[:2]) + r0 + COM
-        task_x, task_y = R.dot(nud_task).tolist()
-        base_x, base_y = nud_task[:2].tolist()
-        r0_x, r0_y = r0.tolist()
-        free_x = task_x - (g00 * base_x + g01 * base_y) + r0_x + com_x
-        free_y = task_y - (g10 * base_x + g11 * base_y) + r0_y + com_y
-        zmp_measured = base_cmd.zmp_measured
-        if zmp_measured is not None:
-            zmp_measured = (float(zmp_measured[0]), float(zmp_measured[1]))
-            if not (math.isfinite(zmp_measured[0]) and math.isfinite(zmp_measured[1])):
-                zmp_measured = None   # the observer's ZMP is undefined off the ground: skip it
-        cmd_x, cmd_y = float(base_cmd.v0), float(base_cmd.psi0_dot)
-        if not (math.isfinite(cmd_x) and math.isfinite(cmd_y)):
-            cmd_x, cmd_y = v_x, v_y   # eqs. 28-29 of a non-finite ZMP: no damping term
-        if self._v_shaped is None:                     # shaping begins: from where things are
-            self._v_shaped = (v_x, v_y)
-            self._zmp_predicted = None
-            start = (free_x, free_y) if zmp_measured is None else zmp_measured
-            self._zmp_offset = (start[0] - free_x, start[1] - free_y)
-            self._zmp_goal = start
-            self._yaw_rate_slow = v_y
-            self._reach_rate = v_x - cmd_x
-            self._reach_ref = None
-        elif zmp_measured is not None and self._zmp_predicted is not None:
-            k = min(1.0, dt / cfg.zmp_offset_filter) if cfg.zmp_offset_filter > 0 else 1.0
-            off_x, off_y = self._zmp_offset
-            pred_x, pred_y = self._zmp_predicted
-            self._zmp_offset = (off_x + (zmp_measured[0] - pred_x - off_x) * k,
-                                off_y + (zmp_measured[1] - pred_y - off_y) * k)
-        # A ZMP far from the target (a payload the model lacks, learnt by the observer) is
-        # moved there gradually and never asked to be more than a window away from the static
-        # ZMP: a static error can only be removed by moving the base under the COM; asked of
-        # the dynamic shift, it would be a sustained acceleration (and the reach of the arm
-        # an undamped spring: in the tip-over scenario the base ran off at 1.2 m/s).
-        final_x, final_y = float(base_cmd.zmp_target[0]), float(base_cmd.zmp_target[1])
-        k = min(1.0, dt / cfg.zmp_target_approach) if cfg.zmp_target_approach > 0 else 1.0
-        goal_x, goal_y = self._zmp_goal
-        goal_x += (final_x - goal_x) * k
-        goal_y += (final_y - goal_y) * k
-        off_x, off_y = self._zmp_offset
-        w = cfg.zmp_target_window
-        static_x, static_y = com_x + off_x, com_y + off_y
-        goal_x = min(max(goal_x, static_x - w), static_x + w)
-        goal_y = min(max(goal_y, static_y - w), static_y + w)
-        self._zmp_goal = (goal_x, goal_y)
-        # The heading's damping acts on the yaw rate's fast part only: the rate a lateral
-        # motion needs is not eq. 29's (which lags it), and a bias here moves the ZMP sideways
-        k = min(1.0, dt / cfg.zmp_yaw_washout) if cfg.zmp_yaw_washout > 0 else 1.0
-        self._yaw_rate_slow += (v_y - self._yaw_rate_slow) * k
-        k = min(1.0, dt / cfg.zmp_damping_filter) if cfg.zmp_damping_filter > 0 else 1.0
-        self._reach_rate += (v_x - cmd_x - self._reach_rate) * k
-        target_x = goal_x + cfg.zmp_damping * self._reach_rate
-        target_y = goal_y + cfg.zmp_yaw_damping * (v_y - self._yaw_rate_slow)
-        det = g00 * g11 - g01 * g10                    # G a = b by Cramer's rule
-        if det == 0:
-            raise FloatingPointError('ZMP shaping: the base accelerations do not move the ZMP')
-        a_x, a_y = _solve2(g00, g01, g10, g11, det, target_x - off_x - free_x,
-                           target_y - off_y - free_y)
-        # The reach loops: the tool's reach from the arm's mount and its bearing beyond a band
-        # around their values when tracking began add a spring and damper acceleration, so the
-        # base keeps up with a tool that accelerates harder than holding the ZMP allows; the ZMP
-        # then moves, but never out of the safety band.
-        reach, bearing, reach_rate, bearing_rate = self._reach(obs, rd)
-        if self._reach_ref is None:
-            self._reach_ref = (reach, bearing)
-        e_reach, e_bearing = reach - self._reach_ref[0], bearing - self._reach_ref[1]
-        self.projected_reach = (_projected(e_reach, reach_rate, cfg),
-                                _projected(e_bearing, bearing_rate, cfg))
-        a_x += _reach_acceleration(self.projected_reach[0], reach_rate, cfg.reach_deadband, cfg)
-        a_y += _reach_acceleration(self.projected_reach[1], bearing_rate, cfg.bearing_deadband,
-                                   cfg)
-        pred_x = free_x + off_x + g00 * a_x + g01 * a_y
-        pred_y = free_y + off_y + g10 * a_x + g11 * a_y
-        self.predicted_zmp = (pred_x, pred_y)
-        band_x, band_y = self._inside_band(pred_x, pred_y)
-        self.band_active = (band_x, band_y) != (pred_x, pred_y)
-        if self.band_active:
-            a_x, a_y = _solve2(g00, g01, g10, g11, det, band_x - off_x - free_x,
-                               band_y - off_y - free_y)
-        bound_x, bound_y = cfg.zmp_max_acceleration, cfg.zmp_max_angular_acceleration
-        a_x = min(max(a_x, -bound_x), bound_x)
-        a_y = min(max(a_y, -bound_y), bound_y)
-        if not (math.isfinite(a_x) and math.isfinite(a_y)):
-            self._v_shaped = None     # start afresh next tick
-            raise FloatingPointError(f'ZMP shaping: base acceleration {[a_x, a_y]} is not finite')
-        self._zmp_predicted = (free_x + g00 * a_x + g01 * a_y, free_y + g10 * a_x + g11 * a_y)
-        v_ref_x, v_ref_y = self._v_shaped
-        self._v_shaped = (v_ref_x + a_x * dt, v_ref_y + a_y * dt)
-        return BaseCommand(v0=v_ref_x, psi0_dot=v_ref_y, v0_dot=a_x, psi0_ddot=a_y,
-                           zmp_shaping=True, zmp_target=base_cmd.zmp_target)
-
-    def _reach(self, obs: Observation, rd: _Dynamics) -> tuple[float, float, float, float]:
-        """The tool's horizontal reach [m] from the arm's mount, its bearing from the heading
-        [rad] and their rates [m/s, rad/s], from the nominal model's tool placement and twist."""
-        yaw = float(obs.base_pose[2])
-        c, s = math.cos(yaw), math.sin(yaw)
-        p = rd.oMe.translation
-        dx, dy = float(p[0]) - float(obs.base_pose[0]), float(p[1]) - float(obs.base_pose[1])
-        x, y = c * dx + s * dy - self._mount_x, -s * dx + c * dy   # from the mount, base axes
-        twist = rd.J_full[:2].dot(rd.qdot).tolist()                # tool velocity, odom
-        v0, w = float(obs.base_velocity[0]), float(obs.base_velocity[1])
-        # the tool's velocity relative to base_link, in base axes
-        vx = c * twist[0] + s * twist[1] - v0 + w * y
-        vy = -s * twist[0] + c * twist[1] - w * (x + self._mount_x)
-        reach = math.hypot(x, y)
-        if reach < 1e-6:
-            return reach, 0.0, 0.0, 0.0
-        return (reach, math.atan2(y, x), (x * vx + y * vy) / reach,
-                (x * vy - y * vx) / (reach * reach))
-
-    def _inside_band(self, x: float, y: float) -> tuple[float, float]:
-        """(x, y) [m] base_link moved into the support polygon shrunk by ``zmp_band``."""
-        x0, x1, w0, w1 = self._band_box
-        x = min(max(x, x0), x1)
-        half = w0 + (w1 - w0) * (x - x0) / (x1 - x0) if x1 > x0 else w0
-        return x, min(max(y, -half), half)
 
     def _breakaway_torque(self, nu: np.ndarray, nud: np.ndarray) -> np.ndarray | None:
         """The identified friction [N m] (reduced coordinates) for the arm joints at rest that
@@ -751,45 +530,6 @@ class WholeBodyController:
 def _rotation(quaternion) -> np.ndarray:
     """The rotation matrix of a (possibly unnormalised) quaternion x y z w."""
     return pin.Quaternion(np.asarray(quaternion, float)).normalized().toRotationMatrix()
-
-
-def _solve2(g00: float, g01: float, g10: float, g11: float, det: float, b_x: float,
-            b_y: float) -> tuple[float, float]:
-    """G a = b for a 2 x 2 G by Cramer's rule."""
-    return (g11 * b_x - g01 * b_y) / det, (g00 * b_y - g10 * b_x) / det
-
-
-def _projected(error: float, rate: float, cfg: ControllerConfig) -> float:
-    """The reach or bearing change [m or rad] at which its rate could be stopped."""
-    return error + rate * abs(rate) / (2.0 * cfg.reach_deceleration)
-
-
-def _reach_acceleration(projected: float, rate: float, deadband: float,
-                        cfg: ControllerConfig) -> float:
-    """The reach loop's base acceleration for a projected reach or bearing change [m or rad]
-    and its rate: a spring and damper on what lies beyond the deadband, 0 inside it."""
-    excess = projected - min(max(projected, -deadband), deadband)
-    if excess == 0.0:
-        return 0.0
-    # the damping fades in over the first reach_damping_ramp of the excess: a step in the
-    # commanded acceleration at the band's edge would be a jerk that moves the ZMP
-    fade = min(1.0, abs(excess) / (cfg.reach_damping_ramp * deadband))
-    return cfg.reach_stiffness * excess + fade * cfg.reach_damping * rate
-
-
-def _band_box(vertices: np.ndarray, band: float) -> tuple[float, float, float, float]:
-    """(x0, x1, half-width at x0, at x1) [m]: the support polygon (symmetric about base_link's
-    x axis) shrunk by `band`, as a trapezoid whose half-width is linear in x."""
-    v = np.asarray(vertices, float)
-    x0, x1 = float(v[:, 0].min()) + band, float(v[:, 0].max()) - band
-
-    def half_width(x: float) -> float:
-        ys = []
-        for (ax, ay), (bx, by) in zip(v, np.roll(v, -1, axis=0), strict=False):
-            if min(ax, bx) <= x <= max(ax, bx) and ax != bx:
-                ys.append(abs(ay + (by - ay) * (x - ax) / (bx - ax)))
-        return float(max(0.0, min(ys) - band)) if ys else 0.0
-    return x0, x1, half_width(x0), half_width(x1)
 
 
 def _wheel_effort_limit(model: RobotModel) -> float:

@@ -15,7 +15,7 @@ feeds back is one sample old while it moves with the base's acceleration: its ga
 (``K_v k (k_ps - k_ds) < 1``), so it cannot hold the ZMP through a 0.1 s acceleration pulse of
 the tool (54 mm at the paper's 1 m/s^2). With these rows the controller gives the base, in the
 task's null space, the accelerations that put the predicted ZMP where it must be
-(``WholeBodyController._shaped_base_command``, on by default: ``zmp_shaping``).
+(``ZmpShaping.command`` in core/zmp_shaping.py, on by default: ``zmp_shaping``).
 """
 from __future__ import annotations
 
