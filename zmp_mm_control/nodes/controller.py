@@ -21,7 +21,6 @@ and, every ``status_period``, ``/controller/status`` (mode, plan progress, speed
 from __future__ import annotations
 
 import array
-import math
 import struct
 from dataclasses import fields
 
@@ -42,7 +41,6 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from ..core.controller import (
-    BaseCommand,
     Command,
     ControllerConfig,
     Observation,
@@ -55,6 +53,7 @@ from ..core.parameter_tables import CONTROLLER, SPEED_SCALING
 from ..core.plan_executor import EXECUTING, PlanExecutor
 from ..core.sampled_trajectory import PlanSamples, SampledTrajectory
 from ..core.speed_scaling import SpeedScalingConfig, StabilitySignals, joint_limit_slack
+from ..core.supervisor import StaleZmpStop
 from ..core.support_polygon import support_polygon_from_urdf
 from ..core.trajectory import ReferenceSample
 from ..ros import cdr
@@ -149,7 +148,8 @@ class ControllerNode(Node):
         self._idle_hold: Reference | None = None    # the pose held while no plan is followed
         self._unchecked_plan: tuple | None = None   # a plan received before that state
         self._tracked: Reference | None = None   # the last tick's reference
-        self._base_stop_from = None   # (stamp [ns], v0 [m/s], psi0_dot [rad/s]) on a stale ZMP
+        self.zmp_stop = StaleZmpStop(float(self.values['base_stop_deceleration']),
+                                     float(self.values['stop_angular_deceleration']))
         self._zmp_hold = None         # the tool pose held while the ZMP is stale
         self._zmp_latest = None       # the last tick's ZMP (base_link [m]) for the scaling
 
@@ -214,6 +214,10 @@ class ControllerNode(Node):
     def _on_change(self, changed: dict) -> None:
         if 'watchdog_timeout' in changed:
             self.sync.watchdog_ns = int(float(changed['watchdog_timeout']) * 1e9)
+        if 'base_stop_deceleration' in changed:
+            self.zmp_stop.deceleration = float(changed['base_stop_deceleration'])
+        if 'stop_angular_deceleration' in changed:
+            self.zmp_stop.angular_deceleration = float(changed['stop_angular_deceleration'])
         names = {f.name for f in fields(ControllerConfig)}
         if names & set(changed):
             try:
@@ -456,12 +460,13 @@ class ControllerNode(Node):
         if zmp_stale:
             # stale ZMP: brake the base at a bounded deceleration (a step to zero speed pitches
             # a top-heavy robot onto its casters) and hold the tool
-            base_command = self._base_stop(stamp, odom[1])
+            base_command = self.zmp_stop.command(stamp, odom[1])
             if self._zmp_hold is None:
                 self._zmp_hold = self.core.hold_reference(obs)
             reference = self._zmp_hold
         else:
-            self._base_stop_from = self._zmp_hold = None
+            self.zmp_stop.clear()
+            self._zmp_hold = None
             if self.values['use_zmp']:
                 self._zmp_latest = inputs['zmp']
             if self._stability_active() and reference is not None:
@@ -505,19 +510,6 @@ class ControllerNode(Node):
             effort[:7] = -self.core.config.brake_arm_damping * np.nan_to_num(obs.arm_velocity)
             command.effort, _ = self.core._limit(effort, self.dt)
         return command
-
-    def _base_stop(self, stamp: int, base_velocity) -> BaseCommand:
-        """Stale ZMP: the base's speed and yaw rate ramped to zero from what they were."""
-        if self._base_stop_from is None:
-            self._base_stop_from = (stamp, float(base_velocity[0]), float(base_velocity[1]))
-        t0, v0, w0 = self._base_stop_from
-        tau = (stamp - t0) * 1e-9
-        a = float(self.values['base_stop_deceleration'])             # [m/s^2]
-        alpha = float(self.values['stop_angular_deceleration'])      # [rad/s^2]
-        v = math.copysign(max(abs(v0) - a * tau, 0.0), v0)
-        w = math.copysign(max(abs(w0) - alpha * tau, 0.0), w0)
-        return BaseCommand(v0=v, psi0_dot=w, v0_dot=-math.copysign(a, v0) if v else 0.0,
-                           psi0_ddot=-math.copysign(alpha, w0) if w else 0.0)
 
     def _publish(self, stamp: int, command: Command) -> None:
         msg = self._cmd_msg

@@ -1,0 +1,48 @@
+"""What the controller does when an input goes stale (realtime; docs/faults.md), on plain data.
+
+- stale state (or odometry): nothing to answer with; the plant brakes on its own watchdog.
+- stale ZMP / COM: the plan is aborted, the tool held where it is and the base brought to a
+  stop at a bounded deceleration (a step to zero speed pitches a top-heavy robot onto its
+  casters); the controller never steers the base on old ZMP data. ``StaleZmpStop`` is that
+  stop: ``command(stamp, base_velocity)`` every stale tick, ``clear()`` once the ZMP is back.
+"""
+from __future__ import annotations
+
+import math
+
+from .types import BaseCommand
+
+
+class StaleZmpStop:
+    """The base's speed and yaw rate ramped to zero from what they were when the ZMP went
+    stale, at `deceleration` [m/s^2] and `angular_deceleration` [rad/s^2]."""
+
+    def __init__(self, deceleration: float, angular_deceleration: float):
+        for name, value in (('deceleration', deceleration),
+                            ('angular_deceleration', angular_deceleration)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f'stale-ZMP stop {name} must be a finite number > 0, '
+                                 f'got {value!r}')
+        self.deceleration = float(deceleration)
+        self.angular_deceleration = float(angular_deceleration)
+        self._from: tuple | None = None     # (stamp [ns], v0 [m/s], psi0_dot [rad/s])
+
+    @property
+    def active(self) -> bool:
+        return self._from is not None
+
+    def clear(self) -> None:
+        self._from = None
+
+    def command(self, stamp: int, base_velocity) -> BaseCommand:
+        """The base command at `stamp` [ns]; the first call fixes the ramp's start from the
+        measured (v0, psi0_dot)."""
+        if self._from is None:
+            self._from = (int(stamp), float(base_velocity[0]), float(base_velocity[1]))
+        t0, v0, w0 = self._from
+        tau = (stamp - t0) * 1e-9
+        a, alpha = self.deceleration, self.angular_deceleration
+        v = math.copysign(max(abs(v0) - a * tau, 0.0), v0)
+        w = math.copysign(max(abs(w0) - alpha * tau, 0.0), w0)
+        return BaseCommand(v0=v, psi0_dot=w, v0_dot=-math.copysign(a, v0) if v else 0.0,
+                           psi0_ddot=-math.copysign(alpha, w0) if w else 0.0)
