@@ -41,9 +41,10 @@ class SpeedScalingConfig:
     reach_stop: float = 0.15        # [m] ... to 0 here
     bearing_slow: float = 0.16      # [rad] projected bearing change likewise
     bearing_stop: float = 0.35      # [rad]
-    joint_limit_slow: float = 0.20  # [rad] an arm joint's projected slack to its limit below
+    joint_limit_slow: float = 0.15  # [rad] an arm joint's projected slack to its limit below
                                     # which f falls ...
-    joint_limit_stop: float = 0.08  # [rad] ... to 0 here (the generator keeps plans 0.25 rad in)
+    joint_limit_stop: float = 0.03  # [rad] ... to 0 here (a last guard: the generator keeps
+                                    # plans 0.25 rad in, the arm's redundancy may not)
     joint_limit_deceleration: float = 5.0  # [rad/s^2] slack projected at this stopping rate
     acceleration_limit: float = 2.0  # [m/s^2] the tool's planned acceleration is scaled to at
                                      # most this (f^2 |a|), f lowered ahead over `preview`
