@@ -13,7 +13,7 @@ GOALS = (15, 19, 21, 25, 36, 37, 52, 58, 69, 77, 99, 113, 120, 130, 141, 144, 14
          165)
 MAX_PLAN = 2.5          # [s]
 MIN_MARGIN = 0.01       # [m] least true-CoP margin to the support polygon's edges (measured:
-                        # 28.0 mm, goal 1:113; the tool error while accelerating at most 2.2 mm)
+                        # 20.2 mm, goal 1:113; the tool error while accelerating at most 1.9 mm)
 
 
 @pytest.mark.slow
