@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controller import BaseCommand, Reference
+from .controller import BaseCommand, Reference, ZmpShapingInput
 from .stability import StabilityController
 
 
 def stabilizing_base_command(stability: StabilityController, zmp_base, com_base,
                              reference: Reference, yaw: float, dt: float,
-                             zmp_shaping: bool = True) -> BaseCommand:
+                             zmp_shaping: bool = True
+                             ) -> tuple[BaseCommand, ZmpShapingInput | None]:
     """Eqs. 28-31 for the ZMP and COM in base_link [m], the reference (odom), heading [rad]
     and the time since the last call dt [s].
 
@@ -26,8 +27,8 @@ def stabilizing_base_command(stability: StabilityController, zmp_base, com_base,
         # eq. 30's feed-forward would accelerate the whole robot with the tool (the ZMP moves
         # by h/g per m/s^2, 44 mm at 1 m/s^2); eq. 28 reacts a sample late
         heading = np.array([np.cos(yaw), np.sin(yaw)])
-        return BaseCommand(v0=float(heading @ np.asarray(reference.linear_velocity)[:2]),
-                           psi0_dot=cmd.psi0dot_cmd, zmp_shaping=True,
-                           zmp_target=tuple(stability.gains.zmp_des),
-                           zmp_measured=tuple(np.asarray(zmp_base, float)[:2]))
-    return BaseCommand(v0=cmd.v0_cmd, psi0_dot=cmd.psi0dot_cmd, v0_dot=cmd.v0dot_cmd)
+        return (BaseCommand(v0=float(heading @ np.asarray(reference.linear_velocity)[:2]),
+                            psi0_dot=cmd.psi0dot_cmd),
+                ZmpShapingInput(target=tuple(stability.gains.zmp_des),
+                                measured=tuple(np.asarray(zmp_base, float)[:2])))
+    return BaseCommand(v0=cmd.v0_cmd, psi0_dot=cmd.psi0dot_cmd, v0_dot=cmd.v0dot_cmd), None

@@ -60,6 +60,7 @@ from .types import (
     Observation,
     ReducedDynamics,
     Reference,
+    ZmpShapingInput,
 )
 from .types import Dynamics as _Dynamics
 from .zmp_shaping import ZmpShaping
@@ -87,7 +88,7 @@ class ControllerConfig:
     max_condition: float = 1e8         # [-] J M^-1 J^T condition beyond which the task is singular
     brake_arm_damping: float = 20.0    # [N m s/rad] arm damping in the safe brake
     brake_wheel_damping: float = 20.0  # [N m s/rad] wheel damping in the safe brake
-    # ZMP shaping (BaseCommand.zmp_shaping, core/zmp_shaping.py): the base accelerations
+    # ZMP shaping (ZmpShapingInput, core/zmp_shaping.py): the base accelerations
     # that hold the predicted ZMP at zmp_target, with these damping and model-error terms.
     zmp_damping: float = 0.05          # [s] ZMP target moves by this times (v0 - v0_cmd)
     zmp_damping_filter: float = 0.2    # [s] low-pass of (v0 - v0_cmd) in that term: the
@@ -249,9 +250,12 @@ class WholeBodyController:
         self._breakaway = None
 
     def step(self, obs: Observation, reference: Reference | None,
-             base_command: BaseCommand | None, dt: float) -> Command:
+             base_command: BaseCommand | None, dt: float,
+             shaping: ZmpShapingInput | None = None) -> Command:
         """One control tick. reference None: hold the current pose, base still.
-        base_command None: the reference's feed-forward (eqs. 28-30 with the ZMP terms zero)."""
+        base_command None: the reference's feed-forward (eqs. 28-30 with the ZMP terms zero).
+        shaping: ZMP shaping on this tick (core/zmp_shaping.py), else the base follows the
+        command's rates."""
         start = time.perf_counter()
         try:
             _check_finite(obs)
@@ -259,7 +263,7 @@ class WholeBodyController:
                 if self._hold is None:
                     self._hold = self._hold_reference(obs)
                 reference = self._hold
-                base_command = BaseCommand()
+                base_command, shaping = BaseCommand(), None
                 mode = 'hold'
             else:
                 _check_finite_reference(reference)
@@ -267,7 +271,7 @@ class WholeBodyController:
                 mode = 'tracking'
             if base_command is None:
                 base_command = feedforward_base_command(reference, float(obs.base_pose[2]))
-            command = self._compute(obs, reference, base_command, dt, mode)
+            command = self._compute(obs, reference, base_command, shaping, dt, mode)
         except (SingularTaskError, ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
             command = self.brake(obs, f'{type(exc).__name__}: {exc}')
         command.compute_time = time.perf_counter() - start
@@ -339,8 +343,8 @@ class WholeBodyController:
         return Reference(position=oMe.translation.copy(),
                          quaternion=pin.Quaternion(oMe.rotation).coeffs().copy())
 
-    def _compute(self, obs: Observation, ref: Reference, base_cmd: BaseCommand, dt: float,
-                 mode: str) -> Command:
+    def _compute(self, obs: Observation, ref: Reference, base_cmd: BaseCommand,
+                 shaping: ZmpShapingInput | None, dt: float, mode: str) -> Command:
         cfg = self.config
         q = self._q(obs)
         nu = np.concatenate([obs.base_velocity, obs.arm_velocity])
@@ -358,8 +362,8 @@ class WholeBodyController:
         nud_task = task.Jtilde.dot(alpha - drift)                       # what h_c accelerates
 
         # 3. priority 2: the base, in the null space of the task
-        nud_base, N2, base_cmd = self._base_acceleration(obs, base_cmd, task, M_inv, nud_task,
-                                                         q, rd, dt)
+        nud_base, N2, base_cmd = self._base_acceleration(obs, base_cmd, shaping, task, M_inv,
+                                                         nud_task, q, rd, dt)
 
         # 4. priority 3: the arm toward greatest manipulability, eq. 40
         self._observe_manipulability(q, ref, R_ref, dt)
@@ -413,7 +417,8 @@ class WholeBodyController:
             acceleration, velocity, ee_twist.tolist(), error, self._kp_floats, self._kd_floats,
             strict=True)])
 
-    def _base_acceleration(self, obs: Observation, base_cmd: BaseCommand, task: TaskDynamics,
+    def _base_acceleration(self, obs: Observation, base_cmd: BaseCommand,
+                           shaping: ZmpShapingInput | None, task: TaskDynamics,
                            M_inv: np.ndarray, nud_task: np.ndarray, q: np.ndarray,
                            rd: _Dynamics, dt: float
                            ) -> tuple[np.ndarray, np.ndarray, BaseCommand]:
@@ -425,8 +430,9 @@ class WholeBodyController:
         # The base task's Jacobian is [I_2 0]: seen through the task's null space it is the
         # first two rows of N, and its velocity the first two entries.
         base_task = task_dynamics(task.N[:2], M_inv, cfg.max_condition)
-        if base_cmd.zmp_shaping:
-            base_cmd = self.shaping.command(cfg, obs, base_cmd, base_task, nud_task, q, rd, dt)
+        if shaping is not None:
+            base_cmd = self.shaping.command(cfg, obs, base_cmd, shaping, base_task, nud_task, q,
+                                            rd, dt)
         else:
             self.shaping.off()
         if cfg.base_share == 'paper':

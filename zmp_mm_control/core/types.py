@@ -41,12 +41,15 @@ class BaseCommand:
     psi0_dot: float = 0.0     # [rad/s]
     v0_dot: float = 0.0       # [m/s^2]
     psi0_ddot: float = 0.0    # [rad/s^2]
-    zmp_shaping: bool = False        # the base accelerations that hold the predicted ZMP at
-                                     # zmp_target (core/zmp_feedforward.py) instead of
-                                     # following v0_dot; v0 and psi0_dot are then the
-                                     # velocities its damping term refers to
-    zmp_target: tuple = (0.2, 0.0)       # [m] base_link, for zmp_shaping
-    zmp_measured: tuple | None = None    # [m] base_link, the observer's ZMP of the last interval
+
+
+@dataclass(frozen=True)
+class ZmpShapingInput:
+    """ZMP shaping on for a tick (core/zmp_shaping.py): the base gets the accelerations that
+    hold the predicted ZMP at `target` instead of following the base command's rates; its
+    v0 and psi0_dot are then the velocities the shaping's damping refers to."""
+    target: tuple = (0.2, 0.0)          # [m] base_link
+    measured: tuple | None = None       # [m] base_link, the observer's ZMP of the last interval
 
 
 @dataclass

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .opspace import TaskDynamics
-from .types import BaseCommand, Dynamics, Observation
+from .types import BaseCommand, Dynamics, Observation, ZmpShapingInput
 from .zmp import PlanarPose
 from .zmp_feedforward import zmp_shift_rows
 
@@ -64,8 +64,8 @@ class ZmpShaping:
         self.predicted_zmp, self.projected_reach, self.band_active = None, (0.0, 0.0), False
 
     def command(self, cfg: ControllerConfig, obs: Observation, base_cmd: BaseCommand,
-                base_task: TaskDynamics, nud_task: np.ndarray, q: np.ndarray, rd: Dynamics,
-                dt: float) -> BaseCommand:
+                shaping: ZmpShapingInput, base_task: TaskDynamics, nud_task: np.ndarray,
+                q: np.ndarray, rd: Dynamics, dt: float) -> BaseCommand:
         """Base accelerations that put the predicted ZMP at the target.
 
         The ZMP in base_link is ``COM + R nud + r0`` (core/zmp_feedforward.py), affine in the
@@ -92,7 +92,7 @@ class ZmpShaping:
         r0_x, r0_y = r0.tolist()
         free_x = task_x - (g00 * base_x + g01 * base_y) + r0_x + com_x
         free_y = task_y - (g10 * base_x + g11 * base_y) + r0_y + com_y
-        zmp_measured = base_cmd.zmp_measured
+        zmp_measured = shaping.measured
         if zmp_measured is not None:
             zmp_measured = (float(zmp_measured[0]), float(zmp_measured[1]))
             if not (math.isfinite(zmp_measured[0]) and math.isfinite(zmp_measured[1])):
@@ -120,7 +120,7 @@ class ZmpShaping:
         # ZMP: a static error can only be removed by moving the base under the COM; asked of
         # the dynamic shift, it would be a sustained acceleration (and the reach of the arm
         # an undamped spring: in the tip-over scenario the base ran off at 1.2 m/s).
-        final_x, final_y = float(base_cmd.zmp_target[0]), float(base_cmd.zmp_target[1])
+        final_x, final_y = float(shaping.target[0]), float(shaping.target[1])
         k = min(1.0, dt / cfg.zmp_target_approach) if cfg.zmp_target_approach > 0 else 1.0
         goal_x, goal_y = self._zmp_goal
         goal_x += (final_x - goal_x) * k
@@ -174,8 +174,7 @@ class ZmpShaping:
         self._zmp_predicted = (free_x + g00 * a_x + g01 * a_y, free_y + g10 * a_x + g11 * a_y)
         v_ref_x, v_ref_y = self._v_shaped
         self._v_shaped = (v_ref_x + a_x * dt, v_ref_y + a_y * dt)
-        return BaseCommand(v0=v_ref_x, psi0_dot=v_ref_y, v0_dot=a_x, psi0_ddot=a_y,
-                           zmp_shaping=True, zmp_target=base_cmd.zmp_target)
+        return BaseCommand(v0=v_ref_x, psi0_dot=v_ref_y, v0_dot=a_x, psi0_ddot=a_y)
 
     def _reach(self, obs: Observation, rd: Dynamics) -> tuple[float, float, float, float]:
         """The tool's horizontal reach [m] from the arm's mount, its bearing from the heading

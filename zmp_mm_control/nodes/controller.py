@@ -456,7 +456,7 @@ class ControllerNode(Node):
             if self._idle_hold is None:
                 self._idle_hold = self.core.hold_reference(obs)
             reference = self._idle_hold
-        base_command = None
+        base_command = shaping = None
         if zmp_stale:
             # stale ZMP: brake the base at a bounded deceleration (a step to zero speed pitches
             # a top-heavy robot onto its casters) and hold the tool
@@ -470,9 +470,9 @@ class ControllerNode(Node):
             if self.values['use_zmp']:
                 self._zmp_latest = inputs['zmp']
             if self._stability_active() and reference is not None:
-                base_command = self.stability.command(inputs['zmp'], inputs['com'],
-                                                      reference, float(odom[0][2]), stamp)
-        command = self.core.step(obs, reference, base_command, self.dt)
+                base_command, shaping = self.stability.command(
+                    inputs['zmp'], inputs['com'], reference, float(odom[0][2]), stamp)
+        command = self.core.step(obs, reference, base_command, self.dt, shaping)
         if idle and command.mode == 'tracking':
             command.mode = 'hold'
         if stale and command.mode != 'brake':

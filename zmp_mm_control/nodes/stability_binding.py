@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.base_stabilizer import stabilizing_base_command
-from ..core.controller import BaseCommand, Reference
+from ..core.controller import BaseCommand, Reference, ZmpShapingInput
 from ..core.parameter_tables import STABILITY
 from ..core.stability import StabilityController, StabilityGains
 from ..core.support_polygon import support_polygon_from_urdf
@@ -32,7 +32,7 @@ class StabilityBinding:
         self._values = dict(values)
         self.zmp_shaping = bool(declare_parameters(node, [ParameterSpec(
             'zmp_shaping', True, 'true: the base accelerations that hold the predicted ZMP at '
-            'zmp_des (core/controller.py); false: eqs. 28-30 as published [-]', is_bool,
+            'zmp_des (core/zmp_shaping.py); false: eqs. 28-30 as published [-]', is_bool,
             read_only=True)])['zmp_shaping'])
         self.controller = StabilityController(self._gains(self._values), self.polygon)
         self._last_stamp = None
@@ -64,7 +64,7 @@ class StabilityBinding:
         self._values = values
 
     def command(self, zmp_base: np.ndarray, com_base: np.ndarray, reference: Reference,
-                yaw: float, stamp_ns: int) -> BaseCommand:
+                yaw: float, stamp_ns: int) -> tuple[BaseCommand, ZmpShapingInput | None]:
         dt = None if self._last_stamp is None else max((stamp_ns - self._last_stamp) * 1e-9,
                                                         1e-9)
         self._last_stamp = stamp_ns

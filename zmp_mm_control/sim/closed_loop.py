@@ -191,11 +191,12 @@ class ClosedLoop:
             est = self.estimate = self.observer.update(q, v, tau_arm, self.dt,
                                                        state.velocity[7:9])
             base_cmd: BaseCommand | None = None
+            shaping = None
             if self.stability is not None and reference is not None:
-                base_cmd = stabilizing_base_command(self.stability, est.zmp_selected_base,
-                                                    est.com_base, reference, obs.base_pose[2],
-                                                    self.dt, self.zmp_shaping)
-            cmd = self.controller.step(obs, reference, base_cmd, self.dt)
+                base_cmd, shaping = stabilizing_base_command(
+                    self.stability, est.zmp_selected_base, est.com_base, reference,
+                    obs.base_pose[2], self.dt, self.zmp_shaping)
+            cmd = self.controller.step(obs, reference, base_cmd, self.dt, shaping)
             if sample is not None:
                 log.t.append(state.t)
                 log.ref_position.append(sample.position)
