@@ -2,7 +2,7 @@
 realtime answering at once with the newest inputs at or before the state, stale ones named."""
 import pytest
 
-from zmp_mm_control.core.input_sync import REPEAT, InputSync, Tick
+from zmp_mm_control.core.input_sync import REPEAT, InputSync, StampPairer, Tick
 
 MS = 1_000_000
 REQ = ('state', 'odom', 'zmp', 'com')
@@ -106,3 +106,34 @@ def test_bad_configurations_are_refused():
         InputSync('fast', ('state', 'odom'), 1)
     with pytest.raises(ValueError, match="'odom'"):
         InputSync('lockstep', ('state',), 1)
+
+
+def test_stamp_pairer_pairs_by_exact_stamp_and_names_what_it_drops():
+    p = StampPairer(window=3)
+    assert p.arrive(1 * MS, 'joint', 'j1') == ('wait', None, [])
+    assert p.arrive(1 * MS, 'odom', 'o1') == ('pair', ('j1', 'o1'), [])
+    p.processed(1 * MS)
+    # the lockstep plant re-sends the state just processed: answer again; its odometry: nothing
+    assert p.arrive(1 * MS, 'joint', 'j1') == ('repeat', None, [])
+    assert p.arrive(1 * MS, 'odom', 'o1') == ('wait', None, [])
+    action, _, drops = p.arrive(0, 'joint', 'old')
+    assert action == 'wait' and drops[0][0] == 'out_of_order'
+    # odometry first, two joints of one stamp, then a pair that purges older unpaired ones
+    assert p.arrive(2 * MS, 'odom', 'o2')[0] == 'wait'
+    assert p.arrive(3 * MS, 'joint', 'j3')[0] == 'wait'
+    action, _, drops = p.arrive(3 * MS, 'joint', 'j3b')
+    assert action == 'wait' and drops == [('inconsistent', 'two joint messages stamped '
+                                           f'{3 * MS} ns')]
+    action, pair, drops = p.arrive(4 * MS, 'odom', 'o4')
+    assert action == 'wait'
+    action, pair, drops = p.arrive(4 * MS, 'joint', 'j4')
+    assert action == 'pair' and pair == ('j4', 'o4')
+    assert sorted(d[0] for d in drops) == ['unpaired', 'unpaired']   # o2 and j3 never paired
+
+
+def test_stamp_pairer_bounds_what_waits():
+    p = StampPairer(window=2)
+    drops = [d for k in range(5) for d in p.arrive(k * MS, 'joint', k)[2]]
+    assert [d[0] for d in drops] == ['unpaired'] * 3
+    with pytest.raises(ValueError, match='kind'):
+        p.arrive(9, 'zmp', None)

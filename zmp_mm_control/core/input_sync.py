@@ -144,3 +144,58 @@ class InputSync:
         for pending in self._pending.values():
             while pending and next(iter(pending)) <= stamp:
                 pending.popitem(last=False)
+
+
+class StampPairer:
+    """Joints and odometry paired by exact stamp (the ZMP observer's pairing).
+
+    ``arrive(t_ns, kind, value)`` -> (action, pair, drops): action 'pair' with (joints, odom)
+    of one stamp, newer than the last processed; 'repeat': the joints of the stamp processed
+    last came again (the lockstep plant re-publishing the state it waits on: answer again, no
+    second update); 'wait': kept until its partner comes, or ignored. ``drops`` lists (kind,
+    reason) of what was thrown away: 'out_of_order' (not newer than the last processed),
+    'inconsistent' (a second message of a kind with one stamp), 'unpaired' (no partner within
+    `window` messages, or older than a stamp that was paired). ``processed(t_ns)`` once a pair
+    is used.
+    """
+
+    KINDS = ('joint', 'odom')
+
+    def __init__(self, window: int):
+        self.window = int(window)
+        self._pending: dict[str, dict] = {k: {} for k in self.KINDS}
+        self.last_ns: int | None = None
+
+    def processed(self, t_ns: int) -> None:
+        self.last_ns = int(t_ns)
+
+    def arrive(self, t_ns: int, kind: str, value) -> tuple[str, tuple | None, list]:
+        if kind not in self._pending:
+            raise ValueError(f"kind must be one of {self.KINDS}, got {kind!r}")
+        drops: list[tuple[str, str]] = []
+        if t_ns == self.last_ns:
+            return ('repeat' if kind == 'joint' else 'wait'), None, drops
+        if self.last_ns is not None and t_ns <= self.last_ns:
+            drops.append(('out_of_order', f'{kind} stamped {t_ns} ns is not newer than the '
+                          f'last processed state ({self.last_ns} ns)'))
+            return 'wait', None, drops
+        mine = self._pending[kind]
+        other = self._pending['odom' if kind == 'joint' else 'joint']
+        partner = other.pop(t_ns, None)
+        if partner is None:
+            if t_ns in mine:
+                drops.append(('inconsistent', f'two {kind} messages stamped {t_ns} ns'))
+            mine[t_ns] = value
+            while len(mine) > self.window:
+                oldest = min(mine)
+                del mine[oldest]
+                drops.append(('unpaired', f'{kind} stamped {oldest} ns found no partner within '
+                              f'{self.window} messages'))
+            return 'wait', None, drops
+        pair = (value, partner) if kind == 'joint' else (partner, value)
+        for table, what in ((self._pending['joint'], 'joint_states'),
+                            (self._pending['odom'], 'odom')):
+            for stale in [s for s in table if s < t_ns]:
+                del table[stale]
+                drops.append(('unpaired', f'{what} stamped {stale} ns never found its partner'))
+        return 'pair', pair, drops

@@ -34,6 +34,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ..core.input_sync import StampPairer
 from ..core.model import ARM_JOINTS, WHEEL_JOINTS, RobotModel, yaw_from_quaternion
 from ..core.parameter_tables import ZMP_OBSERVER
 from ..core.support_polygon import force_angle_from_zmp, support_polygon_from_urdf
@@ -115,11 +116,7 @@ class ZmpObserverNode(Node):
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
         self._marker_period_ns = self._marker_period(self._params['marker_rate'])
-        self._window = int(self._params['pairing_window'])
-
-        self._joints: dict[int, JointState] = {}
-        self._odoms: dict[int, Odometry] = {}
-        self._last_ns: int | None = None
+        self.pairer = StampPairer(int(self._params['pairing_window']))
         self._last_outputs = None   # the answer to the last state, re-sent if it repeats
         self._last_marker_ns: int | None = None
         self._index_cache: tuple | None = None
@@ -168,7 +165,7 @@ class ZmpObserverNode(Node):
         self.observer.set_params(params)
         self._params = merged
         self._marker_period_ns = self._marker_period(merged['marker_rate'])
-        self._window = int(merged['pairing_window'])
+        self.pairer.window = int(merged['pairing_window'])
 
     # -- input ----------------------------------------------------------------------------
     # The subscriptions take the serialized messages and read the numbers with ros/cdr.py
@@ -181,8 +178,7 @@ class ZmpObserverNode(Node):
             self._from_serialized(data, JointState, self._on_joint_states)
             return
         self.counts['joint_states'] += 1
-        self._arrived(stamp, (names, position, velocity, effort), self._joints, self._odoms,
-                      'joint')
+        self._arrived(stamp, (names, position, velocity, effort), 'joint')
 
     def _on_odom_raw(self, data: bytes) -> None:
         try:
@@ -191,7 +187,7 @@ class ZmpObserverNode(Node):
             self._from_serialized(data, Odometry, self._on_odom)
             return
         self.counts['odom'] += 1
-        self._arrived(stamp, tuple(odom), self._odoms, self._joints, 'odom')
+        self._arrived(stamp, tuple(odom), 'odom')
 
     def _from_serialized(self, data: bytes, msg_type, callback) -> None:
         try:
@@ -204,8 +200,7 @@ class ZmpObserverNode(Node):
     def _on_joint_states(self, msg: JointState) -> None:
         self.counts['joint_states'] += 1
         self._arrived(stamp_to_ns(msg.header.stamp),
-                      (tuple(msg.name), msg.position, msg.velocity, msg.effort),
-                      self._joints, self._odoms, 'joint')
+                      (tuple(msg.name), msg.position, msg.velocity, msg.effort), 'joint')
 
     def _on_odom(self, msg: Odometry) -> None:
         self.counts['odom'] += 1
@@ -214,34 +209,22 @@ class ZmpObserverNode(Node):
         self._arrived(stamp_to_ns(msg.header.stamp),
                       ((p.x, p.y, p.z), (o.x, o.y, o.z, o.w),
                        (tw.linear.x, tw.linear.y, tw.linear.z),
-                       (tw.angular.x, tw.angular.y, tw.angular.z)),
-                      self._odoms, self._joints, 'odom')
+                       (tw.angular.x, tw.angular.y, tw.angular.z)), 'odom')
 
-    def _arrived(self, t_ns: int, msg, mine: dict, other: dict, what: str) -> None:
-        if t_ns == self._last_ns and what == 'joint' and self._last_outputs is not None:
-            # The lockstep plant re-publishes a state it is still waiting on (a late joiner
-            # may have missed our answer): answer again, the same, without a second update.
-            self._publish_answer(*self._last_outputs)
+    def _arrived(self, t_ns: int, msg, what: str) -> None:
+        """Pairing in core/input_sync.py (StampPairer); here: drop counts and the answer."""
+        action, pair, drops = self.pairer.arrive(t_ns, what, msg)
+        for kind, reason in drops:
+            self._drop(kind, reason)
+        if action == 'repeat':
+            if self._last_outputs is not None:
+                # the lockstep plant re-publishes a state it is still waiting on (a late
+                # joiner may have missed our answer): answer again, the same
+                self._publish_answer(*self._last_outputs)
             return
-        if t_ns == self._last_ns:
+        if action != 'pair':
             return
-        if self._last_ns is not None and t_ns <= self._last_ns:
-            self._drop('out_of_order', f'{what} stamped {t_ns} ns is not newer than the last '
-                       f'processed state ({self._last_ns} ns)')
-            return
-        partner = other.pop(t_ns, None)
-        if partner is None:
-            if t_ns in mine:
-                self._drop('inconsistent', f'two {what} messages stamped {t_ns} ns')
-            mine[t_ns] = msg
-            while len(mine) > self._window:
-                oldest = min(mine)
-                del mine[oldest]
-                self._drop('unpaired', f'{what} stamped {oldest} ns found no partner within '
-                           f'{self._window} messages')
-            return
-        joints, odom = (msg, partner) if what == 'joint' else (partner, msg)
-        self._purge_older_than(t_ns)
+        joints, odom = pair
         start = time.perf_counter()
         try:
             self.process(t_ns, joints, odom)
@@ -249,12 +232,6 @@ class ZmpObserverNode(Node):
             self._drop(exc.kind, str(exc))
             return
         self._cost_us.append((time.perf_counter() - start) * 1e6)
-
-    def _purge_older_than(self, t_ns: int) -> None:
-        for table, what in ((self._joints, 'joint_states'), (self._odoms, 'odom')):
-            for stale in [s for s in table if s < t_ns]:
-                del table[stale]
-                self._drop('unpaired', f'{what} stamped {stale} ns never found its partner')
 
     def _drop(self, kind: str, reason: str) -> None:
         self.counts[kind] += 1
@@ -315,12 +292,13 @@ class ZmpObserverNode(Node):
     # -- output ---------------------------------------------------------------------------
     def process(self, t_ns: int, joints: JointState, odom: Odometry):
         q, v, tau, wheel_rates = self.state_from_messages(joints, odom)
-        dt = 0.0 if self._last_ns is None else (t_ns - self._last_ns) * 1e-9
+        last = self.pairer.last_ns
+        dt = 0.0 if last is None else (t_ns - last) * 1e-9
         try:
             est = self.observer.update(q, v, tau, dt, wheel_rates)
         except ValueError as exc:
             raise BadInput('inconsistent', str(exc)) from exc
-        self._last_ns = t_ns
+        self.pairer.processed(t_ns)
         self.counts['processed'] += 1
         sec, nanosec = divmod(t_ns, 1_000_000_000)
         # /zmp and /com every state (the controller waits for them); /zmp/classic, /stability
