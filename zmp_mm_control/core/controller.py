@@ -277,22 +277,34 @@ class WholeBodyController:
         command.compute_time = time.perf_counter() - start
         return command
 
-    def brake(self, obs: Observation, reason: str) -> Command:
-        """The defined safe command: arm gravity-compensated and damped, wheels braked."""
+    def reconfigure(self, config: ControllerConfig) -> None:
+        """New gains and limits from the next tick on (validated first: a bad config raises
+        ValueError naming the culprit and changes nothing)."""
+        config.validate()
+        self.config = config
+        self.wheel_controller.K_v = config.wheel_velocity_gain
+        self.dob.cutoff = config.dob_cutoff
+        self.shaping.set_band(config.zmp_band)
+
+    def brake(self, obs: Observation, reason: str, dt: float = 1e-3,
+              arm_gravity: bool = True) -> Command:
+        """The defined safe command: wheels braked; the arm damped and gravity-compensated
+        (`arm_gravity` False: only damped, limp), rate-limited from the last command."""
         cfg = self.config
         effort = np.zeros(9)
+        tau_g = np.zeros(7)
         try:
-            q = self._q(obs)
-            tau_g = self.model.gravity_torques(q)[ARM]
-            if not np.all(np.isfinite(tau_g)):
-                tau_g = np.zeros(7)
+            if arm_gravity:
+                tau_g = self.model.gravity_torques(self._q(obs))[ARM]
+                if not np.all(np.isfinite(tau_g)):
+                    tau_g = np.zeros(7)
         except Exception:   # the safe command must never raise
             tau_g = np.zeros(7)
         arm_v = np.nan_to_num(np.asarray(obs.arm_velocity, float))
         wheel_v = np.nan_to_num(np.asarray(obs.wheel_velocity, float))
         effort[:7] = tau_g - cfg.brake_arm_damping * arm_v
         effort[7:] = -cfg.brake_wheel_damping * wheel_v
-        effort, saturated = self._limit(effort, 1e-3)
+        effort, saturated = self._limit(effort, dt)
         self._hold = None
         self.dob.reset()
         self._breakaway = None

@@ -31,7 +31,8 @@ class ZmpShaping:
     def __init__(self, model: RobotModel, mount_x: float, polygon_vertices, zmp_band: float):
         self.model = model
         self.mount_x = float(mount_x)        # [m] the arm's mount on base_link's x axis
-        self._band_box = _band_box(polygon_vertices, zmp_band)
+        self._vertices = np.asarray(polygon_vertices, float)
+        self._band_box = _band_box(self._vertices, zmp_band)
         # (x, y) float pairs (base_link [m], or [m/s, rad/s] for v)
         self._v_shaped: tuple | None = None
         self._zmp_predicted: tuple | None = None
@@ -46,6 +47,10 @@ class ZmpShaping:
         self.predicted_zmp: tuple | None = None
         self.projected_reach = (0.0, 0.0)
         self.band_active = False        # the ZMP target was moved into the safety band
+
+    def set_band(self, zmp_band: float) -> None:
+        """The safety band [m] the predicted ZMP is kept inside the support polygon by."""
+        self._band_box = _band_box(self._vertices, zmp_band)
 
     def begin_plan(self) -> None:
         """A new plan starts: the reach loops keep the tool's reach and bearing of now."""

@@ -224,9 +224,7 @@ class ControllerNode(Node):
                 config = self._config(changed)
             except ValueError as exc:
                 raise ParameterError(str(exc)) from None
-            self.core.config = config
-            self.core.wheel_controller.K_v = config.wheel_velocity_gain
-            self.core.dob.cutoff = config.dob_cutoff
+            self.core.reconfigure(config)
         if self.stability is not None:
             try:
                 self.stability.update_parameters(changed)
@@ -502,14 +500,8 @@ class ControllerNode(Node):
     def _safe_mode(self, obs: Observation) -> Command:
         """After a tip: wheels braked; the arm gravity-compensated and damped ('hold') or only
         damped ('limp')."""
-        last = self.core._last_effort     # limp: rate-limited from the last command sent,
-        command = self.core.brake(obs, f'the plant reports tipped: {self._tipped}')
-        if self.values['tip_response'] == 'limp':
-            self.core._last_effort = last     # not from the hold effort computed just now
-            effort = command.effort.copy()
-            effort[:7] = -self.core.config.brake_arm_damping * np.nan_to_num(obs.arm_velocity)
-            command.effort, _ = self.core._limit(effort, self.dt)
-        return command
+        return self.core.brake(obs, f'the plant reports tipped: {self._tipped}', self.dt,
+                               arm_gravity=self.values['tip_response'] != 'limp')
 
     def _publish(self, stamp: int, command: Command) -> None:
         msg = self._cmd_msg
