@@ -35,3 +35,18 @@ def test_bad_decelerations_are_refused():
             StaleZmpStop(bad, 1.0)
         with pytest.raises(ValueError, match='angular_deceleration'):
             StaleZmpStop(1.0, bad)
+
+
+def test_tick_holds_the_pose_of_when_it_went_stale_and_forgets_it_after():
+    stop = StaleZmpStop(0.5, 2.0)
+    poses = iter(['pose at 10 ms', 'pose at 50 ms'])
+    assert stop.tick(5 * MS, False, (0.3, 0.0), lambda: next(poses)) == (None, None)
+    held, cmd = stop.tick(10 * MS, True, (0.3, 0.0), lambda: next(poses))
+    assert held == 'pose at 10 ms' and cmd.v0 == 0.3
+    held, cmd = stop.tick(20 * MS, True, (9.9, 9.9), lambda: next(poses))
+    assert held == 'pose at 10 ms' and cmd.v0 == pytest.approx(0.3 - 0.5 * 0.01)
+    assert stop.tick(30 * MS, False, (0.0, 0.0), lambda: next(poses)) == (None, None)
+    assert not stop.active and stop.hold is None
+    assert stop.tick(50 * MS, True, (0.0, 0.0), lambda: next(poses))[0] == 'pose at 50 ms'
+    assert StaleZmpStop.aborts(True, True)
+    assert not StaleZmpStop.aborts(True, False) and not StaleZmpStop.aborts(False, True)

@@ -4,13 +4,15 @@
 - stale ZMP / COM: the plan is aborted, the tool held where it is and the base brought to a
   stop at a bounded deceleration (a step to zero speed pitches a top-heavy robot onto its
   casters); the controller never steers the base on old ZMP data. ``StaleZmpStop`` is that
-  stop: ``command(stamp, base_velocity)`` every stale tick, ``clear()`` once the ZMP is back.
+  stop: ``tick(stamp, stale, base_velocity, hold_now)`` every tick says what to track and the
+  base command while the ZMP is stale (None, None once it is back).
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
-from .types import BaseCommand
+from .types import BaseCommand, Reference
 
 
 class StaleZmpStop:
@@ -26,6 +28,7 @@ class StaleZmpStop:
         self.deceleration = float(deceleration)
         self.angular_deceleration = float(angular_deceleration)
         self._from: tuple | None = None     # (stamp [ns], v0 [m/s], psi0_dot [rad/s])
+        self.hold: Reference | None = None  # the tool pose held while the ZMP is stale
 
     @property
     def active(self) -> bool:
@@ -33,6 +36,24 @@ class StaleZmpStop:
 
     def clear(self) -> None:
         self._from = None
+        self.hold = None
+
+    @staticmethod
+    def aborts(stale: bool, executing: bool) -> bool:
+        """A plan executing when the ZMP goes stale is aborted (not resumed afterwards)."""
+        return stale and executing
+
+    def tick(self, stamp: int, stale: bool, base_velocity,
+             hold_now: Callable[[], Reference]) -> tuple[Reference | None, BaseCommand | None]:
+        """(reference to track, base command) while the ZMP is stale: the tool held where it
+        was when it went stale (`hold_now()` then), the base ramped down; (None, None) when it
+        is not (and the stop forgotten)."""
+        if not stale:
+            self.clear()
+            return None, None
+        if self.hold is None:
+            self.hold = hold_now()
+        return self.hold, self.command(stamp, base_velocity)
 
     def command(self, stamp: int, base_velocity) -> BaseCommand:
         """The base command at `stamp` [ns]; the first call fixes the ramp's start from the

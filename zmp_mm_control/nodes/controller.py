@@ -150,7 +150,6 @@ class ControllerNode(Node):
         self._tracked: Reference | None = None   # the last tick's reference
         self.zmp_stop = StaleZmpStop(float(self.values['base_stop_deceleration']),
                                      float(self.values['stop_angular_deceleration']))
-        self._zmp_hold = None         # the tool pose held while the ZMP is stale
         self._zmp_latest = None       # the last tick's ZMP (base_link [m]) for the scaling
 
         self.pub_cmd = self.create_publisher(JointState, 'joint_commands', STATE_QOS)
@@ -439,7 +438,7 @@ class ControllerNode(Node):
             return
         zmp_stale = self.values['use_zmp'] and (inputs.get('zmp') is None
                                                 or inputs.get('com') is None)
-        if zmp_stale and self.plan_executor.progress().state == EXECUTING:
+        if self.zmp_stop.aborts(zmp_stale, self.plan_executor.progress().state == EXECUTING):
             self.plan_executor.abort(f'stale inputs: {stale}')
         sample = (self.plan_executor.reference(stamp, self._signals(obs), self.dt)
                   if self.values['use_reference'] else None)
@@ -454,17 +453,13 @@ class ControllerNode(Node):
             if self._idle_hold is None:
                 self._idle_hold = self.core.hold_reference(obs)
             reference = self._idle_hold
-        base_command = shaping = None
-        if zmp_stale:
-            # stale ZMP: brake the base at a bounded deceleration (a step to zero speed pitches
-            # a top-heavy robot onto its casters) and hold the tool
-            base_command = self.zmp_stop.command(stamp, odom[1])
-            if self._zmp_hold is None:
-                self._zmp_hold = self.core.hold_reference(obs)
-            reference = self._zmp_hold
+        shaping = None
+        # stale ZMP: the tool held, the base ramped to rest (core/supervisor.py)
+        held, base_command = self.zmp_stop.tick(stamp, zmp_stale, odom[1],
+                                                lambda: self.core.hold_reference(obs))
+        if held is not None:
+            reference = held
         else:
-            self.zmp_stop.clear()
-            self._zmp_hold = None
             if self.values['use_zmp']:
                 self._zmp_latest = inputs['zmp']
             if self._stability_active() and reference is not None:
@@ -475,7 +470,7 @@ class ControllerNode(Node):
             command.mode = 'hold'
         if stale and command.mode != 'brake':
             command.reason = f'stale inputs: {stale}'
-            if self._zmp_hold is not None and command.mode == 'tracking':
+            if self.zmp_stop.hold is not None and command.mode == 'tracking':
                 command.mode = 'hold'
         # what was tracked, for /reference (read only when someone subscribes)
         self._tracked = reference if reference is not None else self.core.held_reference
