@@ -1,10 +1,10 @@
 """WholeBodyController.reconfigure (gains at run time) and brake's limp arm (the tip safe mode)."""
 import numpy as np
 import pytest
-from test_take_over import ARM_HOME
 
 from zmp_mm_control.core.controller import ControllerConfig, Observation, WholeBodyController
 from zmp_mm_control.core.model import RobotModel
+from zmp_mm_control.core.reachability import HOME_ARM as ARM_HOME
 
 
 @pytest.fixture(scope='module')
