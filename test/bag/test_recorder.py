@@ -68,7 +68,8 @@ def test_records_every_message_at_1khz_and_closes_on_signal(graph, probe, tmp_pa
         recorder.send(signal.SIGINT)       # close the bag to say which stamps are missing
         wait_exit(recorder, 15)
         topic = next(iter(short))
-        got = {stamp_ns(m.header.stamp) // 10**6 for _, _, m in BagReader(bag).messages([topic])}
+        got = {stamp_ns(m.header.stamp if hasattr(m, 'header') else m.clock) // 10**6
+               for _, _, m in BagReader(bag).messages([topic])}
         missing = sorted(set(range(1, 1501)) - got)
         pytest.fail(f'recorded (of published) {short}; {topic} stamps missing [ms]: '
                     f'{missing[:40]}{" ..." if len(missing) > 40 else ""}\n'

@@ -145,22 +145,29 @@ def goal_msg(start: Transform, offset) -> MultiDOFJointTrajectory:
 
 
 def send_goal(probe, start: Transform, offset, timeout: float = 30.0) -> str:
-    """Publish a goal and wait for it to be accepted; its goal id."""
+    """Publish a goal and wait for it to be accepted; its goal id. A NO_STATE rejection (the
+    generator has not heard the state yet: its subscription matched late on a loaded machine)
+    is answered as a client would, by sending the goal again (up to 10 times, 0.5 s apart)."""
     pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
     assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
-    seen = len(probe.messages['/trajectory_status'])
-    pub.publish(goal_msg(start, offset))
+    for _attempt in range(10):
+        seen = len(probe.messages['/trajectory_status'])
+        pub.publish(goal_msg(start, offset))
+        verdict = {}
 
-    def accepted():
-        for m in probe.messages['/trajectory_status'][seen:]:
-            v = status_values(m)
-            if v.get('state') in ('accepted', 'executing'):
-                return v.get('goal_id')
-            assert v.get('state') != 'rejected', v
-        return None
-    assert probe.spin_until(lambda: accepted() is not None, timeout), \
-        probe.messages['/trajectory_status'][-1:]
-    return accepted()
+        def answered(seen=seen, verdict=verdict):
+            for m in probe.messages['/trajectory_status'][seen:]:
+                v = status_values(m)
+                if v.get('state') in ('accepted', 'executing', 'rejected'):
+                    verdict.update(v)
+                    return True
+            return False
+        assert probe.spin_until(answered, timeout), probe.messages['/trajectory_status'][-1:]
+        if verdict.get('state') != 'rejected':
+            return verdict.get('goal_id')
+        assert verdict.get('code') == 'NO_STATE', verdict
+        probe.spin_for(0.5)
+    raise AssertionError(f'goal rejected NO_STATE 10 times: {verdict}')
 
 
 def arrays(msgs, field: str) -> tuple[np.ndarray, np.ndarray]:

@@ -29,6 +29,11 @@ DURATION = 1.8            # [s sim] the 5 cm goal runs from 1.0 s to ~1.45 s
 DT_NS = 1_000_000
 # published on wall-clock timers: their number of messages differs from run to run
 WALL_TIMED = ('/plant/status', '/controller/status', '/zmp_observer/status', '/diagnostics')
+# published only while someone listens (the nodes skip the cost otherwise): a recorder whose
+# reader the node's writer matched a little late (DDS discovery on a loaded machine) starts
+# them later in that run; from the later start on they are every tick and identical
+LISTENED = ('/controller/ee_pose', '/controller/ee_twist', '/controller/base_command',
+            '/controller/base_acceleration', '/reference', '/zmp/classic', '/stability')
 UNSTAMPED = ('/robot_description',)
 _STAMP = struct.Struct('<iI')
 
@@ -167,6 +172,18 @@ def test_two_lockstep_runs_give_the_same_bag(ros_domain, tmp_path):
         if topic == '/goal_trajectory':
             assert ma == mb and len(ma) == 1, (len(ma), len(mb))
             report.append(f'{topic}: the goal, identical')
+            continue
+        if topic in LISTENED and len(ma) > 2:
+            sb = stamps(mb)
+            for s in (sa, sb):
+                assert s == list(range(s[0], s[-1] + DT_NS, DT_NS)), (topic, s[:5])
+                assert s[-1] >= end - DT_NS, (topic, s[-1])
+            t0 = max(sa[0], sb[0])
+            tail_a = [m for m, s in zip(ma, sa, strict=True) if s >= t0]
+            tail_b = [m for m, s in zip(mb, sb, strict=True) if s >= t0]
+            assert tail_a == tail_b, (topic, len(tail_a), len(tail_b))
+            report.append(f'{topic}: from {sa[0] * 1e-9:.3f} / {sb[0] * 1e-9:.3f} s every tick, '
+                          f'{len(tail_a)} identical from {t0 * 1e-9:.3f} s')
             continue
         if topic in ('/markers', '/planned_trajectory', '/tf', '/tf_static'):   # no tick stamps
             pass
