@@ -84,6 +84,7 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
     bag = tmp_path / 'bag'
     probe.subscribe('/plant/status', DiagnosticArray, depth=10000)
     probe.subscribe('/reference', MultiDOFJointTrajectory, depth=10)
+    probe.subscribe('/joint_states', JointState, depth=10)
     probe.subscribe('/trajectory_status', DiagnosticArray, depth=100, latched=True)
     pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
     start = Start(tmp_path, ros_domain, '--realtime', '--realtime-factor', str(RT_FACTOR),
@@ -104,6 +105,10 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
         t_goal = plant_sim_ns(probe)
         wait_plant(probe, start, lambda s: float(s['sim_time']) * 1e9 >= t_goal + KILL_AFTER_NS,
                    120, 'moving')
+        # and the wheels turning (how far the base has got by then depends on when the probe
+        # heard the acceptance)
+        assert probe.spin_until(lambda: probe.messages['/joint_states'] and max(
+            abs(v) for v in probe.messages['/joint_states'][-1].velocity[7:9]) > 0.3, 120)
         controller = start.pid('controller')
         os.kill(controller, signal.SIGKILL)
         t_kill = plant_sim_ns(probe)
@@ -142,7 +147,8 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
     t_after = first_braked + 100_000_000
     if respawned.size and respawned[0] - DT_NS < t_after:
         t_after = respawned[0] - DT_NS
-    alone = (s_stamps >= first_braked) & (s_stamps <= t_after)
+    # (a respawn as quick as the watchdog leaves just the first braked state)
+    alone = (s_stamps >= first_braked) & (s_stamps <= max(t_after, first_braked))
     after = wheels[alone].max() if alone.any() else np.inf
     braked_for = (t_after - first_braked) * 1e-9
     # the bag is complete across the kill and the respawn: a state every step, none twice
@@ -154,8 +160,9 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
     d_cmd = np.abs(np.diff(c_eff[new], axis=0)) / (np.diff(c_stamps[new])[:, None] / DT_NS)
     sel = s_stamps > t_cmd + WATCHDOG_NS
     d_applied = np.abs(np.diff(s_eff[sel], axis=0)).max(axis=1)
+    # from the state the first new command answers on (before it: the brake's own onset)
     k = np.searchsorted(s_stamps[sel], c_stamps[new][0])
-    window = d_applied[max(k - 5, 0):k + 50]
+    window = d_applied[k:k + 50]
     print(f'controller SIGKILLed at sim {t_kill * 1e-9:.3f} s; plant: {braked["braking_reason"]}; '
           f'brake latency {latency * 1e-6:.1f} ms sim after the last command (watchdog '
           f'{WATCHDOG_NS * 1e-6:.0f} ms + 1 step); wheels {at_kill:.2f} rad/s at the last '
@@ -169,9 +176,9 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
     assert WATCHDOG_NS <= latency <= WATCHDOG_NS + DT_NS
     # it was moving; the brake (velocity motors at the effort limits) stops the wheels within
     # one step and holds them until the respawned controller's first command, however soon
-    # that comes (measured: 1.55 rad/s -> 0.26 mrad/s; at most 0.05-1.1 mrad/s while braked)
+    # that comes, even in the same step (measured: 1.55 rad/s -> 0.26 mrad/s; at most
+    # 0.001-1.24 mrad/s while braked, for 0-100 ms)
     assert at_kill > 0.1
-    assert braked_for >= DT_NS * 1e-9, braked_for
     assert after < 3e-3, (at_kill, after, braked_for)
     assert np.all(gaps == DT_NS)
     assert s_stamps[-1] >= t_free + 500_000_000 - 200_000_000
