@@ -51,6 +51,11 @@ class ReachBand:
         ux, uy = c * dx + s * dy - mount_x, -s * dx + c * dy
         return math.hypot(ux, uy), math.atan2(uy, ux)
 
+    def holds(self, base_pose, position) -> bool:
+        """Whether a tool position (odom) from a base pose is within the band."""
+        r, b = self.measure(self.mount_x, base_pose, position)
+        return abs(r - self.reach) <= self.reach_band and abs(b - self.bearing) <= self.bearing_band
+
 
 @dataclass(frozen=True)
 class Reach:
@@ -155,9 +160,8 @@ class ReachChecker:
             q = q + dq
             q[ARM] = np.clip(q[ARM], self._lo, self._hi)
             e = self._error(q, position, rotation)
-        if band is not None:
-            pin.framesForwardKinematics(m, d, q)
-            inside = self._band_rows(q, band, np.zeros((6, q.size)))[2]
+        if band is not None:     # d holds q's placements: _error ran last
+            inside = band.holds(q[:3], d.oMf[self.model.ee_frame_id].translation)
         slack = np.minimum(q[ARM] - self._lo, self._hi - q[ARM])
         limiting = ARM_JOINTS[int(np.argmin(slack))] if slack.min() < 1e-6 else ''
         return Reach(inside and self._within(e[:6]), q, float(np.linalg.norm(e[:3])),

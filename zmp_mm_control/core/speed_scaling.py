@@ -93,11 +93,8 @@ def joint_limit_slack(position, velocity, lower, upper, deceleration: float) -> 
     """[rad] the least distance of a joint to the limit it moves toward, less the distance it
     needs to stop at `deceleration` [rad/s^2] (to the nearer limit when at rest)."""
     q, qd = np.asarray(position, float), np.asarray(velocity, float)
-    ahead = np.where(qd > 0, np.asarray(upper) - q, q - np.asarray(lower))
-    at_rest = qd == 0
-    if at_rest.any():
-        ahead = np.where(at_rest, np.minimum(np.asarray(upper) - q, q - np.asarray(lower)),
-                         ahead)
+    up, down = np.asarray(upper) - q, q - np.asarray(lower)
+    ahead = np.where(qd > 0, up, np.where(qd < 0, down, np.minimum(up, down)))
     return float((ahead - qd * qd / (2.0 * deceleration)).min())
 
 
