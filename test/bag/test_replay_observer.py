@@ -93,7 +93,7 @@ def recorded_run(tmp_path_factory):
             pose.position.x, pose.position.y, pose.position.z)
         hold.rotation = pose.orientation
         goal_pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
-        assert probe.spin_until(lambda: goal_pub.get_subscription_count() > 0, 20)
+        assert probe.wait_matched(goal_pub, readers=2, timeout=30)   # generator and recorder
         goal_pub.publish(_goal(hold))
 
         def accepted():

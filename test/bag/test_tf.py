@@ -137,7 +137,7 @@ def recorded_bag(graph, probe, tmp_path):
     start_graph(graph, GraphOptions(scenario='paper', record=str(bag), duration=DURATION))
     assert probe.spin_until(lambda: probe.messages.get('/reference') or graph.dead(), 120), \
         [n.log_text()[-1500:] for n in graph.nodes.values()]
-    assert probe.spin_until(lambda: goal_pub.get_subscription_count() > 0, 30)
+    assert probe.wait_matched(goal_pub, readers=2, timeout=30)   # generator and recorder
     goal_pub.publish(_goal_ahead(probe.messages['/reference'][-1].points[0].transforms[0], 0.1))
 
     def sim_end():

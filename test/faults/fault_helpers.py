@@ -149,7 +149,7 @@ def send_goal(probe, start: Transform, offset, timeout: float = 30.0) -> str:
     generator has not heard the state yet: its subscription matched late on a loaded machine)
     is answered as a client would, by sending the goal again (up to 10 times, 0.5 s apart)."""
     pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
-    assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
+    assert probe.wait_matched(pub, readers=1, timeout=20.0)
     for _attempt in range(10):
         seen = len(probe.messages['/trajectory_status'])
         pub.publish(goal_msg(start, offset))

@@ -118,7 +118,7 @@ def test_command_flood_is_counted_and_dropped_and_the_goals_succeed(graph, probe
     subscribe_all(probe)
     start = hold_reference(probe)
     pub = probe.publisher('/joint_commands', JointState, depth=N_COMMANDS)
-    assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 20)
+    assert probe.wait_matched(pub, readers=1, timeout=20)
     figures = {}
 
     def tight():
@@ -216,7 +216,7 @@ def test_goal_flood_every_goal_gets_a_verdict_and_the_last_accepted_runs(graph, 
     digests = [goal_digest(goal_from_msg(m)) for m, _ in goals]
     assert len(set(digests)) == len(digests)
     pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory, depth=len(goals))
-    assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 20)
+    assert probe.wait_matched(pub, readers=1, timeout=20)
     seen = len(probe.messages['/trajectory_status'])
     t_flood = sim_now(probe)
     for msg, _ in goals:

@@ -95,7 +95,7 @@ def test_goals_at_and_beyond_the_maximum(graph, probe):
         pose.position.x, pose.position.y, pose.position.z)
     start.rotation = pose.orientation
     pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
-    assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
+    assert probe.wait_matched(pub, readers=1, timeout=20.0)
 
     def valid_after(what):
         v = verdict(probe, pub, line_goal(start, 1, step=0.05))

@@ -91,9 +91,8 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
                   '--record', str(bag), '--respawn')
     try:
         wait_plant(probe, start, lambda s: s['braking'] == 'false', 180, 'brake released')
-        assert probe.spin_until(lambda: probe.messages['/reference']
-                                and pub.get_subscription_count() > 0, 60)
-        probe.spin_for(0.3)
+        assert probe.spin_until(lambda: probe.messages['/reference'], 60)
+        assert probe.wait_matched(pub, readers=2)     # generator and recorder
         seen = len(probe.messages['/trajectory_status'])
         hold = probe.messages['/reference'][-1].points[0].transforms[0]
         pub.publish(goal_msg(hold, (0.15, 0.0, 0.0)))

@@ -60,6 +60,7 @@ def test_line_goal_tracked_through_the_node_graph(graph, probe):
     probe.subscribe('/reference', MultiDOFJointTrajectory, depth=5000)
     probe.subscribe('/ground_truth/ee_pose', PoseStamped, depth=5000)
     probe.subscribe('/clock', Clock)
+    probe.subscribe('/trajectory_status', DiagnosticArray, latched=True)
     goal_pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
     # wait for the hold reference: the generator knows the current pose; let the DOB settle
     assert probe.spin_until(lambda: len(probe.messages['/reference']) > 500
@@ -77,7 +78,13 @@ def test_line_goal_tracked_through_the_node_graph(graph, probe):
     tf.rotation = r0.rotation
     point.transforms = [tf]
     goal.points = [point]
+    assert probe.wait_matched(goal_pub, readers=1)
+    seen = len(probe.messages['/trajectory_status'])
     goal_pub.publish(goal)
+    assert probe.spin_until(lambda: any(
+        status_values(m).get('state') in ('accepted', 'executing')
+        for m in probe.messages['/trajectory_status'][seen:]), 60), \
+        [status_values(m) for m in probe.messages['/trajectory_status']]
     start_ns = stamp_to_ns(probe.messages['/clock'][-1].clock)
     # about 5 s of motion at the generator's default limits, then 1 s of rest
     assert probe.spin_until(

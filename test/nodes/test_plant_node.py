@@ -61,6 +61,7 @@ class Controller:
                                    and self.m['/plant/status']
                                    and self.pub.get_subscription_count() > 0, UP_TIMEOUT)
         assert ok, f'plant did not come up (no {states}, /plant/status or subscriber)'
+        self.probe.spin_for(1.0)     # the node's readers match our writers too (volatile)
 
     def latest_stamp(self) -> int:
         return stamp_to_ns(self.m['/joint_states'][-1].header.stamp)

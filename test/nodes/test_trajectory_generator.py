@@ -80,6 +80,7 @@ class FakePlant:
                      and self.plant_status.get_subscription_count() > 0
                      and self.joints.get_subscription_count() > 0), 20.0)
         assert ok, 'trajectory_generator did not come up'
+        self.probe.spin_for(1.0)     # the node's readers match our writers too (volatile)
 
     def publish_clock(self, t):
         self.clock.publish(Clock(clock=stamp(t)))

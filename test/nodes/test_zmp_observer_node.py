@@ -88,6 +88,7 @@ class FakePlant:
                      and self.probe.node.count_publishers('/zmp') > 0
                      and self.probe.node.count_publishers('/stability') > 0), 30.0)
         assert ok, 'zmp_observer did not come up'
+        self.probe.spin_for(1.0)     # the node's readers match our writers too (volatile)
 
     def msgs(self, topic):
         return self.probe.messages[topic]

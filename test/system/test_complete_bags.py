@@ -90,8 +90,8 @@ def _run(tmp: Path, probe, domain_id: int) -> tuple[Path, str]:
         n_status = len(probe.messages['/trajectory_status'])
         assert probe.spin_until(lambda: len(probe.messages['/reference']) > n_ref
                                 or proc.poll() is not None, 180), 'no /reference'
-        assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 30)
-        probe.spin_for(0.3)
+        # both readers: the generator (its verdict is checked) and the recorder (the bag)
+        assert probe.wait_matched(pub, readers=2, timeout=30)
         pub.publish(goal_msg(probe.messages['/reference'][-1], GOAL_STAMP_NS))
 
         def verdict():

@@ -57,6 +57,7 @@ def test_bad_goal_then_preemption_mid_run(graph, probe):
     seen = len(probe.messages['/trajectory_status'])
     bad = goal_msg(start, (0.1, 0.0, 0.0))
     bad.points[0].transforms[0].translation.y = math.nan
+    assert probe.wait_matched(pub, readers=1)
     pub.publish(bad)
     assert probe.spin_until(lambda: any(v.get('state') == 'rejected'
                                         for v in _verdicts(probe, seen)), 60)

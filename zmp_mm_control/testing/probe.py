@@ -53,6 +53,16 @@ class RosProbe:
             self.executor.spin_once(timeout_sec=0.02)
         return predicate()
 
+    def wait_matched(self, pub, readers: int = 1, timeout: float = 60.0,
+                     settle: float = 1.0) -> bool:
+        """Spin until `pub` has matched `readers` subscriptions, then `settle` s more: a
+        volatile sample reaches a reader only once the reader has matched the writer too, and
+        that side of discovery can come later on a loaded machine."""
+        if not self.spin_until(lambda: pub.get_subscription_count() >= readers, timeout):
+            return False
+        self.spin_for(settle)
+        return True
+
     def spin_for(self, seconds: float) -> None:
         self.spin_until(lambda: False, seconds)
 
