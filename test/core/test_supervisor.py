@@ -1,10 +1,13 @@
 """core.supervisor: the stale-ZMP stop ramps the base's speed and yaw rate to zero at bounded
-decelerations from what they were, and starts afresh once cleared."""
+decelerations from what they were, and starts afresh once cleared; the tip latch, the idle
+hold and the tick's label."""
 import math
 
+import numpy as np
 import pytest
 
-from zmp_mm_control.core.supervisor import StaleZmpStop
+from zmp_mm_control.core.supervisor import IdleHold, StaleZmpStop, TipLatch, label
+from zmp_mm_control.core.types import Command, Reference
 
 MS = 1_000_000
 
@@ -50,3 +53,57 @@ def test_tick_holds_the_pose_of_when_it_went_stale_and_forgets_it_after():
     assert stop.tick(50 * MS, True, (0.0, 0.0), lambda: next(poses))[0] == 'pose at 50 ms'
     assert StaleZmpStop.aborts(True, True)
     assert not StaleZmpStop.aborts(True, False) and not StaleZmpStop.aborts(False, True)
+
+
+def test_a_tip_latches_once_with_its_reason():
+    latch = TipLatch()
+    assert not latch.tipped
+    assert not latch.report({'tipped': 'false', 'tip_reason': 'x'})
+    assert latch.report({'tipped': 'true', 'tip_reason': 'base tilt 0.12 rad'}, 'msg')
+    assert latch.tipped and latch.reason == 'base tilt 0.12 rad'
+    # later reports (even of another reason, or 'false') change nothing
+    assert not latch.report({'tipped': 'true', 'tip_reason': 'wheel off'})
+    assert not latch.report({'tipped': 'false'})
+    assert latch.reason == 'base tilt 0.12 rad'
+    other = TipLatch()
+    assert other.report({'tipped': 'true'}, 'status message') and other.reason == 'status message'
+    fresh = TipLatch()
+    assert fresh.report({'tipped': 'true'}) and fresh.reason == 'tipped'
+
+
+def _ref(x):
+    return Reference(position=np.array([x, 0.0, 1.0]), quaternion=np.array([0, 0, 0, 1.0]))
+
+
+def test_the_idle_hold_is_taken_once_and_forgotten_when_a_plan_starts():
+    idle = IdleHold()
+    calls = []
+
+    def now(x):
+        return lambda: calls.append(x) or _ref(x)
+    ref, is_idle = idle.reference(None, False, now(1.0))
+    assert is_idle and ref.position[0] == 1.0
+    ref, is_idle = idle.reference(None, False, now(2.0))      # the first idle pose is kept
+    assert is_idle and ref.position[0] == 1.0 and calls == [1.0]
+    plan = _ref(5.0)
+    ref, is_idle = idle.reference(plan, True, now(3.0))
+    assert not is_idle and ref is plan and idle.hold is None
+    ref, is_idle = idle.reference(plan, False, now(3.0))
+    assert not is_idle and ref is plan
+    ref, is_idle = idle.reference(None, False, now(4.0))      # idle again: the pose of now
+    assert is_idle and ref.position[0] == 4.0 and calls == [1.0, 4.0]
+
+
+@pytest.mark.parametrize('mode, idle, stale, held, want_mode, want_reason', [
+    ('tracking', False, '', False, 'tracking', ''),
+    ('tracking', True, '', False, 'hold', ''),
+    ('tracking', False, 'zmp', True, 'hold', 'stale inputs: zmp'),
+    ('tracking', False, 'com', False, 'tracking', 'stale inputs: com'),
+    ('hold', False, 'zmp', True, 'hold', 'stale inputs: zmp'),
+    ('brake', True, 'zmp', True, 'brake', 'singular'),
+])
+def test_the_label_names_holding_and_stale_inputs(mode, idle, stale, held, want_mode,
+                                                   want_reason):
+    cmd = Command(effort=np.zeros(9), mode=mode, reason='singular' if mode == 'brake' else '')
+    out = label(cmd, idle, stale, held)
+    assert (out.mode, out.reason) == (want_mode, want_reason)

@@ -1,6 +1,9 @@
 """What the controller does when an input goes stale (realtime; docs/faults.md), on plain data.
 
 - stale state (or odometry): nothing to answer with; the plant brakes on its own watchdog.
+- the plant reports tipped: ``TipLatch`` keeps that until restart (plans refused, safe mode).
+- no plan to follow: ``IdleHold`` keeps the pose of the first idle tick as the reference, so
+  the stability controller settles the ZMP before a goal comes.
 - stale ZMP / COM: the plan is aborted, the tool held where it is and the base brought to a
   stop at a bounded deceleration (a step to zero speed pitches a top-heavy robot onto its
   casters); the controller never steers the base on old ZMP data. ``StaleZmpStop`` is that
@@ -12,7 +15,57 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from .types import BaseCommand, Reference
+from .types import BaseCommand, Command, Reference
+
+
+class TipLatch:
+    """The plant's tip report, latched: once tipped the controller stays in its safe mode
+    until it is restarted (a tipped robot is righted by hand, not by a plan)."""
+
+    def __init__(self) -> None:
+        self.reason = ''
+
+    @property
+    def tipped(self) -> bool:
+        return bool(self.reason)
+
+    def report(self, values: dict, message: str = '') -> bool:
+        """One /plant/status entry's key/values; True when it newly latches a tip."""
+        if self.reason or values.get('tipped') != 'true':
+            return False
+        self.reason = values.get('tip_reason') or message or 'tipped'
+        return True
+
+
+class IdleHold:
+    """The reference while no plan is followed: the pose of the first tick without one, kept
+    until a plan starts (then forgotten, and taken afresh when the controller is idle again)."""
+
+    def __init__(self) -> None:
+        self.hold: Reference | None = None
+
+    def reference(self, plan_reference: Reference | None, plan_started: bool,
+                  hold_now: Callable[[], Reference]) -> tuple[Reference, bool]:
+        """(reference to track, idle): the plan's when it gives one, else the held pose."""
+        if plan_started:
+            self.hold = None
+        if plan_reference is not None:
+            return plan_reference, False
+        if self.hold is None:
+            self.hold = hold_now()
+        return self.hold, True
+
+
+def label(command: Command, idle: bool, stale: str, zmp_held: bool) -> Command:
+    """The tick's mode and reason as the node reports them: holding (not tracking) while idle
+    or while the stale-ZMP stop holds the tool; a stale input named unless braking."""
+    if idle and command.mode == 'tracking':
+        command.mode = 'hold'
+    if stale and command.mode != 'brake':
+        command.reason = f'stale inputs: {stale}'
+        if zmp_held and command.mode == 'tracking':
+            command.mode = 'hold'
+    return command
 
 
 class StaleZmpStop:

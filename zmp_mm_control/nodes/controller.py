@@ -53,7 +53,7 @@ from ..core.parameter_tables import CONTROLLER, SPEED_SCALING
 from ..core.plan_executor import EXECUTING, PlanExecutor
 from ..core.sampled_trajectory import PlanSamples, SampledTrajectory
 from ..core.speed_scaling import SpeedScalingConfig, StabilitySignals, joint_limit_slack
-from ..core.supervisor import StaleZmpStop
+from ..core.supervisor import IdleHold, StaleZmpStop, TipLatch, label
 from ..core.support_polygon import support_polygon_from_urdf
 from ..core.trajectory import ReferenceSample
 from ..ros import cdr
@@ -143,9 +143,9 @@ class ControllerNode(Node):
         self.plan_executor = PlanExecutor(dataclass_values(SpeedScalingConfig, self.values,
                                                            SPEED_SCALING))
         self.polygon = support_polygon_from_urdf(self.model.urdf_text)
-        self._tipped = ''             # the plant's tip report (latched): safe mode
+        self.tip = TipLatch()          # the plant's tip report (latched): safe mode
         self._first_state_ns: int | None = None     # the first state this controller saw
-        self._idle_hold: Reference | None = None    # the pose held while no plan is followed
+        self.idle_hold = IdleHold()    # the pose held while no plan is followed
         self._unchecked_plan: tuple | None = None   # a plan received before that state
         self._tracked: Reference | None = None   # the last tick's reference
         self.zmp_stop = StaleZmpStop(float(self.values['base_stop_deceleration']),
@@ -332,7 +332,7 @@ class ControllerNode(Node):
             self._stats['dropped_inputs'] += 1
             self.get_logger().error(f'/planned_trajectory dropped: {exc}')
             return
-        if self._tipped:
+        if self.tip.tipped:
             self.get_logger().error('/planned_trajectory ignored: the robot tipped')
             return
         start = stamp_to_ns(msg.header.stamp)
@@ -355,10 +355,9 @@ class ControllerNode(Node):
     def _on_plant_status(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
-            if values.get('tipped') == 'true' and not self._tipped:
-                self._tipped = values.get('tip_reason') or status.message or 'tipped'
-                self.plan_executor.abort(f'the plant reports tipped: {self._tipped}')
-                self.get_logger().error(f'the plant reports tipped ({self._tipped}): plan '
+            if self.tip.report(values, status.message):
+                self.plan_executor.abort(f'the plant reports tipped: {self.tip.reason}')
+                self.get_logger().error(f'the plant reports tipped ({self.tip.reason}): plan '
                                         f'aborted, safe mode ({self.values["tip_response"]})')
 
     def _on_zmp(self, msg: PointStamped) -> None:
@@ -431,7 +430,7 @@ class ControllerNode(Node):
         if self.mode == 'realtime' and self._last_command is None:
             # the realtime plant is braked until the first command: ramp from its brake torques
             self.core.take_over(eff)
-        if self._tipped:
+        if self.tip.tipped:
             command = self._safe_mode(obs)
             self._tracked = None
             self._publish(stamp, command)
@@ -444,15 +443,11 @@ class ControllerNode(Node):
                   if self.values['use_reference'] else None)
         if self.plan_executor.started:
             self.core.begin_plan()
-            self._idle_hold = None
         reference = reference_from_sample(sample) if sample is not None else None
-        idle = reference is None and self.values['use_reference']
-        if idle:
-            # no plan: hold the pose of now as a reference, with the stability controller on,
-            # so that the ZMP settles at ZMP_des before a goal comes (as a plan's hold does)
-            if self._idle_hold is None:
-                self._idle_hold = self.core.hold_reference(obs)
-            reference = self._idle_hold
+        idle = False
+        if self.values['use_reference']:
+            reference, idle = self.idle_hold.reference(
+                reference, self.plan_executor.started, lambda: self.core.hold_reference(obs))
         shaping = None
         # stale ZMP: the tool held, the base ramped to rest (core/supervisor.py)
         held, base_command = self.zmp_stop.tick(stamp, zmp_stale, odom[1],
@@ -465,13 +460,8 @@ class ControllerNode(Node):
             if self._stability_active() and reference is not None:
                 base_command, shaping = self.stability.command(
                     inputs['zmp'], inputs['com'], reference, float(odom[0][2]), stamp)
-        command = self.core.step(obs, reference, base_command, self.dt, shaping)
-        if idle and command.mode == 'tracking':
-            command.mode = 'hold'
-        if stale and command.mode != 'brake':
-            command.reason = f'stale inputs: {stale}'
-            if self.zmp_stop.hold is not None and command.mode == 'tracking':
-                command.mode = 'hold'
+        command = label(self.core.step(obs, reference, base_command, self.dt, shaping),
+                        idle, stale, zmp_held=self.zmp_stop.hold is not None)
         # what was tracked, for /reference (read only when someone subscribes)
         self._tracked = reference if reference is not None else self.core.held_reference
         self._publish(stamp, command)
@@ -495,7 +485,7 @@ class ControllerNode(Node):
     def _safe_mode(self, obs: Observation) -> Command:
         """After a tip: wheels braked; the arm gravity-compensated and damped ('hold') or only
         damped ('limp')."""
-        return self.core.brake(obs, f'the plant reports tipped: {self._tipped}', self.dt,
+        return self.core.brake(obs, f'the plant reports tipped: {self.tip.reason}', self.dt,
                                arm_gravity=self.values['tip_response'] != 'limp')
 
     def _publish(self, stamp: int, command: Command) -> None:
@@ -572,7 +562,7 @@ class ControllerNode(Node):
             'manipulability': f'{command.manipulability:.5f}',
             'base_v0_cmd': f'{command.base_command.v0:.5f}',
             'base_psi0dot_cmd': f'{command.base_command.psi0_dot:.5f}',
-            'tipped': str(bool(self._tipped)).lower(),
+            'tipped': str(self.tip.tipped).lower(),
         }
         progress = self.plan_executor.progress()
         values.update({

@@ -39,6 +39,7 @@ from ..core.goal_validation import (
 )
 from ..core.model import ARM_JOINTS, RobotModel, yaw_from_quaternion
 from ..core.sampled_trajectory import sample_plan
+from ..core.supervisor import TipLatch
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
 from ..ros.common import (
     CLOCK_QOS,
@@ -174,7 +175,7 @@ class TrajectoryGenerator(Node):
         self.pending: _ActiveGoal | None = None  # accepted, handed over, not started yet
         self.goal_count = 0
         self._tracked: tuple[int, ReferenceSample, float] | None = None   # /reference
-        self._tipped = ''
+        self.tip = TipLatch()     # the plant's tip report: no goal accepted after it
         self._raw_state: dict[str, bytes] = {}   # the newest /joint_states, /odom, unparsed
 
         self.pub_plan = self.create_publisher(MultiDOFJointTrajectory, 'planned_trajectory',
@@ -374,12 +375,11 @@ class TrajectoryGenerator(Node):
     def _on_plant(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             v = {kv.key: kv.value for kv in status.values}
-            if v.get('tipped') == 'true' and not self._tipped:
-                self._tipped = v.get('tip_reason') or status.message or 'tipped'
+            if self.tip.report(v, status.message):
                 t = stamp_to_ns(msg.header.stamp)
                 for goal in (self.active, self.pending):
                     if goal is not None:
-                        self._abort(goal, f'the plant reports tipped: {self._tipped}', t)
+                        self._abort(goal, f'the plant reports tipped: {self.tip.reason}', t)
                 self.active = self.pending = None
 
     def _abort(self, goal: _ActiveGoal, reason: str, t: int) -> None:
@@ -415,9 +415,9 @@ class TrajectoryGenerator(Node):
         digest = goal_digest(goal)
         now = self.last_tick_ns if self.last_tick_ns is not None else 0
         self._parse_state()
-        if self._tipped:
+        if self.tip.tipped:
             verdict = Verdict(code=Code.ROBOT_TIPPED, reason='the plant reports the robot '
-                              f'tipped ({self._tipped}): no goal is accepted',
+                              f'tipped ({self.tip.reason}): no goal is accepted',
                               problems=[Problem(Code.ROBOT_TIPPED, 'tipped')])
         elif not self._state_known() or self.hold_traj is None:
             verdict = Verdict(code=Code.NO_STATE, reason='no /joint_states and /odom received '
