@@ -19,6 +19,7 @@ thread every group can always execute).
 from __future__ import annotations
 
 import inspect
+import time
 from contextlib import ExitStack
 
 from rclpy.exceptions import InvalidHandle
@@ -30,6 +31,9 @@ from rclpy.utilities import timeout_sec_to_nsec
 from rclpy.waitable import NumberOfEntities
 
 MESSAGE_ONLY = Subscription.CallbackType.MessageOnly
+# A signal that lands inside a pybind11 call's argument conversion comes out as a RuntimeError
+# ("Unable to convert call argument"); rclpy's handler shuts the context down soon after
+SHUTDOWN_GRACE = 0.5      # [s] wall time a RuntimeError waits for that shutdown
 
 
 class LeanExecutor(Executor):
@@ -108,9 +112,23 @@ class LeanExecutor(Executor):
     def spin(self) -> None:
         try:
             while self._context.ok() and not self._is_shutdown:
-                self._run_once(-1)
+                try:
+                    self._run_once(-1)
+                except RuntimeError as exc:
+                    if self._shut_down_within(SHUTDOWN_GRACE):
+                        raise ExternalShutdownException() from exc
+                    raise
         finally:
             self._release()
+
+    def _shut_down_within(self, seconds: float) -> bool:
+        """Whether the context is (or within `seconds` becomes) shut down."""
+        deadline = time.monotonic() + seconds
+        while self._context.ok():
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.01)
+        return True
 
     def spin_once(self, timeout_sec: float | None = None) -> None:
         self._run_once(timeout_sec_to_nsec(timeout_sec))
