@@ -30,6 +30,8 @@ from .model import ARM, RobotModel
 class ManipulabilityConfig:
     iterations: int = 3               # Gauss-Newton + ascent steps per update
     ascent_step: float = 0.05         # [rad] per unit gradient of log w
+    max_ascent: float = 0.01          # [rad] bound on one iteration's ascent (its norm): near a
+                                      # joint limit the barrier's gradient grows without bound
     limit_barrier: float = 0.02       # weight of the joint-limit log barrier
     limit_margin: float = 0.05        # [rad] the solution stays this far inside the limits
     finite_difference: float = 1e-5   # [rad]
@@ -42,6 +44,8 @@ class ManipulabilityConfig:
             raise ValueError('manipulability iterations must be >= 1')
         if not self.ascent_step >= 0:
             raise ValueError('manipulability ascent_step must be >= 0')
+        if not self.max_ascent > 0:
+            raise ValueError('manipulability max_ascent must be > 0')
         if self.task_dims not in (3, 6):
             raise ValueError('manipulability task_dims must be 3 or 6')
         if self.measure_rows not in (3, 6):
@@ -216,7 +220,11 @@ class ManipulabilityObserver:
         gradient = (_log_manipulability_gradient(lin.J_arm, self.config.measure_rows)
                     + lin.barrier_gradient)
         null_gradient = gradient - lin.vt.T.dot(lin.kept * lin.vt.dot(gradient))
-        step = lin.step + self.config.ascent_step * null_gradient
+        ascent = self.config.ascent_step * null_gradient
+        size = math.sqrt(float(ascent.dot(ascent)))
+        if size > self.config.max_ascent:
+            ascent *= self.config.max_ascent / size
+        step = lin.step + ascent
         return np.minimum(np.maximum(lin.arm + step, self._lo), self._hi)   # np.clip, cheaper
 
     def solve(self, q: np.ndarray, target: pin.SE3, iterations: int = 300,
