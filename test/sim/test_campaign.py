@@ -2,6 +2,7 @@
 every goal accepted by the trajectory generator's validation, everything within its ranges."""
 import inspect
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -11,8 +12,8 @@ from hypothesis import strategies as st
 from zmp_mm_control.core.trajectory import quat_conjugate, quat_multiply, rotvec_from_quat
 from zmp_mm_control.sim.campaign import (
     CONTROLLERS,
+    CompletionWatch,
     GoalRanges,
-    _completion_time,
     closed_loop_kwargs,
     controller_options,
     draw_goal,
@@ -134,22 +135,35 @@ def test_controller_presets_become_closed_loop_keyword_arguments():
         controller_options('fast')
 
 
+def _completion(fields: dict, start: float, duration: float, dt: float,
+                chunk: int = 100) -> float:
+    """CompletionWatch fed a log growing by `chunk` samples, as run_goal feeds it."""
+    watch = CompletionWatch(start, duration, dt)
+    log = SimpleNamespace(**{k: [] for k in fields})
+    n = len(fields['t'])
+    for k in range(0, n, chunk):
+        for name, values in fields.items():
+            getattr(log, name).extend(list(values[k:k + chunk]))
+        watch(log)
+    return watch.completion
+
+
 def test_completion_time_is_read_from_the_log_when_it_has_the_trajectory_time():
     dt = 1e-3
     t = np.arange(0.0, 10.0, dt)
     start, duration = 2.0, 3.0
     # no scaling logged: the unscaled duration once the run got there
-    assert _completion_time({'t': t}, start, duration, dt) == duration
-    assert math.isnan(_completion_time({'t': t[t < 4.0]}, start, duration, dt))
-    # half speed throughout: twice the plan's duration
+    assert _completion({'t': t}, start, duration, dt) == duration
+    assert math.isnan(_completion({'t': t[t < 4.0]}, start, duration, dt))
+    # half speed throughout: twice the plan's duration, in chunks of any size
     scaling = np.where(t >= start, 0.5, 0.0)
-    assert _completion_time({'t': t, 'speed_scaling': scaling}, start, duration, dt) == \
-        pytest.approx(2 * duration, abs=2 * dt)
+    for chunk in (1, 37, 100, len(t)):
+        assert _completion({'t': t, 'speed_scaling': scaling}, start, duration, dt,
+                           chunk) == pytest.approx(2 * duration, abs=2 * dt)
     tau = np.clip(0.5 * (t - start), 0.0, None)
-    assert _completion_time({'t': t, 'plan_time': tau}, start, duration, dt) == \
+    assert _completion({'t': t, 'plan_time': tau}, start, duration, dt) == \
         pytest.approx(2 * duration, abs=2 * dt)
-    assert math.isnan(_completion_time({'t': t, 'plan_time': 0.1 * tau}, start,
-                                       duration, dt))
+    assert math.isnan(_completion({'t': t, 'plan_time': 0.1 * tau}, start, duration, dt))
 
 
 def test_the_default_errors_are_within_the_ranges():

@@ -319,23 +319,43 @@ def controller_options(name: str) -> dict:
         raise ValueError(f'unknown controller {name!r}; known: {sorted(CONTROLLERS)}') from None
 
 
-def _completion_time(arrays: dict, goal_start: float, duration: float, dt: float) -> float:
+class CompletionWatch:
     """Sim time [s] from the goal's start until the tracked reference reached the plan's end
-    (nan: not yet): from the log's trajectory time or speed scaling when it has them, else the
-    unscaled plan duration (when the run got that far)."""
-    t = arrays['t']
-    after = t >= goal_start - 1e-9
-    if not np.any(after):
-        return math.nan
-    if LOG_TRAJECTORY_TIME in arrays and len(arrays[LOG_TRAJECTORY_TIME]) == len(t):
-        tau = np.asarray(arrays[LOG_TRAJECTORY_TIME], float)[after]
-    elif LOG_SPEED_SCALING in arrays and len(arrays[LOG_SPEED_SCALING]) == len(t):
-        tau = np.cumsum(np.asarray(arrays[LOG_SPEED_SCALING], float)[after]) * dt
-    else:
-        end = goal_start + duration
-        return duration if t[-1] >= end - dt else math.nan
-    done = np.flatnonzero(tau >= duration - 1e-9)
-    return float(t[after][done[0]] - goal_start) if done.size else math.nan
+    (nan: not yet), from the log's trajectory time or speed scaling when it has them, else the
+    unscaled plan duration once the run got that far. Called as the log grows: each sample is
+    read once (converting the whole log every 0.1 s chunk made a stalled goal quadratic)."""
+
+    def __init__(self, goal_start: float, duration: float, dt: float):
+        self.goal_start, self.duration, self.dt = goal_start, duration, dt
+        self.seen = 0              # log samples already read
+        self.scaled = 0.0          # sum of speed scaling x dt since the goal's start
+        self.completion = math.nan
+
+    def __call__(self, log) -> float:
+        if not math.isnan(self.completion):
+            return self.completion
+        k = self.seen
+        t = np.asarray(log.t[k:], float)
+        self.seen += len(t)
+        after = t >= self.goal_start - 1e-9
+        if not np.any(after):
+            return math.nan
+        t = t[after]
+        plan_time = getattr(log, LOG_TRAJECTORY_TIME, None)
+        scaling = getattr(log, LOG_SPEED_SCALING, None)
+        if plan_time is not None and len(plan_time) == len(log.t):
+            tau = np.asarray(plan_time[k:], float)[after]
+        elif scaling is not None and len(scaling) == len(log.t):
+            tau = self.scaled + np.cumsum(np.asarray(scaling[k:], float)[after]) * self.dt
+            self.scaled = float(tau[-1])
+        else:
+            if t[-1] >= self.goal_start + self.duration - self.dt:
+                self.completion = self.duration
+            return self.completion
+        done = np.flatnonzero(tau >= self.duration - 1e-9)
+        if done.size:
+            self.completion = float(t[done[0]] - self.goal_start)
+        return self.completion
 
 
 def run_goal(goal: CampaignGoal, options: RunOptions | dict | None = None,
@@ -409,14 +429,13 @@ def _run_plan(loop: ClosedLoop, log, trajectory, now: float, opts: RunOptions,
     duration = float(trajectory.duration)
     result['plan_duration'] = duration
     limit = now + opts.max_time_factor * max(duration, opts.chunk) + opts.tail
-    completion = math.nan
+    completion, watch = math.nan, CompletionWatch(now, duration, loop.dt)
     while loop.state.t < limit - 1e-9:
         step = min(opts.chunk, limit - loop.state.t)
         loop.run(trajectory, step, log=log, start_time=now)
         if loop.state.tipped:
             break
-        if math.isnan(completion):
-            completion = _completion_time(_timing_arrays(log), now, duration, loop.dt)
+        completion = watch(log)
         if not math.isnan(completion) and loop.state.t >= now + completion + opts.tail - 1e-9:
             break
     if not math.isnan(completion):
@@ -425,17 +444,6 @@ def _run_plan(loop: ClosedLoop, log, trajectory, now: float, opts: RunOptions,
     if loop.state.tipped:
         return 'fell', ''
     return 'unfinished', f'not at the plan\'s end {opts.max_time_factor:g} x its duration in'
-
-
-def _timing_arrays(log) -> dict:
-    """The log's times and, when it has them, the controller's trajectory time or speed
-    scaling (the only fields the completion time needs)."""
-    out = {'t': np.asarray(log.t, float)}
-    for name in (LOG_TRAJECTORY_TIME, LOG_SPEED_SCALING):
-        values = getattr(log, name, None)
-        if values is not None and len(values):
-            out[name] = np.asarray(values, float)
-    return out
 
 
 def _measure(arrays: dict, result: dict, goal_start: float) -> None:
