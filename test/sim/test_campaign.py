@@ -14,6 +14,8 @@ from zmp_mm_control.sim.campaign import (
     CONTROLLERS,
     CompletionWatch,
     GoalRanges,
+    RunOptions,
+    _run_plan,
     closed_loop_kwargs,
     controller_options,
     draw_goal,
@@ -185,3 +187,31 @@ def test_the_bench_offers_every_controller_preset():
     spec.loader.exec_module(bench)
     assert set(bench.ABLATION) == set(CONTROLLERS)
     assert bench.parse_option('zmp_shaping=false') == ('zmp_shaping', False)
+
+
+class _StalledLoop:
+    """ClosedLoop's surface that _run_plan uses: a plan that never advances (speed scaling
+    at 0), ticks of dt; it stops the test if called more often than the limit allows."""
+
+    def __init__(self, dt: float):
+        self.dt, self.calls = dt, 0
+        self.state = SimpleNamespace(t=0.0, tipped=False)
+
+    def run(self, trajectory, seconds, log, start_time):
+        self.calls += 1
+        assert self.calls < 10_000, 'the goal run does not end'
+        for _ in range(int(round(seconds / self.dt))):
+            self.state.t += self.dt
+            log.t.append(self.state.t)
+            log.plan_time.append(0.0)
+
+
+def test_a_stalled_goal_ends_unfinished_at_the_time_limit():
+    # a limit 0.2 ms past a tick: 4 x 0.33355 s + 2 s = 3.3342 s
+    loop = _StalledLoop(dt=1e-3)
+    log = SimpleNamespace(t=[], plan_time=[])
+    result: dict = {}
+    outcome, detail = _run_plan(loop, log, SimpleNamespace(duration=0.33355), 0.0,
+                                RunOptions(), result)
+    assert outcome == 'unfinished' and '4 x its duration' in detail
+    assert 4 * 0.33355 + 2.0 <= loop.state.t < 4 * 0.33355 + 2.0 + 1e-3

@@ -431,7 +431,8 @@ def _run_plan(loop: ClosedLoop, log, trajectory, now: float, opts: RunOptions,
     limit = now + opts.max_time_factor * max(duration, opts.chunk) + opts.tail
     completion, watch = math.nan, CompletionWatch(now, duration, loop.dt)
     while loop.state.t < limit - 1e-9:
-        step = min(opts.chunk, limit - loop.state.t)
+        # at least one tick: a remainder below dt/2 rounds to no tick and never ends the loop
+        step = max(min(opts.chunk, limit - loop.state.t), loop.dt)
         loop.run(trajectory, step, log=log, start_time=now)
         if loop.state.tipped:
             break
