@@ -1,4 +1,5 @@
-"""What the controller does when an input goes stale (realtime; docs/faults.md), on plain data.
+"""What the controller does when an input goes stale (realtime; docs/faults.md), the plant
+reports a tip, or no plan is followed, on plain data.
 
 - stale state (or odometry): nothing to answer with; the plant brakes on its own watchdog.
 - the plant reports tipped: ``TipLatch`` keeps that until restart (plans refused, safe mode).

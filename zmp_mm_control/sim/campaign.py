@@ -429,16 +429,16 @@ def _run_plan(loop: ClosedLoop, log, trajectory, now: float, opts: RunOptions,
     duration = float(trajectory.duration)
     result['plan_duration'] = duration
     limit = now + opts.max_time_factor * max(duration, opts.chunk) + opts.tail
-    completion, watch = math.nan, CompletionWatch(now, duration, loop.dt)
+    watch = CompletionWatch(now, duration, loop.dt)
     while loop.state.t < limit - 1e-9:
         # at least one tick: a remainder below dt/2 rounds to no tick and never ends the loop
         step = max(min(opts.chunk, limit - loop.state.t), loop.dt)
         loop.run(trajectory, step, log=log, start_time=now)
         if loop.state.tipped:
             break
-        completion = watch(log)
-        if not math.isnan(completion) and loop.state.t >= now + completion + opts.tail - 1e-9:
+        if loop.state.t >= now + watch(log) + opts.tail - 1e-9:     # False while nan
             break
+    completion = watch.completion
     if not math.isnan(completion):
         result['completion_ratio'] = completion / duration if duration > 0 else 1.0
         return 'ok', ''
