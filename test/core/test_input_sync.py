@@ -137,3 +137,56 @@ def test_stamp_pairer_bounds_what_waits():
     assert [d[0] for d in drops] == ['unpaired'] * 3
     with pytest.raises(ValueError, match='kind'):
         p.arrive(9, 'zmp', None)
+
+
+def test_realtime_period_answers_at_most_once_a_period_with_the_time_elapsed():
+    """realtime at a 4 ms period, states every 1 ms: answers at 0, 4, 8 ... ms, each tick
+    integrating over the 4 ms since the last answer (the first over the nominal dt)."""
+    s = InputSync('realtime', ('state', 'odom'), 20 * MS, period_ns=4 * MS)
+    answered = []
+    for k in range(13):
+        for kind in ('odom', 'state'):
+            s.store(kind, k * MS, f'{kind}{k}')
+        tick = s.next(True)
+        if isinstance(tick, Tick):
+            answered.append((tick.stamp // MS, tick.dt(0.001, 0.02)))
+            s.mark_answered(tick.stamp)
+    assert answered == [(0, 0.001), (4, 0.004), (8, 0.004), (12, 0.004)]
+
+
+def test_tick_dt_is_the_elapsed_time_within_nominal_and_limit():
+    assert Tick(5, {}).dt(0.001, 0.02) == 0.001                      # the first tick
+    assert Tick(5, {}, elapsed_ns=3 * MS).dt(0.001, 0.02) == pytest.approx(0.003)
+    assert Tick(5, {}, elapsed_ns=MS // 2).dt(0.001, 0.02) == 0.001   # never below nominal
+    assert Tick(5, {}, elapsed_ns=90 * MS).dt(0.001, 0.02) == 0.02    # nor beyond the limit
+    # lockstep ticks carry no elapsed time: their dt is the nominal one, exactly
+    s = InputSync('lockstep', ('state', 'odom'), 20 * MS)
+    for k in (1, 2):
+        for kind in ('odom', 'state'):
+            s.store(kind, k * MS, kind)
+        tick = s.next(True)
+        s.mark_answered(tick.stamp)
+    assert tick.dt(0.001, 0.02) == 0.001
+
+
+def test_stamp_pairer_in_realtime_skips_what_a_newer_state_overtook():
+    p = StampPairer(window=10, realtime=True, period_ns=4 * MS)
+    assert p.arrive(0, 'joint', 'j0')[0] == 'wait'
+    action, pair, drops = p.arrive(0, 'odom', 'o0')
+    assert (action, pair, drops) == ('pair', ('j0', 'o0'), [])
+    p.processed(0)
+    # within the period of the last processed: skipped (not 'unpaired', no warning)
+    p.arrive(2 * MS, 'joint', 'j2')
+    action, _, drops = p.arrive(2 * MS, 'odom', 'o2')
+    assert action == 'wait' and [k for k, _ in drops] == ['skipped']
+    # a joint state whose odometry was overwritten in the reader: skipped when a newer pairs
+    p.arrive(4 * MS, 'joint', 'j4')
+    p.arrive(5 * MS, 'joint', 'j5')
+    action, pair, drops = p.arrive(5 * MS, 'odom', 'o5')
+    assert (action, pair) == ('pair', ('j5', 'o5'))
+    assert [k for k, _ in drops] == ['skipped']
+    # lockstep keeps calling that 'unpaired'
+    q = StampPairer(window=10)
+    q.arrive(4 * MS, 'joint', 'j4')
+    q.arrive(5 * MS, 'joint', 'j5')
+    assert [k for k, _ in q.arrive(5 * MS, 'odom', 'o5')[2]] == ['unpaired']

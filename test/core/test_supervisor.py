@@ -107,3 +107,15 @@ def test_the_label_names_holding_and_stale_inputs(mode, idle, stale, held, want_
     cmd = Command(effort=np.zeros(9), mode=mode, reason='singular' if mode == 'brake' else '')
     out = label(cmd, idle, stale, held)
     assert (out.mode, out.reason) == (want_mode, want_reason)
+
+
+def test_override_watch_tells_a_brake_from_a_command_applied():
+    from zmp_mm_control.core.supervisor import OverrideWatch
+    w = OverrideWatch(depth=3)
+    assert not w.overridden([1.0] * 9)                  # nothing sent yet: nothing to tell
+    for k in range(4):
+        w.sent([float(k)] * 9)
+    assert not w.overridden([3.0] * 9)                  # the newest command
+    assert not w.overridden([1.0] * 9)                  # one the plant may still apply
+    assert w.overridden([0.0] * 9)                      # older than the watch keeps
+    assert w.overridden([3.0] * 8 + [2.9])              # the brake's torques

@@ -10,14 +10,16 @@ Inputs arrive one message at a time, each stamped with the sim time t_k [ns] it 
   or before it (never one from the state's future); an input older than ``watchdog_ns`` is
   stale (its value None, its kind named in ``Tick.stale``). The joints are paired with the
   odometry of their own stamp when it is here (a state with an older odometry waits for its
-  own, unless that would leave it older than the watchdog).
+  own, unless that would leave it older than the watchdog). ``period_ns``: a state newer than
+  the last answer by less than that is not answered (the node runs at that rate; the plant
+  applies the newest command meanwhile).
 
 Plain data; the node decodes, hands over and publishes.
 """
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 LOCKSTEP, REALTIME = 'lockstep', 'realtime'
 PENDING_LIMIT = 200   # [stamps] inputs kept per kind while waiting for the rest of a tick
@@ -29,6 +31,16 @@ class Tick:
     stamp: int
     inputs: dict
     stale: str = ''         # the stale kinds, comma-separated ('' if none)
+    # sim time since the last answer (0: the first, and lockstep); not part of equality
+    elapsed_ns: int = field(default=0, compare=False)
+
+    def dt(self, nominal: float, limit: float) -> float:
+        """The control period of this tick [s]: the sim time since the last answer (a
+        realtime node that skipped states integrates over what it skipped), within
+        [nominal, limit]; `nominal` for the first tick."""
+        if self.elapsed_ns <= 0:
+            return nominal
+        return min(max(self.elapsed_ns * 1e-9, nominal), limit)
 
 
 REPEAT = 'repeat'           # re-publish the answer already given to this stamp
@@ -38,7 +50,7 @@ class InputSync:
     """The pairing policy above; ``mark_answered(stamp)`` once a tick's answer is out."""
 
     def __init__(self, mode: str, required: tuple, watchdog_ns: int,
-                 pending_limit: int = PENDING_LIMIT):
+                 pending_limit: int = PENDING_LIMIT, period_ns: int = 0):
         if mode not in (LOCKSTEP, REALTIME):
             raise ValueError(f"mode must be '{LOCKSTEP}' or '{REALTIME}', got {mode!r}")
         if 'state' not in required or 'odom' not in required:
@@ -47,6 +59,7 @@ class InputSync:
         self.required = tuple(required)
         self.watchdog_ns = int(watchdog_ns)
         self.pending_limit = int(pending_limit)
+        self.period_ns = int(period_ns)     # realtime: states closer to the last answer wait
         self._pending: dict[str, OrderedDict] = {k: OrderedDict() for k in self.required}
         self._latest: dict[str, tuple] = {}
         self._used: dict[str, tuple] = {}   # realtime: kind -> (stamp, value) last answered with
@@ -89,6 +102,8 @@ class InputSync:
             return REPEAT if state_arrived and stamp == self.answered else None
         if self.mode == LOCKSTEP:
             return self._lockstep()
+        if self.answered is not None and stamp - self.answered < self.period_ns:
+            return None       # realtime: within the control period of the last answer
         return self._realtime(stamp)
 
     def _lockstep(self) -> Tick | None:
@@ -125,7 +140,8 @@ class InputSync:
                 inputs[kind] = chosen[1]
                 self._used[kind] = chosen
         self._drop_through(stamp)
-        return Tick(stamp, inputs, ','.join(stale))
+        elapsed = 0 if self.answered is None else stamp - self.answered
+        return Tick(stamp, inputs, ','.join(stale), elapsed)
 
     def _input_at(self, kind: str, stamp: int):
         """(stamp, value) of the newest input of `kind` stamped at or before `stamp`, never one
@@ -156,13 +172,17 @@ class StampPairer:
     reason) of what was thrown away: 'out_of_order' (not newer than the last processed),
     'inconsistent' (a second message of a kind with one stamp), 'unpaired' (no partner within
     `window` messages, or older than a stamp that was paired). ``processed(t_ns)`` once a pair
-    is used.
+    is used. `realtime`: readers keep only the newest samples, so a message whose partner was
+    overwritten is expected: 'skipped' instead of 'unpaired'; so is a pair within `period_ns`
+    of the last processed (the node runs at that rate).
     """
 
     KINDS = ('joint', 'odom')
 
-    def __init__(self, window: int):
+    def __init__(self, window: int, realtime: bool = False, period_ns: int = 0):
         self.window = int(window)
+        self._unpaired = 'skipped' if realtime else 'unpaired'
+        self.period_ns = int(period_ns) if realtime else 0
         self._pending: dict[str, dict] = {k: {} for k in self.KINDS}
         self.last_ns: int | None = None
 
@@ -189,13 +209,22 @@ class StampPairer:
             while len(mine) > self.window:
                 oldest = min(mine)
                 del mine[oldest]
-                drops.append(('unpaired', f'{kind} stamped {oldest} ns found no partner within '
+                drops.append((self._unpaired, f'{kind} stamped {oldest} ns found no partner within '
                               f'{self.window} messages'))
             return 'wait', None, drops
         pair = (value, partner) if kind == 'joint' else (partner, value)
+        if self.last_ns is not None and t_ns - self.last_ns < self.period_ns:
+            drops.append(('skipped', f'state stamped {t_ns} ns is within the period of the '
+                          f'last processed ({self.last_ns} ns)'))
+            self._forget_before(t_ns + 1, drops)
+            return 'wait', None, drops
+        self._forget_before(t_ns, drops)
+        return 'pair', pair, drops
+
+    def _forget_before(self, t_ns: int, drops: list) -> None:
         for table, what in ((self._pending['joint'], 'joint_states'),
                             (self._pending['odom'], 'odom')):
             for stale in [s for s in table if s < t_ns]:
                 del table[stale]
-                drops.append(('unpaired', f'{what} stamped {stale} ns never found its partner'))
-        return 'pair', pair, drops
+                drops.append((self._unpaired,
+                              f'{what} stamped {stale} ns never found its partner'))

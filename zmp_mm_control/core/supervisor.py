@@ -2,6 +2,8 @@
 reports a tip, or no plan is followed, on plain data.
 
 - stale state (or odometry): nothing to answer with; the plant brakes on its own watchdog.
+- the plant applied torques it was not sent (its brake; realtime): ``OverrideWatch`` says so,
+  and the controller takes over from the torques applied, as after the start's brake.
 - the plant reports tipped: ``TipLatch`` keeps that until restart (plans refused, safe mode).
 - no plan to follow: ``IdleHold`` keeps the pose of the first idle tick as the reference, so
   the stability controller settles the ZMP before a goal comes.
@@ -14,7 +16,10 @@ reports a tip, or no plan is followed, on plain data.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
+
+import numpy as np
 
 from .types import BaseCommand, Command, Reference
 
@@ -36,6 +41,26 @@ class TipLatch:
             return False
         self.reason = values.get('tip_reason') or message or 'tipped'
         return True
+
+
+class OverrideWatch:
+    """Whether the plant applied what the controller sent: the efforts a state reports are,
+    bit for bit, one of the last `depth` commands (the realtime plant applies the newest
+    command it has; saturation is the controller's own) unless the plant braked."""
+
+    def __init__(self, depth: int):
+        self._sent: deque = deque(maxlen=max(1, int(depth)))
+
+    def sent(self, effort) -> None:
+        self._sent.append(np.array(effort, float))
+
+    def overridden(self, applied) -> bool:
+        """True if `applied` (the state's efforts) is none of the recent commands (False
+        before the first)."""
+        if not self._sent:
+            return False
+        applied = np.asarray(applied, float)
+        return not any(np.array_equal(applied, e) for e in self._sent)
 
 
 class IdleHold:
