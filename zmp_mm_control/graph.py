@@ -45,6 +45,9 @@ SUBSCRIBES = {
 }
 # Nodes that run in a process of their own in a composed run too (the viewer must not slow it).
 SEPARATE = ('viewer',)
+# Every node a graph may hold (scripts/start --param names one of these).
+GRAPH_NODES = ('plant', 'zmp_observer', 'trajectory_generator', 'controller', 'recorder',
+               'viewer')
 
 
 @dataclass
@@ -65,11 +68,19 @@ class GraphOptions:
     extra: dict = field(default_factory=dict)   # node -> parameter overrides (tests, tuning)
 
 
+# realtime: the nodes off the 1 kHz loop run at a lower CPU priority, so that on two cores the
+# plant, the observer and the controller are never queued behind them (the recorder's reliable
+# queues absorb its lag; the generator only plans goals)
+BACKGROUND = ('recorder', 'viewer', 'trajectory_generator')
+BACKGROUND_NICE = 10
+
+
 @dataclass(frozen=True)
 class NodeSpec:
     executable: str
     params: dict
     params_files: tuple
+    nice: int = 0          # > 0: a background process (lower CPU priority)
 
 
 def node_specs(options: GraphOptions) -> list[NodeSpec]:
@@ -80,9 +91,9 @@ def node_specs(options: GraphOptions) -> list[NodeSpec]:
         plant['duration'] = float(options.duration)
     table = [
         ('plant', plant),
-        ('zmp_observer', {'use_sim_time': True,
+        ('zmp_observer', {'use_sim_time': True, 'mode': mode,
                           **({} if options.dob else {'zmp_form': 'classic'})}),
-        ('trajectory_generator', {'use_sim_time': True}),
+        ('trajectory_generator', {'use_sim_time': True, 'mode': mode}),
         ('controller', {'use_sim_time': True, 'mode': mode, 'use_reference': True,
                         'use_zmp': True, 'stability_enabled': options.stability,
                         'zmp_shaping': options.zmp_shaping}),
@@ -102,7 +113,8 @@ def node_specs(options: GraphOptions) -> list[NodeSpec]:
     for name, params in table:
         params = {**params, **options.extra.get(name, {})}
         path = config_path(f'{name}.yaml')
-        specs.append(NodeSpec(name, params, (path,) if path.exists() else ()))
+        nice = BACKGROUND_NICE if mode == 'realtime' and name in BACKGROUND else 0
+        specs.append(NodeSpec(name, params, (path,) if path.exists() else (), nice))
     return specs
 
 
@@ -164,7 +176,8 @@ def start_graph(graph: ProcessGraph, options: GraphOptions) -> list[NodeSpec]:
 
 
 def start_spec(graph: ProcessGraph, spec: NodeSpec) -> NodeProcess:
-    return graph.start(spec.executable, params=spec.params, params_files=spec.params_files)
+    return graph.start(spec.executable, params=spec.params, params_files=spec.params_files,
+                       nice=spec.nice)
 
 
 def start_composed(graph: ProcessGraph, specs: list[NodeSpec]) -> NodeProcess:

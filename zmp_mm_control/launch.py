@@ -142,8 +142,10 @@ class NodeProcess:
 def start_node(executable: str, domain_id: int, log_dir: str | Path,
                params: dict | None = None, params_files: Iterable[str | Path] = (),
                remaps: dict | None = None, name: str | None = None,
-               extra_args: Iterable[str] = (), env: dict | None = None) -> NodeProcess:
-    """Start ``zmp_mm_control.nodes.<executable>`` with this interpreter in its own process.
+               extra_args: Iterable[str] = (), env: dict | None = None,
+               nice: int = 0) -> NodeProcess:
+    """Start ``zmp_mm_control.nodes.<executable>`` with this interpreter in its own process
+    (`nice` > 0: at that lower CPU priority, as a background task).
 
     `executable` is a console_scripts name (``plant``, ``controller`` ...) or a module path
     (``package.module``) for test helpers.
@@ -158,6 +160,8 @@ def start_node(executable: str, domain_id: int, log_dir: str | Path,
            *ros_args(params, params_files, remaps)]
     popen = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                              env=ros_environment(domain_id, env), start_new_session=True)
+    if nice > 0:
+        os.setpriority(os.PRIO_PROCESS, popen.pid, os.getpriority(os.PRIO_PROCESS, 0) + nice)
     return NodeProcess(name=name, popen=popen, log_path=log_path, _log=log)
 
 

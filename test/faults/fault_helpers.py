@@ -37,12 +37,26 @@ def status_values(msg) -> dict:
     return {kv.key: kv.value for kv in msg.status[0].values}
 
 
+# The realtime fault runs: slowed to RT_FACTOR, where two cores keep the whole loop at 1 kHz,
+# so that brake latencies and hand-overs are measured to the step (the default publishes the
+# state every 4 ms: ros/params.py REALTIME_PERIOD)
+REALTIME_1KHZ = {'plant': {'realtime_factor': RT_FACTOR, 'realtime_publish_period': 0.001},
+                 'controller': {'realtime_period': 0.001},
+                 'zmp_observer': {'realtime_period': 0.001}}
+# the same for scripts/start (whose --realtime-factor sets the factor)
+REALTIME_1KHZ_ARGS = [arg for node, params in REALTIME_1KHZ.items()
+                      for name, value in params.items() if name != 'realtime_factor'
+                      for arg in ('--param', f'{node}.{name}={value}')]
+
+
 def start_run(graph, realtime: bool, extra: dict | None = None, skip=(), record=None,
               remaps: dict | None = None, **options):
     """Start the run's node graph (graph.py) as separate processes; returns the specs."""
     extra = {k: dict(v) for k, v in (extra or {}).items()}
     if realtime:
-        extra.setdefault('plant', {}).setdefault('realtime_factor', RT_FACTOR)
+        for node, params in REALTIME_1KHZ.items():
+            for name, value in params.items():
+                extra.setdefault(node, {}).setdefault(name, value)
     opts = GraphOptions(realtime=realtime, extra=extra, record=record, **options)
     specs = node_specs(opts)
     for spec in gate_without(specs, tuple(skip)):

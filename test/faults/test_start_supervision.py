@@ -14,6 +14,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from fault_helpers import (
     DT_NS,
+    REALTIME_1KHZ_ARGS,
     RT_FACTOR,
     arrays,
     first_braked_state,
@@ -88,6 +89,7 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
     probe.subscribe('/trajectory_status', DiagnosticArray, depth=100, latched=True)
     pub = probe.publisher('/goal_trajectory', MultiDOFJointTrajectory)
     start = Start(tmp_path, ros_domain, '--realtime', '--realtime-factor', str(RT_FACTOR),
+                  *REALTIME_1KHZ_ARGS,
                   '--record', str(bag), '--respawn')
     try:
         wait_plant(probe, start, lambda s: s['braking'] == 'false', 180, 'brake released')
@@ -231,7 +233,8 @@ def test_observer_and_generator_sigkill_respawned_the_controller_carries_on(
     without a /reference while the observer restarted."""
     probe.subscribe('/plant/status', DiagnosticArray, depth=10000)
     probe.subscribe('/controller/status', DiagnosticArray, depth=10000)
-    start = Start(tmp_path, ros_domain, '--realtime', '--realtime-factor', '0.02', '--respawn')
+    start = Start(tmp_path, ros_domain, '--realtime', '--realtime-factor', '0.02', '--respawn',
+                  *REALTIME_1KHZ_ARGS)
     try:
         wait_plant(probe, start, lambda s: s['braking'] == 'false', 180, 'brake released')
         t_released = plant_sim_ns(probe)

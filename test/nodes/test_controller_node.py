@@ -307,7 +307,7 @@ def test_a_repeated_state_gets_the_same_answer_and_steps_nothing(feed_context):
 
 def test_realtime_answers_each_state_once(feed_context):
     """realtime: one command per new state stamp, whatever else arrives for it."""
-    f = _Feed(feed_context, ['realtime'])
+    f = _Feed(feed_context, ['realtime'], {'realtime_period': 0.001})   # at the plant's dt
     (c,) = f.controllers
     for _ in range(30):
         f.feed(c, f.inputs())
@@ -324,7 +324,7 @@ def test_realtime_pairs_each_state_with_its_own_odometry(feed_context):
     controllers get ZMP and COM first; controller 1 then the odometry and the state (the state
     completes the tick), controller 0 the state and then its odometry: the same commands,
     each answered once."""
-    f = _Feed(feed_context, ['realtime', 'realtime'])
+    f = _Feed(feed_context, ['realtime', 'realtime'], {'realtime_period': 0.001})
     late, direct = f.controllers
     for _ in range(30):
         items = dict(f.inputs())

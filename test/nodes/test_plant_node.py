@@ -391,7 +391,9 @@ def test_parameter_changes_are_validated(ros_domain):
         ok = node.set_parameters([Parameter('realtime_factor', value=2.0),
                                   Parameter('watchdog_timeout', value=0.05)])
         assert all(r.successful for r in ok)
-        assert node._step_timer.timer_period_ns == 500_000   # dt / realtime_factor
+        # one wake per published state: realtime_publish_period / realtime_factor
+        assert node._step_timer.timer_period_ns == 2_000_000
+        assert node.watchdog.timeout_ns == 50_000_000
         node.close()
         node.destroy_node()
     finally:

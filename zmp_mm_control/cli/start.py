@@ -37,8 +37,11 @@ import tempfile
 import time
 from pathlib import Path
 
+import yaml
+
 from zmp_mm_control.graph import (
     COMPOSED,
+    GRAPH_NODES,
     RESPAWNABLE,
     GraphOptions,
     NodeSpec,
@@ -79,6 +82,10 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument('--realtime-factor', type=float, default=None, metavar='F',
                     help="realtime: sim time per wall time the plant aims at (the plant's "
                          'realtime_factor, default 1.0); its watchdog counts sim time')
+    ap.add_argument('--param', action='append', default=[], metavar='NODE.NAME=VALUE',
+                    type=_node_parameter,
+                    help="a parameter of one node on top of its config/<node>.yaml, e.g. "
+                         "plant.realtime_publish_period=0.001 (VALUE as YAML); repeatable")
     ap.add_argument('--respawn', action='store_true',
                     help='start a controller, ZMP observer or trajectory generator that exits '
                          'again (see below)')
@@ -98,6 +105,20 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument('--view-port', type=int, default=8765, metavar='PORT',
                     help='WebSocket port of --view (default 8765)')
     return ap
+
+
+def _node_parameter(text: str) -> tuple[str, str, object]:
+    """'NODE.NAME=VALUE' -> (node, name, value parsed as YAML)."""
+    key, sep, value = text.partition('=')
+    node, dot, name = key.partition('.')
+    if not (sep and dot and node and name):
+        raise argparse.ArgumentTypeError(f'{text!r}: expected NODE.NAME=VALUE, e.g. '
+                                         'plant.realtime_publish_period=0.001')
+    try:
+        parsed = yaml.safe_load(value)
+    except yaml.YAMLError as exc:
+        raise argparse.ArgumentTypeError(f'{text!r}: VALUE is not YAML: {exc}') from None
+    return node, name, parsed
 
 
 class _LogFollower:
@@ -220,6 +241,12 @@ def main(argv=None) -> int:
     if not args.progress >= 0:
         print('scripts/start: --progress must be >= 0 [s]', file=sys.stderr)
         return 2
+    known = set(GRAPH_NODES)
+    unknown = sorted({node for node, _, _ in args.param} - known)
+    if unknown:
+        print(f"scripts/start: --param names no node of the graph: {', '.join(unknown)} "
+              f"(nodes: {', '.join(sorted(known))})", file=sys.stderr)
+        return 2
 
     lease = None
     if args.lease_domain:
@@ -249,9 +276,11 @@ def main(argv=None) -> int:
     code = 0
     why = 'interrupted'
     try:
-        extra = {}
+        extra: dict = {}
+        for node, name, value in args.param:
+            extra.setdefault(node, {})[name] = value
         if args.realtime_factor is not None:
-            extra['plant'] = {'realtime_factor': float(args.realtime_factor)}
+            extra.setdefault('plant', {})['realtime_factor'] = float(args.realtime_factor)
         options = GraphOptions(scenario=args.scenario, realtime=args.realtime, gui=args.gui,
                                stability=not args.no_stability, dob=not args.no_dob,
                                zmp_shaping=not args.no_shaping, duration=args.duration,

@@ -53,7 +53,7 @@ from ..core.parameter_tables import CONTROLLER, SPEED_SCALING
 from ..core.plan_executor import EXECUTING, PlanExecutor
 from ..core.sampled_trajectory import PlanSamples, SampledTrajectory
 from ..core.speed_scaling import SpeedScalingConfig, StabilitySignals, joint_limit_slack
-from ..core.supervisor import IdleHold, StaleZmpStop, TipLatch, label
+from ..core.supervisor import IdleHold, OverrideWatch, StaleZmpStop, TipLatch, label
 from ..core.support_polygon import support_polygon_from_urdf
 from ..core.trajectory import ReferenceSample
 from ..ros import cdr
@@ -65,9 +65,12 @@ from ..ros.common import (
     dataclass_specs,
     dataclass_values,
     declare_parameters,
+    input_qos,
     is_bool,
+    mode_spec,
     one_of,
     positive,
+    realtime_period_spec,
     run_node,
     stamp_to_ns,
 )
@@ -102,8 +105,8 @@ class ControllerNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         specs = dataclass_specs(ControllerConfig, CONTROLLER, check=_check_config_field)
         specs += [
-            ParameterSpec('mode', 'lockstep', 'lockstep or realtime (docs/conventions.md)',
-                          one_of('lockstep', 'realtime'), read_only=True),
+            mode_spec('lockstep or realtime (docs/conventions.md)'),
+            realtime_period_spec(),
             ParameterSpec('dt', 0.001, '[s] control period (the plant step, or a multiple)',
                           positive, read_only=True),
             ParameterSpec('use_reference', True, 'follow the plans on /planned_trajectory '
@@ -134,16 +137,21 @@ class ControllerNode(Node):
         self.dt = float(self.values['dt'])
         self._joint_index = None
         self.sync = InputSync(self.mode, tuple(self._required()),
-                              int(self.values['watchdog_timeout'] * 1e9))
+                              int(self.values['watchdog_timeout'] * 1e9),
+                              period_ns=int(round(self.values['realtime_period'] * 1e9)))
         self._answered: tuple[int, JointState] | None = None
         self._last_status_ns = None
-        self._stats = {'stale_inputs': 0, 'dropped_inputs': 0, 'ticks': 0, 'saturated': 0}
+        self._stats = {'stale_inputs': 0, 'dropped_inputs': 0, 'ticks': 0, 'saturated': 0,
+                       'overridden': 0}
         self._last_command: Command | None = None
         self._stale = ''
         self.plan_executor = PlanExecutor(dataclass_values(SpeedScalingConfig, self.values,
                                                            SPEED_SCALING))
         self.polygon = support_polygon_from_urdf(self.model.urdf_text)
         self.tip = TipLatch()          # the plant's tip report (latched): safe mode
+        # realtime: the commands the plant may still apply (those within its watchdog)
+        self.override = OverrideWatch(int(self.values['watchdog_timeout']
+                                          / max(self.values['realtime_period'], self.dt)) + 2)
         self._first_state_ns: int | None = None     # the first state this controller saw
         self.idle_hold = IdleHold()    # the pose held while no plan is followed
         self._unchecked_plan: tuple | None = None   # a plan received before that state
@@ -166,9 +174,10 @@ class ControllerNode(Node):
         # every tick); _on_state, _on_odom, ... take message objects (the fallback for a
         # buffer cdr.py does not read).
         self._js_reader = cdr.JointStateReader()
-        self.create_subscription(JointState, 'joint_states', self._on_state_raw, STATE_QOS,
+        inputs = input_qos(self.mode)    # realtime: the newest samples, no backlog
+        self.create_subscription(JointState, 'joint_states', self._on_state_raw, inputs,
                                  raw=True)
-        self.create_subscription(Odometry, 'odom', self._on_odom_raw, STATE_QOS, raw=True)
+        self.create_subscription(Odometry, 'odom', self._on_odom_raw, inputs, raw=True)
         if self.values['use_reference']:
             self.create_subscription(MultiDOFJointTrajectory, 'planned_trajectory',
                                      self._on_plan, LATCHED_QOS)
@@ -182,8 +191,8 @@ class ControllerNode(Node):
         point.accelerations = [Twist()]
         self._ref_msg.points = [point]
         if self.values['use_zmp']:
-            self.create_subscription(PointStamped, 'zmp', self._on_zmp_raw, STATE_QOS, raw=True)
-            self.create_subscription(PointStamped, 'com', self._on_com_raw, STATE_QOS, raw=True)
+            self.create_subscription(PointStamped, 'zmp', self._on_zmp_raw, inputs, raw=True)
+            self.create_subscription(PointStamped, 'com', self._on_com_raw, inputs, raw=True)
         # preallocated outputs; the command's efforts are filled through a numpy view of the
         # message's own array
         self._cmd_msg = JointState()
@@ -414,9 +423,10 @@ class ControllerNode(Node):
             if self._answered is not None:
                 self.pub_cmd.publish(self._answered[1])  # a re-published state: same answer
             return
-        self._tick(decision.stamp, decision.inputs, stale=decision.stale)
+        self._tick(decision.stamp, decision.inputs, stale=decision.stale,
+                   dt=decision.dt(self.dt, self.sync.watchdog_ns * 1e-9))
 
-    def _tick(self, stamp: int, inputs: dict, stale: str) -> None:
+    def _tick(self, stamp: int, inputs: dict, stale: str, dt: float) -> None:
         state, odom = inputs['state'], inputs['odom']
         self._stale = stale
         if stale:
@@ -427,11 +437,14 @@ class ControllerNode(Node):
         obs = Observation(t=stamp * 1e-9, arm_position=pos[:7], arm_velocity=vel[:7],
                           wheel_velocity=vel[7:9], base_pose=odom[0], base_velocity=odom[1],
                           applied_effort=eff)
-        if self.mode == 'realtime' and self._last_command is None:
-            # the realtime plant is braked until the first command: ramp from its brake torques
+        if self.mode == 'realtime' and (self._last_command is None
+                                        or self.override.overridden(eff)):
+            # the realtime plant brakes until the first command and on its watchdog: ramp from
+            # the torques it applies, not from a command it did not apply
             self.core.take_over(eff)
+            self._stats['overridden'] += 1
         if self.tip.tipped:
-            command = self._safe_mode(obs)
+            command = self._safe_mode(obs, dt)
             self._tracked = None
             self._publish(stamp, command)
             return
@@ -439,7 +452,7 @@ class ControllerNode(Node):
                                                 or inputs.get('com') is None)
         if self.zmp_stop.aborts(zmp_stale, self.plan_executor.progress().state == EXECUTING):
             self.plan_executor.abort(f'stale inputs: {stale}')
-        sample = (self.plan_executor.reference(stamp, self._signals(obs), self.dt)
+        sample = (self.plan_executor.reference(stamp, self._signals(obs), dt)
                   if self.values['use_reference'] else None)
         if self.plan_executor.started:
             self.core.begin_plan()
@@ -460,7 +473,7 @@ class ControllerNode(Node):
             if self._stability_active() and reference is not None:
                 base_command, shaping = self.stability.command(
                     inputs['zmp'], inputs['com'], reference, float(odom[0][2]), stamp)
-        command = label(self.core.step(obs, reference, base_command, self.dt, shaping),
+        command = label(self.core.step(obs, reference, base_command, dt, shaping),
                         idle, stale, zmp_held=self.zmp_stop.hold is not None)
         # what was tracked, for /reference (read only when someone subscribes)
         self._tracked = reference if reference is not None else self.core.held_reference
@@ -482,10 +495,10 @@ class ControllerNode(Node):
         return StabilitySignals(zmp_margin=margin, reach=self.core.projected_reach[0],
                                 bearing=self.core.projected_reach[1], joint_limit=slack)
 
-    def _safe_mode(self, obs: Observation) -> Command:
+    def _safe_mode(self, obs: Observation, dt: float) -> Command:
         """After a tip: wheels braked; the arm gravity-compensated and damped ('hold') or only
         damped ('limp')."""
-        return self.core.brake(obs, f'the plant reports tipped: {self.tip.reason}', self.dt,
+        return self.core.brake(obs, f'the plant reports tipped: {self.tip.reason}', dt,
                                arm_gravity=self.values['tip_response'] != 'limp')
 
     def _publish(self, stamp: int, command: Command) -> None:
@@ -498,6 +511,8 @@ class ControllerNode(Node):
         self._answered = (stamp, msg)
         self.sync.mark_answered(stamp)
         self._last_command = command
+        if self.mode == 'realtime':
+            self.override.sent(command.effort)
         self._stats['ticks'] += 1
         self._stats['saturated'] += int(command.saturated)
         header_stamp = msg.header.stamp
@@ -558,6 +573,7 @@ class ControllerNode(Node):
             'stale_ticks': str(self._stats['stale_inputs']),
             'dropped_inputs': str(self._stats['dropped_inputs']),
             'ticks': str(self._stats['ticks']),
+            'overridden_ticks': str(self._stats['overridden']),
             'stability': 'on' if self._stability_active() else 'off',
             'manipulability': f'{command.manipulability:.5f}',
             'base_v0_cmd': f'{command.base_command.v0:.5f}',

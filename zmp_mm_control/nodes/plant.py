@@ -36,6 +36,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from ..core.command_watchdog import CommandWatchdog
 from ..core.model import JOINT_NAMES, parse_urdf
 from ..paths import urdf_path
 from ..ros.common import (
@@ -47,7 +48,9 @@ from ..ros.common import (
     dataclass_specs,
     dataclass_values,
     declare_parameters,
+    in_range,
     is_bool,
+    mode_spec,
     non_negative,
     ns_to_stamp,
     one_of,
@@ -56,6 +59,7 @@ from ..ros.common import (
     stamp_to_ns,
 )
 from ..ros.diagnostics import Diagnostics
+from ..ros.params import REALTIME_PERIOD
 from ..sim.model_errors import ModelErrors, apply_model_errors
 from ..sim.plant_conditions import PlantConditions, load_plant_conditions
 from ..sim.world import CASTER_LINKS, WHEEL_LINKS, PlantConfig, PlantState, World
@@ -113,10 +117,8 @@ def _gate_check(v) -> str | None:
 def parameter_specs() -> list[ParameterSpec]:
     """Every plant parameter: name, default, description with its unit, check."""
     specs = [
-        ParameterSpec('mode', 'lockstep',
-                      'lockstep: step on each command stamped with the current sim time; '
-                      'realtime: step on the wall clock with the newest command [-]',
-                      one_of('lockstep', 'realtime'), read_only=True),
+        mode_spec('lockstep: step on each command stamped with the current sim time; '
+                  'realtime: step on the wall clock with the newest command [-]'),
         ParameterSpec('gui', False, 'open the PyBullet GUI (needs a display) [-]', is_bool,
                       read_only=True),
         ParameterSpec('scenario', '',
@@ -129,6 +131,11 @@ def parameter_specs() -> list[ParameterSpec]:
         ParameterSpec('watchdog_timeout', 0.02,
                       'realtime: brake when the newest valid command is older than this '
                       '[s sim time]', positive),
+        ParameterSpec('realtime_publish_period', REALTIME_PERIOD,
+                      'realtime: publish the state and /clock every this much sim time (rounded '
+                      'to whole steps; physics steps at dt), as a robot driver publishes at '
+                      'its own rate; lockstep: every step [s sim time]',
+                      in_range(0.0, 0.02), read_only=True),
         ParameterSpec('realtime_factor', 1.0,
                       'realtime: sim time per wall time the plant aims at [-]', positive),
         ParameterSpec('status_period', 0.1, 'period of /plant/status [s wall time]', positive,
@@ -310,6 +317,8 @@ class PlantNode(Node):
         # Counters and flags (the status).
         self._steps = 0
         self._t_ns = 0
+        self._publish_steps = max(1, int(round(p['realtime_publish_period'] * 1e9))
+                                  // self._dt_ns)
         self._duration_steps = (int(round(p['duration'] * 1e9)) // self._dt_ns
                                 if p['duration'] > 0 else 0)
         self.finished = False
@@ -323,7 +332,7 @@ class PlantNode(Node):
         self.braking_reason = 'no command yet' if not self.lockstep else ''
         self._tipped_reported = False
         self._cmd = np.zeros(N_JOINTS)        # realtime: the newest valid command [N m]
-        self._cmd_ns: int | None = None
+        self.watchdog = self._make_watchdog(p)
         self._check = CommandCheck()
         log = self.get_logger()
         self._log_reject = _Throttled(log.warning)
@@ -348,7 +357,8 @@ class PlantNode(Node):
         self._make_messages()
         self.pub_description.publish(String(data=nominal))
 
-        self.create_subscription(JointState, 'joint_commands', self._on_command, STATE_QOS)
+        self._cmd_sub = self.create_subscription(JointState, 'joint_commands', self._on_command,
+                                                 STATE_QOS)
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p['status_period'], self.publish_status, clock=self._wall)
         self._step_timer = None
@@ -376,7 +386,14 @@ class PlantNode(Node):
                  + ('' if self.lockstep else '; braked until the first command'))
 
     # --- parameters --------------------------------------------------------------------
+    def _make_watchdog(self, p: dict) -> CommandWatchdog:
+        # late: the answer came after the plant had published the next state
+        return CommandWatchdog(int(round(p['watchdog_timeout'] * 1e9)),
+                               2 * self._publish_steps * self._dt_ns)
+
     def _on_parameters(self, changed: dict) -> None:
+        if 'watchdog_timeout' in changed:
+            self.watchdog.timeout_ns = int(round(changed['watchdog_timeout'] * 1e9))
         self._p.update(changed)
         if 'realtime_factor' in changed and not self.lockstep:
             self._start_step_timer()
@@ -386,8 +403,9 @@ class PlantNode(Node):
             self.destroy_timer(self._step_timer)
         self._rt_anchor_wall = time.monotonic()
         self._rt_anchor_steps = self._steps
-        self._step_timer = self.create_timer(self.config.dt / self._p['realtime_factor'],
-                                             self._on_step_timer, clock=self._wall)
+        # one wake per published state: the steps between take the newest command as it is
+        period = self._publish_steps * self.config.dt / self._p['realtime_factor']
+        self._step_timer = self.create_timer(period, self._on_step_timer, clock=self._wall)
 
     # --- messages ----------------------------------------------------------------------
     def _make_messages(self) -> None:
@@ -418,7 +436,8 @@ class PlantNode(Node):
                 'last_stale_reason', 'real_time_factor', 'sim_time', 'steps', 'dt', 'tilt']
         keys += [f'normal_force.{n}' for n in WHEEL_LINKS + CASTER_LINKS]
         keys += ['world_step_us', 'node_step_us', 'overruns', 'model_errors',
-                 'watchdog_timeout']
+                 'watchdog_timeout', 'late_commands', 'command_age_ms_median',
+                 'command_age_ms_p99', 'command_age_ms_max']
         status = DiagnosticStatus(name='plant', hardware_id='pybullet')
         for k in keys:
             kv = KeyValue(key=k, value='')
@@ -505,6 +524,10 @@ class PlantNode(Node):
         v['overruns'].value = str(self.overruns)
         v['model_errors'].value = self.model_errors_label
         v['watchdog_timeout'].value = f"{self._p['watchdog_timeout']:g}"
+        wd = self.watchdog           # realtime: commands that came after the next state
+        v['late_commands'].value = str(wd.late)
+        for key, age in zip(('median', 'p99', 'max'), wd.age_stats(), strict=True):
+            v[f'command_age_ms_{key}'].value = f'{age * 1e3:.1f}'
         st = self._status
         if tipped:
             st.level, st.message = DiagnosticStatus.ERROR, 'tipped'
@@ -535,7 +558,8 @@ class PlantNode(Node):
         t1 = time.perf_counter()
         self._steps += 1
         self._t_ns = self._steps * self._dt_ns
-        self.publish_state()
+        if self.lockstep or self._steps % self._publish_steps == 0:
+            self.publish_state()
         i = self._timing_i
         self._world_us[i] = (t1 - t0) * 1e6
         self._node_us[i] = (time.perf_counter() - t0) * 1e6
@@ -600,15 +624,13 @@ class PlantNode(Node):
             self._step(effort)
             return
         # realtime: keep the newest valid command; the step timer applies it
-        if ns > self._t_ns:
-            self._stale(f'stamp {ns} ns is ahead of the sim time {self._t_ns} ns')
-            return
-        if self._cmd_ns is not None and ns < self._cmd_ns:
-            self._stale(f'stamp {ns} ns is older than the command held ({self._cmd_ns} ns)')
+        refusal = self.watchdog.refusal(ns, self._t_ns)
+        if refusal:
+            self._stale(refusal)
             return
         self.accepted += 1
         self._cmd[:] = effort
-        self._cmd_ns = ns
+        self.watchdog.arrive(ns, self._t_ns)
 
     def _open_gate(self) -> None:
         """lockstep start gate: publish the first state once every awaited (node, topic)
@@ -656,21 +678,24 @@ class PlantNode(Node):
             self.overruns += 1
             self._rt_anchor_wall = now
             self._rt_anchor_steps = self._steps + due
-        watchdog_ns = int(round(self._p['watchdog_timeout'] * 1e9))
+        self._take_commands()
         for _ in range(due):
-            if self._cmd_ns is None:
-                self._set_braking(True, 'no command yet')
-                self._step(None)
-            elif self._t_ns - self._cmd_ns > watchdog_ns:
-                self._set_braking(True, f'newest command (stamp {self._cmd_ns * 1e-9:.3f} s) '
-                                        f"older than the watchdog {self._p['watchdog_timeout']} "
-                                        's of sim time')
-                self._step(None)
-            else:
-                self._set_braking(False)
-                self._step(self._cmd)
+            verdict = self.watchdog.check(self._t_ns)
+            self._set_braking(verdict.brake, verdict.reason)
+            self._step(None if verdict.brake else self._cmd)
             if self.finished:
                 return
+
+    def _take_commands(self) -> None:
+        """realtime: the commands that came since the last wake, taken before stepping (the
+        executor runs timers before subscriptions: a command would otherwise wait a period)."""
+        sub = self._cmd_sub
+        while True:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            self._on_command(taken[0])
 
     # --- reading -----------------------------------------------------------------------
     @property

@@ -47,8 +47,9 @@ from zmp_mm_control.bag.interrupts import defer_sigint_during_writes
 from zmp_mm_control.bag.tf import TF_STATIC_TOPIC, TF_TOPIC, attach_tf
 from zmp_mm_control.bag.types import UnknownMessageType, message_class, qos_to_dict, type_hash
 from zmp_mm_control.bag.writer import BagExistsError, BagWriter
-from zmp_mm_control.ros.common import ParameterError
+from zmp_mm_control.ros.common import ParameterError, spin_profiled
 from zmp_mm_control.ros.diagnostics import Diagnostics
+from zmp_mm_control.ros.runtime import make_executor as runtime_executor
 
 STATUS_TOPIC = '/recorder/status'
 
@@ -332,12 +333,11 @@ class Recorder(Node):
 
 
 def make_executor(context=None):
-    """The executor the recorder spins in (see bench/bench_recorder.py for why)."""
-    # rclpy.experimental.EventsExecutor (rclpy 7.1.6) fails here with "SystemError: null
-    # argument to internal routine"; the single-threaded executor plus draining each topic's
-    # queue in its callback keeps up (bench/bench_recorder.py).
-    from rclpy.executors import SingleThreadedExecutor
-    return SingleThreadedExecutor(context=context)
+    """The executor the recorder spins in: the package's (``ros/runtime.py``, the LeanExecutor
+    by default), which takes every message a ready subscription holds in one wake; rclpy's
+    SingleThreadedExecutor rebuilt its wait set per message (in a realtime run at 250 Hz it
+    spent 6.4 s of 10 in that, the largest CPU user of the graph)."""
+    return runtime_executor(context=context)
 
 
 def main(args=None) -> int:
@@ -351,7 +351,7 @@ def main(args=None) -> int:
     executor = make_executor()
     executor.add_node(recorder)
     try:
-        executor.spin()
+        spin_profiled(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -44,12 +44,13 @@ from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
 from ..ros.common import (
     CLOCK_QOS,
     LATCHED_QOS,
-    STATE_QOS,
     ParameterError,
     ParameterSpec,
     declare_parameters,
     in_range,
+    input_qos,
     is_bool,
+    mode_spec,
     ns_to_stamp,
     positive,
     run_node,
@@ -91,6 +92,8 @@ def parameter_specs() -> list[ParameterSpec]:
                            f'[{_LIMIT_UNITS[n][0]}]', _limit_check(_LIMIT_UNITS[n][1]))
              for n in LIMIT_NAMES]
     specs += [
+        mode_spec('lockstep or realtime: realtime takes only the newest /clock, state and '
+                  '/reference samples [-]'),
         ParameterSpec('workspace.min_height', 0.05,
                       'lowest waypoint height of the tool point above the ground [m]',
                       in_range(0.0, 1.0)),
@@ -184,16 +187,19 @@ class TrajectoryGenerator(Node):
         self.pub_status = self.create_publisher(DiagnosticArray, 'trajectory_status',
                                                 LATCHED_QOS)
         self.diagnostics = Diagnostics(self, 'goal', 'ee_link')
-        self.create_subscription(Clock, 'clock', self._on_clock, CLOCK_QOS)
+        realtime = self._params['mode'] == 'realtime'
+        inputs = input_qos(self._params['mode'])   # realtime: the newest samples, no backlog
+        self.create_subscription(Clock, 'clock', self._on_clock,
+                                 inputs if realtime else CLOCK_QOS)
         # The state is needed only for the pose to start from before the controller tracks
         # anything, and to validate a goal: taken serialized, deserialized only then.
         self.create_subscription(JointState, 'joint_states',
                                  lambda data: self._on_raw_state('joint_states', data),
-                                 STATE_QOS, raw=True)
+                                 inputs, raw=True)
         self.create_subscription(Odometry, 'odom', lambda data: self._on_raw_state('odom', data),
-                                 STATE_QOS, raw=True)
+                                 inputs, raw=True)
         self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference_raw,
-                                 STATE_QOS, raw=True)
+                                 inputs, raw=True)
         self.create_subscription(DiagnosticArray, 'controller/status', self._on_controller,
                                  10)
         self.create_subscription(DiagnosticArray, 'plant/status', self._on_plant, 10)

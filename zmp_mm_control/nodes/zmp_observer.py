@@ -48,8 +48,11 @@ from ..ros.common import (
     dataclass_specs,
     dataclass_values,
     declare_parameters,
+    input_qos,
+    mode_spec,
     non_negative,
     ns_to_stamp,
+    realtime_period_spec,
     run_node,
     stamp_to_ns,
 )
@@ -79,6 +82,9 @@ STABILITY_FIELDS = (
 
 def parameter_specs() -> list[ParameterSpec]:
     return dataclass_specs(ZmpObserverParams, ZMP_OBSERVER) + [
+        mode_spec("lockstep: every state, in order; realtime: the newest state (older ones "
+                  "skipped, counted as 'skipped') [-]"),
+        realtime_period_spec(),
         ParameterSpec('marker_rate', 20.0, '/markers per second of sim time; 0 = off [Hz]',
                       non_negative),
         ParameterSpec('pairing_window', 200,
@@ -116,11 +122,13 @@ class ZmpObserverNode(Node):
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
         self._marker_period_ns = self._marker_period(self._params['marker_rate'])
-        self.pairer = StampPairer(int(self._params['pairing_window']))
+        realtime = self._params['mode'] == 'realtime'
+        self.pairer = StampPairer(int(self._params['pairing_window']), realtime=realtime,
+                                  period_ns=int(round(self._params['realtime_period'] * 1e9)))
         self._last_outputs = None   # the answer to the last state, re-sent if it repeats
         self._last_marker_ns: int | None = None
         self._index_cache: tuple | None = None
-        self.counts = {'joint_states': 0, 'odom': 0, 'processed': 0,
+        self.counts = {'joint_states': 0, 'odom': 0, 'processed': 0, 'skipped': 0,
                        **{k: 0 for k in DROP_KINDS}}
         self.last_drop_reason = ''
         self._cost_us = deque(maxlen=2000)
@@ -139,9 +147,10 @@ class ZmpObserverNode(Node):
                                                            for _ in range(3))
         self._stability_out = self.stability_msg(TimeMsg(), None)
         self._js_reader = cdr.JointStateReader()
+        inputs = input_qos(self._params['mode'])   # realtime: the newest samples, no backlog
         self.create_subscription(JointState, 'joint_states', self._on_joint_states_raw,
-                                 STATE_QOS, raw=True)
-        self.create_subscription(Odometry, 'odom', self._on_odom_raw, STATE_QOS, raw=True)
+                                 inputs, raw=True)
+        self.create_subscription(Odometry, 'odom', self._on_odom_raw, inputs, raw=True)
         self.create_timer(1.0, self.publish_status, clock=self._steady)
         self._publish_polygon()
         self.get_logger().info(
@@ -215,7 +224,10 @@ class ZmpObserverNode(Node):
         """Pairing in core/input_sync.py (StampPairer); here: drop counts and the answer."""
         action, pair, drops = self.pairer.arrive(t_ns, what, msg)
         for kind, reason in drops:
-            self._drop(kind, reason)
+            if kind == 'skipped':
+                self.counts['skipped'] += 1    # realtime: overtaken by a newer state
+            else:
+                self._drop(kind, reason)
         if action == 'repeat':
             if self._last_outputs is not None:
                 # the lockstep plant re-publishes a state it is still waiting on (a late

@@ -35,6 +35,26 @@ class ParameterSpec:
     read_only: bool = False
 
 
+MODES = ('lockstep', 'realtime')
+
+
+def mode_spec(description: str) -> ParameterSpec:
+    """The ``mode`` parameter every node of the graph declares (one default: lockstep)."""
+    return ParameterSpec('mode', MODES[0], description, one_of(*MODES), read_only=True)
+
+
+REALTIME_PERIOD = 0.004   # [s sim time] the realtime controller's and observer's period
+
+
+def realtime_period_spec() -> ParameterSpec:
+    """``realtime_period``: in realtime a node answers a state at most this often (the plant
+    steps at dt on the newest command). 250 Hz keeps the controller, the observer and the plant
+    inside two cores; in-process the paper run at 4 ms + 2 ms latency tracks within 0.31 mm."""
+    return ParameterSpec('realtime_period', REALTIME_PERIOD,
+                         '[s sim time] realtime: answer a state at most this often',
+                         in_range(0.0, 0.02), read_only=True)
+
+
 def positive(v) -> str | None:
     """A check: a finite number > 0."""
     return None if is_number(v) and v > 0 else 'must be a finite number > 0'
