@@ -75,6 +75,7 @@ from ..ros.common import (
     stamp_to_ns,
 )
 from ..ros.diagnostics import Diagnostics
+from ..ros.plan_cdr import decode_plan
 
 NODE_NAME = 'controller'
 _CDR_ERRORS = (cdr.CdrError, struct.error, ValueError)
@@ -180,7 +181,7 @@ class ControllerNode(Node):
         self.create_subscription(Odometry, 'odom', self._on_odom_raw, inputs, raw=True)
         if self.values['use_reference']:
             self.create_subscription(MultiDOFJointTrajectory, 'planned_trajectory',
-                                     self._on_plan, LATCHED_QOS)
+                                     self._on_plan_raw, LATCHED_QOS, raw=True)
         self.create_subscription(DiagnosticArray, 'plant/status', self._on_plant_status, 10)
         self._ref_msg = MultiDOFJointTrajectory()
         self._ref_msg.header.frame_id = 'odom'
@@ -333,22 +334,48 @@ class ControllerNode(Node):
         self._store('odom', stamp_to_ns(msg.header.stamp), value)
         self._try_answer()
 
+    def _on_plan_raw(self, data: bytes) -> None:
+        """/planned_trajectory read from its bytes (ros/plan_cdr.py: a long plan's message
+        objects took ~90 ms, a stall of the loop); other layouts through rclpy."""
+        try:
+            start, _, _, samples = decode_plan(data)
+        except _CDR_ERRORS:
+            try:
+                msg = deserialize_message(data, MultiDOFJointTrajectory)
+            except Exception as exc:  # noqa: BLE001 -- a plan that cannot be read is dropped
+                self._drop_plan(f'undecodable: {exc}')
+                return
+            self._on_plan(msg)
+            return
+        self._plan_samples(samples, start)
+
     def _on_plan(self, msg: MultiDOFJointTrajectory) -> None:
         """A plan from the generator: followed from its header stamp on (docs/trajectory.md)."""
         try:
-            plan = SampledTrajectory(plan_from_msg(msg))
+            samples = plan_from_msg(msg)
         except (ValueError, IndexError) as exc:
-            self._stats['dropped_inputs'] += 1
-            self.get_logger().error(f'/planned_trajectory dropped: {exc}')
+            self._drop_plan(str(exc))
+            return
+        self._plan_samples(samples, stamp_to_ns(msg.header.stamp))
+
+    def _drop_plan(self, reason: str) -> None:
+        self._stats['dropped_inputs'] += 1
+        self.get_logger().error(f'/planned_trajectory dropped: {reason}')
+
+    def _plan_samples(self, samples: PlanSamples, start: int) -> None:
+        try:
+            plan = SampledTrajectory(samples)
+        except (ValueError, IndexError) as exc:
+            self._drop_plan(str(exc))
             return
         if self.tip.tipped:
             self.get_logger().error('/planned_trajectory ignored: the robot tipped')
             return
-        start = stamp_to_ns(msg.header.stamp)
+        points = len(samples.times)
         if self._first_state_ns is None:
-            self._unchecked_plan = (plan, start, len(msg.points))   # decided on the first state
+            self._unchecked_plan = (plan, start, points)   # decided on the first state
             return
-        self._receive_plan(plan, start, len(msg.points))
+        self._receive_plan(plan, start, points)
 
     def _receive_plan(self, plan: SampledTrajectory, start: int, points: int) -> None:
         if start < self._first_state_ns:
@@ -440,9 +467,14 @@ class ControllerNode(Node):
         if self.mode == 'realtime' and (self._last_command is None
                                         or self.override.overridden(eff)):
             # the realtime plant brakes until the first command and on its watchdog: ramp from
-            # the torques it applies, not from a command it did not apply
+            # the torques it applies, not from a command it did not apply; a plan it stopped
+            # is not resumed from where its reference ran on to (core/supervisor.py)
             self.core.take_over(eff)
             self._stats['overridden'] += 1
+            if self._last_command is not None and \
+                    self.plan_executor.progress().state == EXECUTING:
+                self.plan_executor.abort('the plant braked (its watchdog): the plan is not '
+                                         'resumed; holding')
         if self.tip.tipped:
             command = self._safe_mode(obs, dt)
             self._tracked = None

@@ -16,14 +16,14 @@ import math
 import numpy as np
 import pinocchio as pin
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, Transform, Twist
+from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.goal_validation import (
     Code,
@@ -57,6 +57,7 @@ from ..ros.common import (
     stamp_to_ns,
 )
 from ..ros.diagnostics import Diagnostics
+from ..ros.plan_cdr import encode_plan
 
 NODE_NAME = 'trajectory_generator'
 # Deep enough that a burst of goals is queued, not dropped unseen: a KEEP_LAST reader that is
@@ -478,26 +479,9 @@ class TrajectoryGenerator(Node):
         self.diagnostics.publish(arr)
 
     def _publish_plan(self, goal: _ActiveGoal) -> None:
+        # written as CDR bytes (ros/plan_cdr.py): message objects for a long plan took ~100 ms
         samples = sample_plan(goal.trajectory, self._plan_spacing)
-        msg = MultiDOFJointTrajectory()
-        msg.header.stamp = ns_to_stamp(goal.start_ns)
-        msg.header.frame_id = 'odom'
-        msg.joint_names = ['ee_link']
-        for i, t in enumerate(samples.times.tolist()):
-            pt = MultiDOFJointTrajectoryPoint()
-            tf, vel, acc = Transform(), Twist(), Twist()
-            _set_vec(tf.translation, samples.positions[i])
-            (tf.rotation.x, tf.rotation.y, tf.rotation.z,
-             tf.rotation.w) = (float(c) for c in samples.quaternions[i])
-            _set_vec(vel.linear, samples.linear_velocities[i])
-            _set_vec(vel.angular, samples.angular_velocities[i])
-            _set_vec(acc.linear, samples.linear_accelerations[i])
-            _set_vec(acc.angular, samples.angular_accelerations[i])
-            pt.transforms, pt.velocities, pt.accelerations = [tf], [vel], [acc]
-            ns = int(round(t * 1e9))
-            pt.time_from_start.sec, pt.time_from_start.nanosec = ns // 10**9, ns % 10**9
-            msg.points.append(pt)
-        self.pub_plan.publish(msg)
+        self.pub_plan.publish(encode_plan(goal.start_ns, samples))
 
     def _publish_path(self, traj: Trajectory, start_ns: int) -> None:
         n = max(int(math.ceil(traj.duration / self._path_dt)), 0) + 1
