@@ -135,3 +135,40 @@ def test_constant_velocity_line_is_exact():
     err = np.linalg.norm(sampled.sample_many(ts)['position'] - traj.sample_many(ts)['position'],
                          axis=1).max()
     assert err < 1e-6, err
+
+
+def test_linear_acceleration_many_is_sample_bit_for_bit():
+    """The vectorised preview equals sample() exactly: before the start, on the samples,
+    between them, at and after the end."""
+    from zmp_mm_control.core.sampled_trajectory import SampledTrajectory, sample_plan
+    traj = plan(ReferenceSample.at_rest(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])),
+                [Waypoint(np.array([0.4, -0.2, 0.1]), np.array([0.0, 0.0, 0.3826834, 0.9238795]))],
+                Limits(0.25, 1.0, 50.0, 0.5, 2.0, 50.0))
+    st = SampledTrajectory(sample_plan(traj, 0.02))
+    ts = np.concatenate([[-1.0, 0.0], st._t[:5], np.linspace(0, st.duration, 997),
+                         [st.duration, st.duration + 1.0]])
+    many = st.linear_acceleration_many(ts)
+    one = np.array([st.sample(t).linear_acceleration for t in ts])
+    assert np.array_equal(many, one)
+
+
+def test_the_speed_scaling_preview_is_the_windowed_maximum():
+    """_acceleration_caps against its definition written out (a loop over the windows)."""
+    import math
+
+    from zmp_mm_control.core.sampled_trajectory import SampledTrajectory, sample_plan
+    from zmp_mm_control.core.speed_scaling import SpeedScalingConfig, _acceleration_caps
+    traj = plan(ReferenceSample.at_rest(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])),
+                [Waypoint(np.array([0.5, 0.3, 0.0]), np.array([0.0, 0.0, 0.0, 1.0]))],
+                Limits(1.0, 3.0, 50.0, 0.5, 2.0, 50.0))
+    cfg = SpeedScalingConfig()
+    for p in (traj, SampledTrajectory(sample_plan(traj, 0.02))):
+        grid = 0.01
+        n = max(1, int(math.ceil(p.duration / grid)) + 1)
+        ts = np.minimum(np.arange(n) * grid, p.duration)
+        a = np.linalg.norm(p.sample_many(ts)['linear_acceleration'], axis=1)
+        ahead = int(math.ceil(cfg.preview / grid))
+        peak = np.array([a[i:i + ahead + 1].max() for i in range(n)])
+        want = np.minimum(1.0, np.sqrt(cfg.acceleration_limit / np.maximum(peak, 1e-12)))
+        assert np.array_equal(_acceleration_caps(p, cfg, grid), want)
+        assert want.min() < 1.0        # the plan does exceed the limit somewhere

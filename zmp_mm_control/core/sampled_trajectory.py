@@ -149,6 +149,28 @@ class SampledTrajectory:
             cached = self._cache[i] = (self._lin[:, i].tolist(), self._ang[:, i].tolist())
         return cached
 
+    def linear_acceleration_many(self, ts) -> np.ndarray:
+        """(len(ts), 3) [m/s^2]: ``sample(t).linear_acceleration`` for every t, vectorised
+        with the same operations in the same order (equal bit for bit); the speed scaling's
+        preview of a 30 s plan took 44 ms through ``sample`` (a stall of the loop)."""
+        ts = np.atleast_1d(np.asarray(ts, float))
+        acc = np.asarray(self.samples.linear_accelerations, float)
+        out = np.empty((len(ts), 3))
+        if len(self._t) == 1:
+            out[:] = acc[0]
+            return out
+        first, last = ts <= 0.0, ts >= self.duration
+        i = np.minimum(np.searchsorted(self._t, ts, side='right') - 1, len(self._t) - 2)
+        i = np.maximum(i, 0)
+        tau = (ts - self._t[i])[:, None]
+        t2 = tau * tau
+        t3 = t2 * tau
+        c = self._lin[:, i]                     # (6, len(ts), 3)
+        out[:] = 2 * c[2] + 6 * c[3] * tau + 12 * c[4] * t2 + 20 * c[5] * t3
+        out[first] = acc[0]
+        out[last] = self.final_sample.linear_acceleration
+        return out
+
     def sample_many(self, ts) -> dict:
         """Arrays with a leading axis over ts (as Trajectory.sample_many)."""
         out: dict[str, list] = {k: [] for k in ('position', 'quaternion', 'linear_velocity',

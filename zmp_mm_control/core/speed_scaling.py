@@ -30,6 +30,8 @@ class Plan(Protocol):
 
     def sample_many(self, ts) -> dict: ...
 
+    def linear_acceleration_many(self, ts) -> np.ndarray: ...
+
 
 @dataclass(frozen=True)
 class SpeedScalingConfig:
@@ -205,9 +207,11 @@ def _acceleration_caps(trajectory: Plan, cfg: SpeedScalingConfig,
     duration = max(trajectory.duration, 0.0)
     n = max(1, int(math.ceil(duration / grid)) + 1)
     ts = np.minimum(np.arange(n) * grid, duration)
-    a = np.linalg.norm(trajectory.sample_many(ts)['linear_acceleration'], axis=1)
+    a = np.linalg.norm(trajectory.linear_acceleration_many(ts), axis=1)
     ahead = int(math.ceil(cfg.preview / grid))
-    peak = np.array([a[i:i + ahead + 1].max() for i in range(n)])
+    # the largest of a[i .. i + ahead] for each i (the window shortens at the end)
+    padded = np.concatenate([a, np.full(ahead, -np.inf)])
+    peak = np.lib.stride_tricks.sliding_window_view(padded, ahead + 1).max(axis=1)
     return np.minimum(1.0, np.sqrt(cfg.acceleration_limit / np.maximum(peak, 1e-12)))
 
 

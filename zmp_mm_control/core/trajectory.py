@@ -496,6 +496,10 @@ class Trajectory:
         return ReferenceSample(np.array(p), np.array(q) / norm, np.array(v), np.array(w),
                                np.array(acc), np.array(al))
 
+    def linear_acceleration_many(self, ts) -> np.ndarray:
+        """(len(ts), 3) [m/s^2] linear accelerations at ts (core/speed_scaling.py's preview)."""
+        return self.sample_many(ts)['linear_acceleration']
+
     def sample_many(self, ts) -> dict:
         """Vectorised sampling: arrays with a leading axis over ts."""
         p, q, v, w, a, al = self._evaluate(np.asarray(ts, float))
