@@ -42,3 +42,22 @@ def test_late_commands_and_ages_are_counted():
 def test_a_bad_timeout_is_refused():
     with pytest.raises(ValueError, match='timeout'):
         CommandWatchdog(timeout_ns=0, late_ns=1)
+
+
+def test_the_brake_is_released_only_after_the_commands_were_fresh_for_the_release_time():
+    w = CommandWatchdog(timeout_ns=20 * MS, late_ns=8 * MS, release_ns=50 * MS)
+    assert w.check(0).brake
+    for t in range(0, 50, 4):                  # a fresh command every 4 ms from t = 0
+        w.arrive(t * MS, (t + 2) * MS)
+        verdict = w.check((t + 2) * MS)
+        assert verdict.brake and 'release the brake' in verdict.reason, t
+    w.arrive(50 * MS, 52 * MS)
+    assert not w.check(52 * MS).brake          # fresh since 2 ms: 50 ms later, released
+    assert not w.check(70 * MS).brake
+    assert w.check(71 * MS).brake              # 21 ms old: the watchdog
+    w.arrive(71 * MS, 72 * MS)                 # back at once, but the release time runs again
+    assert w.check(72 * MS).brake
+    w.arrive(121 * MS, 122 * MS)
+    assert not w.check(122 * MS).brake
+    with pytest.raises(ValueError, match='release'):
+        CommandWatchdog(timeout_ns=1, late_ns=1, release_ns=-1)

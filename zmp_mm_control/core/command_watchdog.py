@@ -5,7 +5,10 @@ Times are sim time [ns]. ``arrive(stamp, now)`` takes a valid command that came 
 
 - no command yet: brake;
 - the newest command answers a state older than ``timeout_ns`` (the controller died, hangs, or
-  is so far behind that it steers from the past): brake.
+  is so far behind that it steers from the past): brake;
+- after a brake, until the commands have been fresh for ``release_ns``: still braked (a
+  controller that is starting, or recovering from a stall, is not handed a robot it may drop
+  again a moment later; brake, release, brake ... shakes a top-heavy robot over).
 
 A command that arrives ``late_ns`` or more after the state it answers is applied (late) and
 counted; so is its age at arrival. Plain data; the plant node applies the verdicts.
@@ -26,11 +29,16 @@ class Verdict:
 
 
 class CommandWatchdog:
-    def __init__(self, timeout_ns: int, late_ns: int):
+    def __init__(self, timeout_ns: int, late_ns: int, release_ns: int = 0):
         if timeout_ns <= 0:
             raise ValueError(f'the watchdog timeout must be > 0 ns, got {timeout_ns}')
+        if release_ns < 0:
+            raise ValueError(f'the release time must be >= 0 ns, got {release_ns}')
         self.timeout_ns = int(timeout_ns)
         self.late_ns = int(late_ns)
+        self.release_ns = int(release_ns)
+        self._fresh_since: int | None = None   # braked: sim time the commands became fresh
+        self.braked = True
         self.stamp_ns: int | None = None     # stamp of the command held
         self.accepted = 0
         self.late = 0
@@ -55,12 +63,28 @@ class CommandWatchdog:
         self._n += 1
 
     def check(self, now_ns: int) -> Verdict:
+        """The verdict for the step at `now_ns` (checks come in time order)."""
+        verdict = self._stale(now_ns)
+        if verdict is not None:
+            self.braked, self._fresh_since = True, None
+            return verdict
+        if self.braked:
+            if self._fresh_since is None:
+                self._fresh_since = now_ns
+            fresh = now_ns - self._fresh_since
+            if fresh < self.release_ns:
+                return Verdict(True, f'commands fresh for {fresh * 1e-9:.3f} s of the '
+                                     f'{self.release_ns * 1e-9:g} s that release the brake')
+            self.braked = False
+        return Verdict(False)
+
+    def _stale(self, now_ns: int) -> Verdict | None:
         if self.stamp_ns is None:
             return Verdict(True, 'no command yet')
         if now_ns - self.stamp_ns > self.timeout_ns:
             return Verdict(True, f'newest command (stamp {self.stamp_ns * 1e-9:.3f} s) older than '
                                  f'the watchdog {self.timeout_ns * 1e-9:g} s of sim time')
-        return Verdict(False)
+        return None
 
     def age_stats(self) -> tuple[float, float, float]:
         """Median, p99 and max arrival age [s] of the last AGE_WINDOW commands (0 if none)."""

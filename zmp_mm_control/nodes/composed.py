@@ -153,6 +153,7 @@ def main(argv=None) -> int:
     from rclpy.executors import ExternalShutdownException
 
     from ..ros.common import ParameterError, attach_timing, drop_qos_event_handlers, spin_profiled
+    from ..ros.runtime import freeze_heap
     from ..ros.time_source import share_time_source
 
     rclpy.init(args=['composed', *global_args])
@@ -172,6 +173,7 @@ def main(argv=None) -> int:
         names = ', '.join(n.get_name() for n in built)
         built[0].get_logger().info(f'composed: {names} in one process, {opts.executor} '
                                    'executor')
+        freeze_heap()
         spin_profiled(executor)
     except (ParameterError, ParameterException, TypeError) as exc:
         print(f'[ERROR] {exc}', file=sys.stderr, flush=True)

@@ -131,6 +131,10 @@ def parameter_specs() -> list[ParameterSpec]:
         ParameterSpec('watchdog_timeout', 0.02,
                       'realtime: brake when the newest valid command is older than this '
                       '[s sim time]', positive),
+        ParameterSpec('brake_release_time', 0.2,
+                      'realtime: after a brake, the commands must be fresh this long before it '
+                      'is released (no brake-release-brake cycling) [s sim time]',
+                      non_negative),
         ParameterSpec('realtime_publish_period', REALTIME_PERIOD,
                       'realtime: publish the state and /clock every this much sim time (rounded '
                       'to whole steps; physics steps at dt), as a robot driver publishes at '
@@ -389,11 +393,14 @@ class PlantNode(Node):
     def _make_watchdog(self, p: dict) -> CommandWatchdog:
         # late: the answer came after the plant had published the next state
         return CommandWatchdog(int(round(p['watchdog_timeout'] * 1e9)),
-                               2 * self._publish_steps * self._dt_ns)
+                               2 * self._publish_steps * self._dt_ns,
+                               int(round(p['brake_release_time'] * 1e9)))
 
     def _on_parameters(self, changed: dict) -> None:
         if 'watchdog_timeout' in changed:
             self.watchdog.timeout_ns = int(round(changed['watchdog_timeout'] * 1e9))
+        if 'brake_release_time' in changed:
+            self.watchdog.release_ns = int(round(changed['brake_release_time'] * 1e9))
         self._p.update(changed)
         if 'realtime_factor' in changed and not self.lockstep:
             self._start_step_timer()

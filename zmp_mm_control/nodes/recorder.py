@@ -49,6 +49,7 @@ from zmp_mm_control.bag.types import UnknownMessageType, message_class, qos_to_d
 from zmp_mm_control.bag.writer import BagExistsError, BagWriter
 from zmp_mm_control.ros.common import ParameterError, spin_profiled
 from zmp_mm_control.ros.diagnostics import Diagnostics
+from zmp_mm_control.ros.runtime import freeze_heap
 from zmp_mm_control.ros.runtime import make_executor as runtime_executor
 
 STATUS_TOPIC = '/recorder/status'
@@ -350,6 +351,7 @@ def main(args=None) -> int:
         return 2
     executor = make_executor()
     executor.add_node(recorder)
+    freeze_heap()
     try:
         spin_profiled(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
