@@ -96,6 +96,11 @@ class _Status:
         v = {kv.key: kv.value for kv in msg.status[0].values}
         self.samples.append((time.monotonic(), float(v['sim_time']), int(v['steps']),
                              v['finished'] == 'true'))
+        self.last = v
+        was = getattr(self, '_braking', None)
+        if v['braking'] == 'true' and was == 'false' and 'watchdog' in v['braking_reason']:
+            self.brakes = getattr(self, 'brakes', 0) + 1       # a watchdog brake began
+        self._braking = v['braking']
 
     def spin_once(self) -> None:
         self.executor.spin_once(timeout_sec=0.05)
@@ -108,10 +113,10 @@ class _Status:
 
 
 def run_graph(composed: bool, duration: float, work: Path, profile: Path | None,
-              timeout: float) -> dict:
+              timeout: float, realtime: bool = False) -> dict:
     from zmp_mm_control.graph import GraphOptions, start_graph
     from zmp_mm_control.launch import DomainLease, ProcessGraph
-    name = 'composed' if composed else 'separate'
+    name = ('realtime_' if realtime else '') + ('composed' if composed else 'separate')
     timing_dir = work / f'timing_{name}'
     os.environ['ZMP_TIMING_DIR'] = str(timing_dir)
     if profile is not None:
@@ -123,7 +128,7 @@ def run_graph(composed: bool, duration: float, work: Path, profile: Path | None,
             graph = ProcessGraph(lease.domain_id, work / f'logs_{name}')
             try:
                 start_graph(graph, GraphOptions(scenario='paper', duration=duration,
-                                                composed=composed))
+                                                composed=composed, realtime=realtime))
                 pids = {n: p.pid for n, p in graph.nodes.items()}
                 first = last = None
                 cpu0 = cpu1 = None
@@ -163,9 +168,17 @@ def run_graph(composed: bool, duration: float, work: Path, profile: Path | None,
                                        strict=True):
             if n >= steps.get(path.stem, (0, 0, 0))[2] // 2:      # the per-tick topics
                 publishes[(path.stem, str(topic))] = (float(med), float(mean), int(n))
+    status = getattr(watcher, 'last', {})
+    realtime_figures = ({'brakes': getattr(watcher, 'brakes', 0),
+                         'late': int(status.get('late_commands', 0)),
+                         'accepted': int(status.get('commands_accepted', 0)),
+                         'overruns': int(status.get('overruns', 0)),
+                         'age': tuple(float(status.get(f'command_age_ms_{k}', 'nan'))
+                                      for k in ('median', 'p99', 'max'))}
+                        if realtime else None)
     return {'name': name, 'wall': wall, 'sim': sim, 'rtf': sim / wall,
             'cpu': {n: (cpu1[n] - cpu0[n]) / wall for n in pids}, 'steps': steps,
-            'publishes': publishes}
+            'publishes': publishes, 'realtime': realtime_figures}
 
 
 def print_profiles(profile: Path, top: int = 25) -> None:
@@ -184,8 +197,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='bench/bench_loop.py', description=__doc__.split('\n')[0])
     ap.add_argument('--duration', type=float, default=5.0, metavar='S',
                     help='sim time of each run [s] (default 5)')
-    ap.add_argument('--only', default='floor,composed,separate',
-                    help='comma-separated subset of floor,composed,separate')
+    ap.add_argument('--only', default='floor,composed,separate,realtime,realtime_composed',
+                    help='comma-separated subset of floor,composed,separate,realtime '
+                         '(separate processes, the plant on the wall clock at factor 1.0),'
+                         'realtime_composed')
     ap.add_argument('--executor', choices=('lean', 'single', 'events'), default=None,
                     help='executor of the node processes (env ZMP_EXECUTOR / '
                          'ZMP_COMPOSED_EXECUTOR; default: the nodes\' own)')
@@ -206,8 +221,9 @@ def main(argv=None) -> int:
     for w in which:
         if w == 'floor':
             results[w] = run_floor(args.duration)
-        elif w in ('composed', 'separate'):
-            results[w] = run_graph(w == 'composed', args.duration, work, profile, args.timeout)
+        elif w in ('composed', 'separate', 'realtime', 'realtime_composed'):
+            results[w] = run_graph(w.endswith('composed'), args.duration, work, profile,
+                                   args.timeout, realtime=w.startswith('realtime'))
         else:
             print(f'unknown run {w!r}', file=sys.stderr)
             return 2
@@ -220,7 +236,9 @@ def main(argv=None) -> int:
     print('|---|---|---|---|---|---|')
     floor = results.get('floor')
     labels = {'floor': '(a) floor: core + PyBullet, no ROS', 'composed': '(b) composed, one '
-              'process', 'separate': '(c) separate processes'}
+              'process', 'separate': '(c) separate processes',
+              'realtime': '(d) realtime at 1.0, separate', 'realtime_composed':
+              '(e) realtime at 1.0, composed'}
     for w, r in results.items():
         per_tick = r['wall'] / r['sim'] * 1e3   # [us] per 1 ms tick
         ratio = f'{(1 / r["rtf"]) / (1 / floor["rtf"]):.2f}x' if floor else '-'
@@ -229,6 +247,18 @@ def main(argv=None) -> int:
                      if floor else '-')
         print(f'| {labels[w]} | {r["rtf"]:.3f} | {per_tick:.0f} | {ratio} | {cpu_tick:.0f} | '
               f'{cpu_ratio} |')
+    rt = {w: r['realtime'] for w, r in results.items() if r.get('realtime')}
+    if rt:
+        print('\nrealtime (the plant steps at 1 kHz, publishes the state every 4 ms; a tick '
+              'below is one controller answer): watchdog brakes, commands late (after the next '
+              'state), command age at the plant [ms]')
+        print('| run | watchdog brakes | late / accepted | age median | p99 | max | overruns |')
+        print('|---|---|---|---|---|---|---|')
+        for w, f in rt.items():
+            share = f['late'] / f['accepted'] * 100 if f['accepted'] else float('nan')
+            print(f"| {w} | {f['brakes']} | {f['late']} / {f['accepted']} ({share:.1f} %) | "
+                  f"{f['age'][0]:.1f} | {f['age'][1]:.1f} | {f['age'][2]:.1f} | "
+                  f"{f['overruns']} |")
     print('\nper-node step time: the node\'s callbacks for one tick, summed [us]')
     print('| run | node | median | p99 | ticks |')
     print('|---|---|---|---|---|')

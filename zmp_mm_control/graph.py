@@ -180,9 +180,15 @@ def start_spec(graph: ProcessGraph, spec: NodeSpec) -> NodeProcess:
                        nice=spec.nice)
 
 
+def _separate(spec: NodeSpec) -> bool:
+    # in realtime the background nodes too: a goal's planning or a bag chunk's write in the
+    # loop's thread stalled it past the plant's watchdog
+    return spec.executable in SEPARATE or spec.nice > 0
+
+
 def start_composed(graph: ProcessGraph, specs: list[NodeSpec]) -> NodeProcess:
     for spec in specs:
-        if spec.executable in SEPARATE:
+        if _separate(spec):
             start_spec(graph, spec)
     return graph.start(COMPOSED, extra_args=composed_args(
-        [s for s in specs if s.executable not in SEPARATE]))
+        [s for s in specs if not _separate(s)]))

@@ -466,15 +466,21 @@ class ControllerNode(Node):
                           applied_effort=eff)
         if self.mode == 'realtime' and (self._last_command is None
                                         or self.override.overridden(eff)):
-            # the realtime plant brakes until the first command and on its watchdog: ramp from
-            # the torques it applies, not from a command it did not apply; a plan it stopped
-            # is not resumed from where its reference ran on to (core/supervisor.py)
+            # the realtime plant brakes until the first command and on its watchdog. After a
+            # brake the controller starts afresh from where the robot stopped, as a respawned
+            # one does: filters and observers forgotten (they integrated a motion the brake
+            # stopped), the pose of now held, the ramp from the brake's torques; a plan it
+            # was following is aborted (its reference ran on meanwhile)
+            if self._last_command is not None:
+                if self.plan_executor.progress().state == EXECUTING:
+                    self.plan_executor.abort('the plant braked (its watchdog): the plan is '
+                                             'not resumed; holding')
+                self.core.reset()
+                if self.stability is not None:
+                    self.stability.reset()
+                self.idle_hold.hold = None
             self.core.take_over(eff)
             self._stats['overridden'] += 1
-            if self._last_command is not None and \
-                    self.plan_executor.progress().state == EXECUTING:
-                self.plan_executor.abort('the plant braked (its watchdog): the plan is not '
-                                         'resumed; holding')
         if self.tip.tipped:
             command = self._safe_mode(obs, dt)
             self._tracked = None

@@ -70,7 +70,10 @@ GATE_PERIOD = 0.02          # [s wall] start gate: look for the awaited subscrib
 GATE_SETTLE = 0.2           # [s wall] start gate: held this long once all are there, so that
                             # the other publishers match the readers the plant already sees
 REPUBLISH_PERIOD = 0.5      # [s wall] lockstep: re-publish the waiting state this often
-MAX_CATCH_UP = 20           # [steps] realtime: most steps taken in one timer callback
+# realtime: most published periods stepped in one wake. A stalled plant that caught up 20 ms at
+# once ran the robot past its controller's reach (no command could come in between): the
+# watchdog braked. Beyond this the sim time falls behind (an overrun), as a simulator should.
+MAX_CATCH_UP_PERIODS = 2
 LOG_THROTTLE = 1.0          # [s wall] at most one rejection / stale log line this often
 TIMING_WINDOW = 1000        # [steps] ring buffer of step timings for the status medians
 STATUS_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
@@ -680,8 +683,9 @@ class PlantNode(Node):
         due = target - (self._steps - self._rt_anchor_steps)
         if due <= 0:
             return
-        if due > MAX_CATCH_UP:   # overloaded: do not burst forever, fall behind honestly
-            due = MAX_CATCH_UP
+        most = MAX_CATCH_UP_PERIODS * self._publish_steps
+        if due > most:   # overloaded: do not burst, fall behind honestly
+            due = most
             self.overruns += 1
             self._rt_anchor_wall = now
             self._rt_anchor_steps = self._steps + due

@@ -51,6 +51,11 @@ class StabilityBinding:
             return None
         return check
 
+    def reset(self) -> None:
+        """Forget the filters' state (the controller takes over afresh after a brake)."""
+        self.controller.reset()
+        self._last_stamp = None
+
     def update_parameters(self, changed: dict) -> None:
         mine = {k: v for k, v in changed.items() if k in self._names}
         if not mine:
