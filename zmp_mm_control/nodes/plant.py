@@ -2,17 +2,19 @@
 
 A thin shell around ``World``: parameters -> ``PlantConfig`` + model errors + initial pose,
 ``/joint_commands`` -> ``World.step(effort)``, ``PlantState`` -> state messages. Publishes
-``/clock`` (every step), ``/joint_states``, ``/odom``, ``/ground_truth/ee_pose``,
-``/ground_truth/cop`` (all stamped with the sim time t_k they describe), ``/plant/status``
-(DiagnosticArray) and ``/robot_description`` (the nominal URDF, latched).
+``/clock``, ``/joint_states``, ``/odom``, ``/ground_truth/ee_pose``, ``/ground_truth/cop`` (all
+stamped with the sim time t_k they describe; lockstep every step, realtime every
+``realtime_publish_period``), ``/plant/status`` (DiagnosticArray) and ``/robot_description``
+(the nominal URDF, latched).
 
 Modes (docs/conventions.md, "Lockstep"; docs/plant.md):
 - ``lockstep``: publish t_k, wait for a valid command stamped exactly t_k, step, publish
   t_{k+1}. Stepping happens in the command callback (event driven). While waiting, the state of
   t_k is re-published (same stamp) every ``REPUBLISH_PERIOD`` of wall time for late joiners.
-- ``realtime``: a steady wall timer steps at ``dt / realtime_factor`` (catching up a few steps
-  when late) with the newest valid command; no command yet, or one older than
-  ``watchdog_timeout`` of sim time, brakes the robot (``World.step(brake=True)``).
+- ``realtime``: a steady wall timer wakes every published period and steps what is due with
+  the newest valid command; no command yet, or one older than ``watchdog_timeout`` of sim time,
+  brakes the robot (``World.step(brake=True)``) until the commands have been fresh for
+  ``brake_release_time`` (``core/command_watchdog.py``).
 
 Bad commands (non-finite efforts, unknown / missing / duplicate joint names, wrong array
 lengths) are dropped whole, counted and logged (throttled) with the culprit named; commands with
