@@ -652,6 +652,10 @@ class PlantNode(Node):
             present.update((i.node_name, topic)
                            for i in self.get_subscriptions_info_by_topic(topic))
         self._missing = [a for a in self._awaited if a not in present]
+        if not self._missing:
+            # and the plant's own writers matched to them (the graph can list a reader that a
+            # writer has not matched yet: its first states would go past it)
+            self._missing = [(f'{n} readers', t) for t, n in self._unmatched()]
         if self._missing:
             self._gate_since = None
             return
@@ -667,6 +671,16 @@ class PlantNode(Node):
                                f'{len(self._awaited)} awaited (node, topic) pairs')
         self.publish_state()
         self._last_published_steps = self._steps
+
+    def _unmatched(self) -> list[tuple[str, int]]:
+        """(topic, awaited readers) of the plant's state topics whose writer has matched
+        fewer readers than the gate awaits on them."""
+        out = []
+        for pub in (self.pub_clock, self.pub_joints, self.pub_odom, self.pub_ee, self.pub_cop):
+            want = sum(1 for _, t in self._awaited if t == pub.topic_name)
+            if want and pub.get_subscription_count() < want:
+                out.append((pub.topic_name, want))
+        return out
 
     def _republish(self) -> None:
         """lockstep: while waiting for the command of t_k, say t_k again (same stamp)."""
