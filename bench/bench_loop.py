@@ -90,6 +90,9 @@ class _Status:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.samples = []
+        self.last: dict = {}            # the newest status's key/values
+        self.brakes = 0                 # watchdog brakes begun
+        self._braking = None
         self.node.create_subscription(DiagnosticArray, 'plant/status', self._on_status, 10)
 
     def _on_status(self, msg) -> None:
@@ -97,9 +100,9 @@ class _Status:
         self.samples.append((time.monotonic(), float(v['sim_time']), int(v['steps']),
                              v['finished'] == 'true'))
         self.last = v
-        was = getattr(self, '_braking', None)
-        if v['braking'] == 'true' and was == 'false' and 'watchdog' in v['braking_reason']:
-            self.brakes = getattr(self, 'brakes', 0) + 1       # a watchdog brake began
+        if v['braking'] == 'true' and self._braking == 'false' and 'watchdog' in \
+                v['braking_reason']:
+            self.brakes += 1
         self._braking = v['braking']
 
     def spin_once(self) -> None:
@@ -168,8 +171,8 @@ def run_graph(composed: bool, duration: float, work: Path, profile: Path | None,
                                        strict=True):
             if n >= steps.get(path.stem, (0, 0, 0))[2] // 2:      # the per-tick topics
                 publishes[(path.stem, str(topic))] = (float(med), float(mean), int(n))
-    status = getattr(watcher, 'last', {})
-    realtime_figures = ({'brakes': getattr(watcher, 'brakes', 0),
+    status = watcher.last
+    realtime_figures = ({'brakes': watcher.brakes,
                          'late': int(status.get('late_commands', 0)),
                          'accepted': int(status.get('commands_accepted', 0)),
                          'overruns': int(status.get('overruns', 0)),

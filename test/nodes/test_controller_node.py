@@ -230,29 +230,9 @@ def _reference_row(msg):
 def plan_msg(traj, start_ns, spacing=0.02):
     """/planned_trajectory as the generator publishes it: the plan's samples every `spacing`,
     stamped with its start."""
-    from geometry_msgs.msg import Twist
-
     from zmp_mm_control.core.sampled_trajectory import sample_plan
-    from zmp_mm_control.ros.common import ns_to_stamp
-    s = sample_plan(traj, spacing)
-    msg = MultiDOFJointTrajectory()
-    msg.header.stamp = ns_to_stamp(start_ns)
-    msg.header.frame_id = 'odom'
-    msg.joint_names = ['ee_link']
-    for i, t in enumerate(s.times.tolist()):
-        pt = MultiDOFJointTrajectoryPoint()
-        tf, vel, acc = Transform(), Twist(), Twist()
-        tf.translation.x, tf.translation.y, tf.translation.z = s.positions[i].tolist()
-        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = s.quaternions[i].tolist()
-        vel.linear.x, vel.linear.y, vel.linear.z = s.linear_velocities[i].tolist()
-        vel.angular.x, vel.angular.y, vel.angular.z = s.angular_velocities[i].tolist()
-        acc.linear.x, acc.linear.y, acc.linear.z = s.linear_accelerations[i].tolist()
-        acc.angular.x, acc.angular.y, acc.angular.z = s.angular_accelerations[i].tolist()
-        pt.transforms, pt.velocities, pt.accelerations = [tf], [vel], [acc]
-        t_ns = int(round(t * 1e9))
-        pt.time_from_start.sec, pt.time_from_start.nanosec = t_ns // 10**9, t_ns % 10**9
-        msg.points.append(pt)
-    return msg
+    from zmp_mm_control.testing.plans import plan_message
+    return plan_message(start_ns, sample_plan(traj, spacing))
 
 
 def line_from(position, quaternion, offset):

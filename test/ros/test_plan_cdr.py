@@ -3,14 +3,14 @@ rclpy's for the same message (but for the padding, which rclpy leaves unset), an
 controller reads is bit for bit what it read from rclpy's message objects."""
 import numpy as np
 import pytest
-from geometry_msgs.msg import Transform, Twist
 from rclpy.serialization import deserialize_message, serialize_message
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from zmp_mm_control.core.sampled_trajectory import PlanSamples
 from zmp_mm_control.nodes.controller import plan_from_msg
 from zmp_mm_control.ros.cdr import CdrError
 from zmp_mm_control.ros.plan_cdr import decode_plan, encode_plan
+from zmp_mm_control.testing.plans import plan_message
 
 FIELDS = ('times', 'positions', 'quaternions', 'linear_velocities', 'angular_velocities',
           'linear_accelerations', 'angular_accelerations')
@@ -30,24 +30,7 @@ def _samples(n: int, seed: int = 0) -> PlanSamples:
 
 def _msg(stamp_ns: int, s: PlanSamples, frame_id: str, names: list[str]):
     """The message as rclpy's objects, as the generator built it before."""
-    msg = MultiDOFJointTrajectory()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
-    msg.header.frame_id = frame_id
-    msg.joint_names = names
-    for i, t in enumerate(s.times.tolist()):
-        pt = MultiDOFJointTrajectoryPoint()
-        tf, v, a = Transform(), Twist(), Twist()
-        tf.translation.x, tf.translation.y, tf.translation.z = s.positions[i].tolist()
-        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = s.quaternions[i].tolist()
-        v.linear.x, v.linear.y, v.linear.z = s.linear_velocities[i].tolist()
-        v.angular.x, v.angular.y, v.angular.z = s.angular_velocities[i].tolist()
-        a.linear.x, a.linear.y, a.linear.z = s.linear_accelerations[i].tolist()
-        a.angular.x, a.angular.y, a.angular.z = s.angular_accelerations[i].tolist()
-        pt.transforms, pt.velocities, pt.accelerations = [tf], [v], [a]
-        ns = int(round(t * 1e9))
-        pt.time_from_start.sec, pt.time_from_start.nanosec = divmod(ns, 10**9)
-        msg.points.append(pt)
-    return msg
+    return plan_message(stamp_ns, s, frame_id, tuple(names))
 
 
 # frame ids of several lengths: the points start at both alignments (mod 8)

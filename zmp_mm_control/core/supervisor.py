@@ -49,18 +49,16 @@ class OverrideWatch:
     command it has; saturation is the controller's own) unless the plant braked."""
 
     def __init__(self, depth: int):
+        # as lists of floats: list equality is exact and one C loop (every realtime tick)
         self._sent: deque = deque(maxlen=max(1, int(depth)))
 
     def sent(self, effort) -> None:
-        self._sent.append(np.array(effort, float))
+        self._sent.append(np.asarray(effort, float).tolist())
 
     def overridden(self, applied) -> bool:
         """True if `applied` (the state's efforts) is none of the recent commands (False
         before the first)."""
-        if not self._sent:
-            return False
-        applied = np.asarray(applied, float)
-        return not any(np.array_equal(applied, e) for e in self._sent)
+        return bool(self._sent) and np.asarray(applied, float).tolist() not in self._sent
 
 
 class IdleHold:

@@ -19,7 +19,7 @@ import struct
 import numpy as np
 
 from ..core.sampled_trajectory import PlanSamples
-from .cdr import HEADER, CdrError
+from .cdr import HEADER, CdrError, read_string
 
 _LE_HEADER = b'\x00\x01\x00\x00'
 _U32 = struct.Struct('<I')
@@ -44,45 +44,33 @@ def _point_layout(o: int) -> tuple[tuple[int, ...], int]:
     return (c_tf, tf, c_v, v, c_a, a, t), t + 8
 
 
-def _string(body, o: int) -> tuple[str, int]:
-    o = _align(o, 4)
-    (n,) = _U32.unpack_from(body, o)
-    if n == 0 or o + 4 + n > len(body):
-        raise CdrError('bad string')
-    return bytes(body[o + 4:o + 3 + n]).decode(), o + 4 + n
-
-
 def decode_plan(data: bytes) -> tuple[int, str, list[str], PlanSamples]:
-    """(header stamp [ns], frame_id, joint_names, samples) of a serialized plan."""
+    """(header stamp [ns], frame_id, joint_names, samples) of a serialized plan; offsets are
+    relative to the end of the encapsulation header, as in ``cdr.py``."""
     if len(data) < HEADER + 16 or data[:2] != b'\x00\x01':
         raise CdrError('not little-endian CDR')
-    body = memoryview(data)[HEADER:]
-    sec, nanosec = _STAMP.unpack_from(body, 0)
-    frame_id, o = _string(body, 8)
+    sec, nanosec = _STAMP.unpack_from(data, HEADER)
+    frame_id, o = read_string(data, 8)
     o = _align(o, 4)
-    (n_names,) = _U32.unpack_from(body, o)
+    (n_names,) = _U32.unpack_from(data, HEADER + o)
     o += 4
     names = []
     for _ in range(n_names):
-        name, o = _string(body, o)
+        name, o = read_string(data, o)
         names.append(name)
     o = _align(o, 4)
-    (n,) = _U32.unpack_from(body, o)
-    o += 4
+    (n,) = _U32.unpack_from(data, HEADER + o)
     if n == 0:
         raise CdrError('no points')
-    first, end = _point_layout(o)
+    first, end = _point_layout(o + 4)
+    rest, end1 = _point_layout(end)           # the points after the first share one layout
+    if HEADER + end + (end1 - end) * (n - 1) > len(data):
+        raise CdrError('short buffer')
     rows = np.empty((n, 20))                  # t, 7 transform, 6 twist, 6 acceleration
     counts = np.empty((n, 3), dtype=np.uint32)
-    if end > len(body):
-        raise CdrError('short buffer')
-    _read_points(body, first, 1, 0, rows[:1], counts[:1])
+    _read_points(data, first, 1, 0, rows[:1], counts[:1])
     if n > 1:
-        rest, end1 = _point_layout(end)
-        stride = end1 - end
-        if end + stride * (n - 1) > len(body):
-            raise CdrError('short buffer')
-        _read_points(body, rest, n - 1, stride, rows[1:], counts[1:])
+        _read_points(data, rest, n - 1, end1 - end, rows[1:], counts[1:])
     if not np.all(counts == 1):
         raise CdrError('a point without exactly one transform, velocity and acceleration')
     samples = PlanSamples(times=rows[:, 0].copy(), positions=rows[:, 1:4].copy(),
@@ -94,30 +82,23 @@ def decode_plan(data: bytes) -> tuple[int, str, list[str], PlanSamples]:
     return sec * 1_000_000_000 + nanosec, frame_id, names, samples
 
 
-def _read_points(body, layout: tuple[int, ...], n: int, stride: int, rows: np.ndarray,
+def _read_points(data: bytes, layout: tuple[int, ...], n: int, stride: int, rows: np.ndarray,
                  counts: np.ndarray) -> None:
     """`n` points of one `layout`, `stride` bytes apart, into rows (t, 19 doubles) and the
-    three counts."""
+    three counts (strided views on `data`, nothing copied per point)."""
     c_tf, tf, c_v, v, c_a, a, t = layout
-    buf = body.obj if isinstance(body, memoryview) else body
-    base = HEADER                                # views on the whole buffer
 
-    def doubles(off: int, k: int) -> np.ndarray:
-        return np.ndarray((n, k), dtype='<f8', buffer=buf, offset=base + off,
-                          strides=(stride or 8 * k, 8))
-
-    def u32(off: int, k: int = 1) -> np.ndarray:
-        return np.ndarray((n, k), dtype='<u4', buffer=buf, offset=base + off,
-                          strides=(stride or 4 * k, 4))
+    def view(dtype: str, off: int, k: int) -> np.ndarray:
+        return np.ndarray((n, k), dtype=dtype, buffer=data, offset=HEADER + off,
+                          strides=(stride, np.dtype(dtype).itemsize))
 
     for j, off in enumerate((c_tf, c_v, c_a)):
-        counts[:, j] = u32(off)[:, 0]
-    time = np.ndarray((n, 2), dtype='<i4', buffer=buf, offset=base + t,
-                      strides=(stride or 8, 4))
+        counts[:, j] = view('<u4', off, 1)[:, 0]
+    time = view('<i4', t, 2)
     rows[:, 0] = time[:, 0] + time[:, 1].astype(np.uint32) * 1e-9
-    rows[:, 1:8] = doubles(tf, 7)
-    rows[:, 8:14] = doubles(v, 6)
-    rows[:, 14:20] = doubles(a, 6)
+    rows[:, 1:8] = view('<f8', tf, 7)
+    rows[:, 8:14] = view('<f8', v, 6)
+    rows[:, 14:20] = view('<f8', a, 6)
 
 
 def encode_plan(stamp_ns: int, samples: PlanSamples, frame_id: str = 'odom',
