@@ -74,7 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--hold', type=float, default=2.0, help='hold before the goal [s] (2)')
     p.add_argument('--tail', type=float, default=2.0, help='run after the goal\'s end [s] (2)')
     p.add_argument('--json', type=Path, metavar='PATH',
-                   help='also write every goal\'s result and the summaries here')
+                   help='also write every goal\'s result and the summaries here; each result '
+                   'is also appended to PATH with the suffix .jsonl as it arrives')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
     return p
 
@@ -159,13 +160,25 @@ def main(argv=None) -> int:
         bar = tqdm(total=len(futures), unit='goal', disable=args.no_progress,
                    desc=f'{len(controllers)} controller(s)')
         falls = {c: 0 for c in controllers}
+        stream = None
+        if args.json:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            stream = args.json.with_suffix('.jsonl').open('w')
         for fut in as_completed(futures):
             r = fut.result()
             results[r.controller].append(r)
             falls[r.controller] += r.fell
+            if stream is not None:     # a long run killed early keeps what it measured
+                stream.write(json.dumps(r.as_dict(), default=float) + '\n')
+                stream.flush()
+            if r.outcome != 'ok':
+                bar.write(f'{r.controller} {r.goal}: {r.outcome} (tip {_fmt(r.tip_time, 1, 2)} '
+                          f's, margin {_fmt(r.min_margin, 1e3)} mm) {r.detail}'.rstrip())
             bar.set_postfix({f'falls {c}': n for c, n in falls.items()}, refresh=False)
             bar.update(1)
         bar.close()
+        if stream is not None:
+            stream.close()
     finally:
         client.close()
         if cluster is not None:
