@@ -2,7 +2,8 @@
 generator accepts (plan <= 2.5 s: up to 1 m/s and 3 m/s^2, random orientations near the start's,
 random model errors), each run in-process with the default controller (2 s hold, the goal, 2 s
 after it): the robot must stay upright with the true CoP at least MIN_MARGIN inside the support
-polygon, and the goal must complete. The whole campaign: scripts/bench random_goals."""
+polygon, the tool within MAX_ERROR_ACCEL of its reference while accelerating, and the goal must
+complete. The whole campaign: scripts/bench random_goals."""
 import pytest
 
 from zmp_mm_control.sim.campaign import draw_goal, run_goal
@@ -12,8 +13,9 @@ SEED = 1
 GOALS = (15, 19, 21, 25, 36, 37, 52, 58, 69, 77, 99, 113, 120, 130, 141, 144, 147, 149, 157,
          165)
 MAX_PLAN = 2.5          # [s]
-MIN_MARGIN = 0.01       # [m] least true-CoP margin to the support polygon's edges (measured:
-                        # 20.2 mm, goal 1:113; the tool error while accelerating at most 1.9 mm)
+MIN_MARGIN = 0.02       # [m] least true-CoP margin to the support polygon's edges (measured:
+                        # 30.2 mm, goal 1:15)
+MAX_ERROR_ACCEL = 1.05e-3   # [m] tool error while accelerating (measured: at most 0.7 mm, 1:141)
 
 
 @pytest.mark.slow
@@ -27,7 +29,8 @@ def test_default_controller_survives_short_random_goals():
         lines.append(f'{g.name:>7} {r.outcome:>10} margin {r.min_margin * 1e3:7.1f} mm, tool '
                      f'error accel {r.max_error_accel * 1e3:6.1f} mm, completion '
                      f'{r.completion_ratio:.3f}: {g.describe()}')
-        if r.fell or r.outcome != 'ok' or not r.min_margin >= MIN_MARGIN:
+        if r.fell or r.outcome != 'ok' or not r.min_margin >= MIN_MARGIN \
+                or not r.max_error_accel <= MAX_ERROR_ACCEL:
             failures.append(lines[-1])
     print('\n' + '\n'.join(lines))
     assert not failures, f'{len(failures)} of {len(goals)} goals:\n' + '\n'.join(failures)

@@ -30,5 +30,7 @@ def stabilizing_base_command(stability: StabilityController, zmp_base, com_base,
         return (BaseCommand(v0=float(heading @ np.asarray(reference.linear_velocity)[:2]),
                             psi0_dot=cmd.psi0dot_cmd),
                 ZmpShapingInput(target=tuple(stability.gains.zmp_des),
-                                measured=tuple(np.asarray(zmp_base, float)[:2])))
+                                measured=tuple(np.asarray(zmp_base, float)[:2]),
+                                reference_velocity=tuple(
+                                    float(v) for v in np.asarray(reference.linear_velocity)[:2])))
     return BaseCommand(v0=cmd.v0_cmd, psi0_dot=cmd.psi0dot_cmd, v0_dot=cmd.v0dot_cmd), None

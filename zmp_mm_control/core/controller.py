@@ -110,6 +110,15 @@ class ControllerConfig:
     reach_damping_ramp: float = 0.3    # [-] share of the deadband over which the damping fades in
     reach_deceleration: float = 2.0    # [m/s^2, rad/s^2] the band applies to the change at
                                        # which the present rate could be stopped at this rate
+    # ... and the elbow (arm_joint_4) kept within this range: the reach's band is moved
+    # so that a tool that rises or sinks brings the base nearer or further
+    reach_elbow_min: float = 0.6       # [rad] straighter is near the arm's singularity
+    reach_elbow_max: float = 2.3       # [rad]
+    # Reversing: eq. 29 and the bearing loop turn the base toward a tool that drifts sideways,
+    # which for a tool moving backward turns the base round (and the wrist roll into its
+    # limit); then the heading is held along the tool's reversed direction of motion
+    reverse_heading_gain: float = 2.0  # [1/s] heading error -> yaw rate; 0: off
+    reverse_yaw_damping: float = 5.0   # [1/s] yaw rate error -> yaw acceleration
     zmp_band: float = 0.04             # [m] the ZMP target stays this far inside the polygon
     zmp_max_acceleration: float = 4.0  # [m/s^2] bound on the shaping's base acceleration
     zmp_max_angular_acceleration: float = 3.0  # [rad/s^2]
@@ -138,6 +147,10 @@ class ControllerConfig:
                      'breakaway_velocity', 'reach_deceleration', 'reach_damping_ramp'):
             if getattr(self, name) <= 0:
                 raise ValueError(f'controller parameter {name} must be > 0')
+        if not self.reach_elbow_min < self.reach_elbow_max <= math.pi:
+            raise ValueError(f'controller parameters reach_elbow_min = {self.reach_elbow_min} '
+                             f'and reach_elbow_max = {self.reach_elbow_max} must satisfy '
+                             '0 <= reach_elbow_min < reach_elbow_max <= pi [rad]')
         if int(self.manipulability_period) < 1:
             raise ValueError('controller parameter manipulability_period must be >= 1')
 

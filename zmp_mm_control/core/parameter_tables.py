@@ -60,6 +60,12 @@ CONTROLLER: dict[str, Param | None] = {
     'reach_damping_ramp': POS('-', 'share of the deadband over which the damping fades in'),
     'reach_deceleration': POS('m/s^2', 'the band applies to the change at which the present '
                               'rate could be stopped at this rate (rad/s^2 for the bearing)'),
+    'reach_elbow_min': NN('rad', 'reach loop: the band moves so that the elbow (arm_joint_4) '
+                          'stays at least this bent'),
+    'reach_elbow_max': NN('rad', '... and at most this bent'),
+    'reverse_heading_gain': NN('1/s', "with the tool moving backward: heading error from its "
+                               "reversed direction of motion -> yaw rate; 0: off"),
+    'reverse_yaw_damping': NN('1/s', '... yaw rate error -> yaw acceleration'),
     'zmp_band': NN('m', 'the shaping keeps the predicted ZMP this far inside the polygon'),
     'zmp_max_acceleration': NN('m/s^2', "bound on the shaping's base acceleration"),
     'zmp_max_angular_acceleration': NN('rad/s^2', "bound on the shaping's yaw acceleration"),

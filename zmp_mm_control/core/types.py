@@ -50,6 +50,7 @@ class ZmpShapingInput:
     v0 and psi0_dot are then the velocities the shaping's damping refers to."""
     target: tuple = (0.2, 0.0)          # [m] base_link
     measured: tuple | None = None       # [m] base_link, the observer's ZMP of the last interval
+    reference_velocity: tuple = (0.0, 0.0)   # [m/s] odom, the tool reference's (x, y)
 
 
 @dataclass

@@ -14,6 +14,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pinocchio as pin
 
 from .opspace import TaskDynamics
 from .types import BaseCommand, Dynamics, Observation, ZmpShapingInput
@@ -31,6 +32,7 @@ class ZmpShaping:
     def __init__(self, model: RobotModel, mount_x: float, polygon_vertices, zmp_band: float):
         self.model = model
         self.mount_x = float(mount_x)        # [m] the arm's mount on base_link's x axis
+        self._arm = _ArmGeometry.of(model)
         self._vertices = np.asarray(polygon_vertices, float)
         self._band_box = _band_box(self._vertices, zmp_band)
         # (x, y) float pairs (base_link [m], or [m/s, rad/s] for v)
@@ -149,19 +151,32 @@ class ZmpShaping:
             raise FloatingPointError('ZMP shaping: the base accelerations do not move the ZMP')
         a_x, a_y = _solve2(g00, g01, g10, g11, det, target_x - off_x - free_x,
                            target_y - off_y - free_y)
+        # Reversing, the heading is held along the tool's reversed direction of motion: the
+        # lateral ZMP held by the yaw (and the bearing loop below) keeps the tool on the base's
+        # axis, a pursuit that turns a reversing base round (into the wrist roll's limit)
+        reverse, heading_error = _reverse_heading(shaping.reference_velocity,
+                                                  float(obs.base_pose[2]), cfg)
+        if reverse > 0 and g00 != 0:
+            a_heading = cfg.reverse_yaw_damping * (cfg.reverse_heading_gain * heading_error - v_y)
+            a_y += (a_heading - a_y) * reverse
+            a_x = (target_x - off_x - free_x - g01 * a_y) / g00
         # The reach loops: the tool's reach from the arm's mount and its bearing beyond a band
         # around their values when tracking began add a spring and damper acceleration, so the
         # base keeps up with a tool that accelerates harder than holding the ZMP allows; the ZMP
         # then moves, but never out of the safety band.
-        reach, bearing, reach_rate, bearing_rate = self._reach(obs, rd)
+        reach, bearing, reach_rate, bearing_rate, height, height_rate = self._reach(obs, rd)
         if self._reach_ref is None:
             self._reach_ref = (reach, bearing)
-        e_reach, e_bearing = reach - self._reach_ref[0], bearing - self._reach_ref[1]
-        self.projected_reach = (_projected(e_reach, reach_rate, cfg),
-                                _projected(e_bearing, bearing_rate, cfg))
-        a_x += _reach_acceleration(self.projected_reach[0], reach_rate, cfg.reach_deadband, cfg)
-        a_y += _reach_acceleration(self.projected_reach[1], bearing_rate, cfg.bearing_deadband,
-                                   cfg)
+        reach_ref, reach_ref_rate = self._arm.reach_reference(
+            self._reach_ref[0], height, height_rate, cfg)
+        e_reach, e_bearing = reach - reach_ref, bearing - self._reach_ref[1]
+        reach_rate -= reach_ref_rate
+        projected = (_projected(e_reach, reach_rate, cfg), _projected(e_bearing, bearing_rate, cfg))
+        a_x += _reach_acceleration(projected[0], reach_rate, cfg.reach_deadband, cfg)
+        a_y += (1.0 - reverse) * _reach_acceleration(projected[1], bearing_rate,
+                                                     cfg.bearing_deadband, cfg)
+        # the bearing a reversing base leaves to the arm does not slow the task either
+        self.projected_reach = (projected[0], (1.0 - reverse) * projected[1])
         pred_x = free_x + off_x + g00 * a_x + g01 * a_y
         pred_y = free_y + off_y + g10 * a_x + g11 * a_y
         self.predicted_zmp = (pred_x, pred_y)
@@ -181,24 +196,29 @@ class ZmpShaping:
         self._v_shaped = (v_ref_x + a_x * dt, v_ref_y + a_y * dt)
         return BaseCommand(v0=v_ref_x, psi0_dot=v_ref_y, v0_dot=a_x, psi0_ddot=a_y)
 
-    def _reach(self, obs: Observation, rd: Dynamics) -> tuple[float, float, float, float]:
+    def _reach(self, obs: Observation, rd: Dynamics) -> tuple[float, ...]:
         """The tool's horizontal reach [m] from the arm's mount, its bearing from the heading
-        [rad] and their rates [m/s, rad/s], from the nominal model's tool placement and twist."""
+        [rad], the wrist centre's height above the shoulder [m] and their rates [m/s, rad/s,
+        m/s], from the nominal model's tool placement and twist."""
         yaw = float(obs.base_pose[2])
         c, s = math.cos(yaw), math.sin(yaw)
         p = rd.oMe.translation
         dx, dy = float(p[0]) - float(obs.base_pose[0]), float(p[1]) - float(obs.base_pose[1])
         x, y = c * dx + s * dy - self.mount_x, -s * dx + c * dy   # from the mount, base axes
-        twist = rd.J_full[:2].dot(rd.qdot).tolist()                # tool velocity, odom
+        twist = rd.J_full[:3].dot(rd.qdot).tolist()                # tool velocity, odom
+        # the wrist is above the tool (tilted by at most ~0.15 rad): its height's rate is the
+        # tool's to within that
+        height = (float(p[2]) + float(rd.oMe.rotation[2].dot(self._arm.wrist_in_tool))
+                  - self._arm.shoulder_height)
         v0, w = float(obs.base_velocity[0]), float(obs.base_velocity[1])
         # the tool's velocity relative to base_link, in base axes
         vx = c * twist[0] + s * twist[1] - v0 + w * y
         vy = -s * twist[0] + c * twist[1] - w * (x + self.mount_x)
         reach = math.hypot(x, y)
         if reach < 1e-6:
-            return reach, 0.0, 0.0, 0.0
+            return reach, 0.0, 0.0, 0.0, height, twist[2]
         return (reach, math.atan2(y, x), (x * vx + y * vy) / reach,
-                (x * vy - y * vx) / (reach * reach))
+                (x * vy - y * vx) / (reach * reach), height, twist[2])
 
     def _inside_band(self, x: float, y: float) -> tuple[float, float]:
         """(x, y) [m] base_link moved into the support polygon shrunk by ``zmp_band``."""
@@ -206,6 +226,52 @@ class ZmpShaping:
         x = min(max(x, x0), x1)
         half = w0 + (w1 - w0) * (x - x0) / (x1 - x0) if x1 > x0 else w0
         return x, min(max(y, -half), half)
+
+
+class _ArmGeometry:
+    """What the reach loop needs of the arm: the shoulder's height [m], the upper arm's and
+    forearm's lengths [m] (shoulder arm_joint_2 -> elbow arm_joint_4 -> wrist arm_joint_6),
+    and the wrist centre in the tool frame [m] (on arm_joint_7's axis, so fixed there)."""
+
+    def __init__(self, shoulder_height: float, upper: float, fore: float, wrist_in_tool):
+        self.shoulder_height, self.upper, self.fore = shoulder_height, upper, fore
+        self.wrist_in_tool = np.asarray(wrist_in_tool, float)
+
+    @classmethod
+    def of(cls, model: RobotModel) -> _ArmGeometry:
+        m, d = model.model, model.data
+        pin.framesForwardKinematics(m, d, pin.neutral(m))
+        p2, p4, p6 = (d.oMi[m.getJointId(f'arm_joint_{i}')].translation.copy()
+                      for i in (2, 4, 6))
+        tool = d.oMf[model.ee_frame_id]
+        return cls(float(p2[2]), float(np.linalg.norm(p4 - p2)), float(np.linalg.norm(p6 - p4)),
+                   tool.rotation.T.dot(p6 - tool.translation))
+
+    def wrist_distance(self, elbow: float) -> float:
+        """Shoulder-to-wrist distance [m] at an elbow angle [rad] (0: straight)."""
+        a, b = self.upper, self.fore
+        return math.sqrt(max(a * a + b * b + 2.0 * a * b * math.cos(elbow), 0.0))
+
+    def reach_reference(self, reach_ref: float, height: float, height_rate: float,
+                        cfg: ControllerConfig) -> tuple[float, float]:
+        """The reach loop's reference [m] and its rate [m/s]: the reach when tracking began,
+        moved so that its deadband ends where the elbow leaves [reach_elbow_min,
+        reach_elbow_max] at the wrist's present height above the shoulder."""
+        def horizontal(elbow: float) -> tuple[float, float]:
+            d = self.wrist_distance(elbow)
+            r2 = d * d - height * height
+            if r2 <= 1e-6:
+                return 0.0, 0.0
+            r = math.sqrt(r2)
+            return r, -height * height_rate / r
+        far, far_rate = horizontal(cfg.reach_elbow_min)
+        near, near_rate = horizontal(cfg.reach_elbow_max)
+        band = cfg.reach_deadband
+        if reach_ref > far - band:         # straightening: the danger, it wins
+            return far - band, far_rate
+        if reach_ref < near + band:
+            return near + band, near_rate
+        return reach_ref, 0.0
 
 
 def _solve2(g00: float, g01: float, g10: float, g11: float, det: float, b_x: float,
@@ -230,6 +296,31 @@ def _reach_acceleration(projected: float, rate: float, deadband: float,
     # commanded acceleration at the band's edge would be a jerk that moves the ZMP
     fade = min(1.0, abs(excess) / (cfg.reach_damping_ramp * deadband))
     return cfg.reach_stiffness * excess + fade * cfg.reach_damping * rate
+
+
+#: [m/s] the tool's reference speed at which the reverse heading loop has its full weight
+REVERSE_FULL_SPEED = 0.005
+#: cos of the angle between the tool's motion and the base's back: the weight rises from 0 at
+#: REVERSE_FROM (about 45 degrees) to 1 at REVERSE_FULL (about 25 degrees)
+REVERSE_FROM, REVERSE_FULL = 0.7, 0.9
+
+
+def _reverse_heading(velocity, yaw: float, cfg: ControllerConfig) -> tuple[float, float]:
+    """(weight in [0, 1], heading error [rad]) of the reverse heading loop: the error to the
+    reversed direction of the tool reference's motion, weighted in as that motion turns
+    backward (more than 90 degrees from the heading) and with speed up to REVERSE_FULL_SPEED."""
+    if cfg.reverse_heading_gain <= 0:
+        return 0.0, 0.0
+    vx, vy = float(velocity[0]), float(velocity[1])
+    speed = math.hypot(vx, vy)
+    if speed < 1e-4:
+        return 0.0, 0.0
+    error = math.atan2(vy, vx) + math.pi - yaw
+    error = math.atan2(math.sin(error), math.cos(error))
+    backward = math.cos(error)                 # 1: straight back, 0: sideways
+    weight = min(1.0, (backward - REVERSE_FROM) / (REVERSE_FULL - REVERSE_FROM))
+    weight *= min(1.0, speed / REVERSE_FULL_SPEED)
+    return (weight, error) if weight > 0 else (0.0, 0.0)
 
 
 def _band_box(vertices: np.ndarray, band: float) -> tuple[float, float, float, float]:
