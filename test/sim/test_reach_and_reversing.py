@@ -1,13 +1,15 @@
 """Two loops that keep the arm in its range, in-process against the plant (ground truth):
 the reach loop's elbow band (a tool that rises while reaching out straightens the elbow into
 the arm's singularity unless the base comes nearer) and the reverse heading loop (reversing,
-the base's pursuit of the tool turns it round, the wrist roll into its limit)."""
+the base's pursuit of the tool turns it round, the wrist roll into its limit). Each alone
+keeps random goal 1:27 up; with neither (c6792fd) it fell."""
 import numpy as np
 import pytest
 
 from zmp_mm_control.core.controller import ControllerConfig
 from zmp_mm_control.core.stability import StabilityGains
 from zmp_mm_control.core.trajectory import Limits
+from zmp_mm_control.sim.campaign import RunOptions, draw_goal, run_goal
 from zmp_mm_control.sim.closed_loop import ClosedLoop, straight_line
 from zmp_mm_control.sim.scenario import GENERATOR_LIMITS, first_tip, load_scenario
 
@@ -20,14 +22,11 @@ def _run(offset, limits, **controller):
         lim = Limits(**{**GENERATOR_LIMITS, **limits})
         log = loop.run(straight_line(loop.start_sample(), (0, 0, 0), lim), 1.0)
         traj = straight_line(loop.start_sample(), offset, lim)
-        n, t0, elbow = len(log.t), loop.state.t, []
-        while loop.state.t - t0 < traj.duration + 2.0 and first_tip(log) is None:
-            loop.run(traj, 0.01, log=log, start_time=t0)
-            elbow.append(float(loop.state.position[3]))
+        n = len(log.t)
+        loop.run(traj, traj.duration + 2.0, log=log, start_time=loop.state.t)
         a = log.arrays()
-        return {'tip': first_tip(log), 'elbow': np.array(elbow), 'yaw': a['base_pose'][n:, 2],
-                'margin': float(np.nanmin(a['margin'][n:])), 'plan_time': a['plan_time'][-1],
-                'duration': traj.duration,
+        return {'tip': first_tip(log), 'yaw': a['base_pose'][n:, 2],
+                'margin': float(np.nanmin(a['margin'][n:])),
                 'error': float(np.linalg.norm(a['ee_position'] - a['ref_position'],
                                               axis=1)[n:].max())}
     finally:
@@ -35,19 +34,18 @@ def _run(offset, limits, **controller):
 
 
 @pytest.mark.slow
-def test_a_rising_tool_brings_the_base_nearer_instead_of_straightening_the_elbow():
-    # 0.3 m forward and 0.25 m up at the generator's default limits
-    r = _run((0.3, 0.0, 0.25), {})
-    print(f"\nelbow band: least elbow {r['elbow'].min():.3f} rad, margin {r['margin'] * 1e3:.0f} "
-          f"mm, tool {r['error'] * 1e3:.2f} mm")
-    assert r['tip'] is None
-    assert r['elbow'].min() > 0.5             # measured 0.580; the band's end is 0.6
-    assert r['margin'] > 0.09                 # measured 135 mm
-    assert r['plan_time'] == pytest.approx(r['duration'])          # done
-    assert r['error'] < 6.3e-3                # measured 4.2 mm (as the scaling stops it)
-    off = _run((0.3, 0.0, 0.25), {}, reach_elbow_min=0.0)   # the band at the straight elbow
-    print(f"without: least elbow {off['elbow'].min():.3f} rad, tipped at {off['tip']}")
-    assert off['tip'] is not None             # measured: the elbow to 0.11 rad, tipped
+def test_the_elbow_band_keeps_a_rising_reaching_tool_off_the_singularity():
+    # random goal 1:27 (the generator accepts it): 0.26 m left and 0.20 m up while going back,
+    # then 1.47 m back, at 0.97 m/s. With the reverse heading loop off the reach loop alone
+    # keeps the base with the tool; without the band (c6792fd) the elbow went through 0 and
+    # the robot fell 1.4 s in
+    controller = ControllerConfig(reverse_heading_gain=0.0)
+    r = run_goal(draw_goal(1, 27), RunOptions(controller_options={'controller': controller}))
+    print(f'\nelbow band alone: {r.outcome}, least true-CoP margin {r.min_margin * 1e3:.1f} mm, '
+          f'tool {r.max_error_accel * 1e3:.2f} mm while accelerating')
+    assert r.outcome == 'ok'
+    assert r.min_margin > 0.031              # measured 46.2 mm
+    assert r.max_error_accel < 0.95e-3      # measured 0.63 mm
 
 
 @pytest.mark.slow
