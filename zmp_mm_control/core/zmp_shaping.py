@@ -151,15 +151,6 @@ class ZmpShaping:
             raise FloatingPointError('ZMP shaping: the base accelerations do not move the ZMP')
         a_x, a_y = _solve2(g00, g01, g10, g11, det, target_x - off_x - free_x,
                            target_y - off_y - free_y)
-        # Reversing, the heading is held along the tool's reversed direction of motion: the
-        # lateral ZMP held by the yaw (and the bearing loop below) keeps the tool on the base's
-        # axis, a pursuit that turns a reversing base round (into the wrist roll's limit)
-        reverse, heading_error = _reverse_heading(shaping.reference_velocity,
-                                                  float(obs.base_pose[2]), cfg)
-        if reverse > 0 and g00 != 0:
-            a_heading = cfg.reverse_yaw_damping * (cfg.reverse_heading_gain * heading_error - v_y)
-            a_y += (a_heading - a_y) * reverse
-            a_x = (target_x - off_x - free_x - g01 * a_y) / g00
         # The reach loops: the tool's reach from the arm's mount and its bearing beyond a band
         # around their values when tracking began add a spring and damper acceleration, so the
         # base keeps up with a tool that accelerates harder than holding the ZMP allows; the ZMP
@@ -172,6 +163,17 @@ class ZmpShaping:
         e_reach, e_bearing = reach - reach_ref, bearing - self._reach_ref[1]
         reach_rate -= reach_ref_rate
         projected = (_projected(e_reach, reach_rate, cfg), _projected(e_bearing, bearing_rate, cfg))
+        # Reversing, the heading is held along the tool's reversed direction of motion: the
+        # lateral ZMP held by the yaw and the bearing loop keep the tool on the base's axis, a
+        # pursuit that turns a reversing base round (into the wrist roll's limit). A tool
+        # far off to the side gives the yaw back to them.
+        reverse, heading_error = _reverse_heading(shaping.reference_velocity,
+                                                  float(obs.base_pose[2]), cfg)
+        reverse *= _ramp_down(abs(projected[1]), REVERSE_BEARING_ON, REVERSE_BEARING_OFF)
+        if reverse > 0 and g00 != 0:
+            a_heading = cfg.reverse_yaw_damping * (cfg.reverse_heading_gain * heading_error - v_y)
+            a_y += (a_heading - a_y) * reverse
+            a_x = (target_x - off_x - free_x - g01 * a_y) / g00
         a_x += _reach_acceleration(projected[0], reach_rate, cfg.reach_deadband, cfg)
         a_y += (1.0 - reverse) * _reach_acceleration(projected[1], bearing_rate,
                                                      cfg.bearing_deadband, cfg)
@@ -303,6 +305,14 @@ REVERSE_FULL_SPEED = 0.005
 #: cos of the angle between the tool's motion and the base's back: the weight rises from 0 at
 #: REVERSE_FROM (about 45 degrees) to 1 at REVERSE_FULL (about 25 degrees)
 REVERSE_FROM, REVERSE_FULL = 0.7, 0.9
+#: [rad] projected bearing change up to which the reverse heading loop has its weight, and
+#: beyond which it has none (the bearing loop turns the base toward the tool again)
+REVERSE_BEARING_ON, REVERSE_BEARING_OFF = 0.5, 0.9
+
+
+def _ramp_down(value: float, full: float, zero: float) -> float:
+    """1 up to `full`, 0 from `zero` on, linear between."""
+    return min(1.0, max(0.0, (zero - value) / (zero - full)))
 
 
 def _reverse_heading(velocity, yaw: float, cfg: ControllerConfig) -> tuple[float, float]:
