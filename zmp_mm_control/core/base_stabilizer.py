@@ -27,10 +27,9 @@ def stabilizing_base_command(stability: StabilityController, zmp_base, com_base,
         # eq. 30's feed-forward would accelerate the whole robot with the tool (the ZMP moves
         # by h/g per m/s^2, 44 mm at 1 m/s^2); eq. 28 reacts a sample late
         heading = np.array([np.cos(yaw), np.sin(yaw)])
-        return (BaseCommand(v0=float(heading @ np.asarray(reference.linear_velocity)[:2]),
-                            psi0_dot=cmd.psi0dot_cmd),
+        velocity = np.asarray(reference.linear_velocity, float)[:2]
+        return (BaseCommand(v0=float(heading @ velocity), psi0_dot=cmd.psi0dot_cmd),
                 ZmpShapingInput(target=tuple(stability.gains.zmp_des),
                                 measured=tuple(np.asarray(zmp_base, float)[:2]),
-                                reference_velocity=tuple(
-                                    float(v) for v in np.asarray(reference.linear_velocity)[:2])))
+                                reference_velocity=tuple(velocity.tolist())))
     return BaseCommand(v0=cmd.v0_cmd, psi0_dot=cmd.psi0dot_cmd, v0_dot=cmd.v0dot_cmd), None

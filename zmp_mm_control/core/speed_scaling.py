@@ -100,7 +100,7 @@ def joint_limit_slack(position, velocity, lower, upper, deceleration: float) -> 
     return float((ahead - qd * qd / (2.0 * deceleration)).min())
 
 
-def _ramp(value: float, slow: float, stop: float) -> float:
+def ramp_down(value: float, slow: float, stop: float) -> float:
     """1 at or below `slow`, 0 at or beyond `stop`, linear between."""
     if value <= slow:
         return 1.0
@@ -112,10 +112,10 @@ def _ramp(value: float, slow: float, stop: float) -> float:
 def scaling_target(signals: StabilitySignals, cfg: SpeedScalingConfig) -> tuple[float, str]:
     """(f_target, reason): the most restrictive of the signals; reason '' at 1."""
     candidates = (
-        (_ramp(-signals.zmp_margin, -cfg.margin_slow, -cfg.margin_stop), 'zmp_margin'),
-        (_ramp(abs(signals.reach), cfg.reach_slow, cfg.reach_stop), 'reach'),
-        (_ramp(abs(signals.bearing), cfg.bearing_slow, cfg.bearing_stop), 'bearing'),
-        (_ramp(-signals.joint_limit, -cfg.joint_limit_slow, -cfg.joint_limit_stop),
+        (ramp_down(-signals.zmp_margin, -cfg.margin_slow, -cfg.margin_stop), 'zmp_margin'),
+        (ramp_down(abs(signals.reach), cfg.reach_slow, cfg.reach_stop), 'reach'),
+        (ramp_down(abs(signals.bearing), cfg.bearing_slow, cfg.bearing_stop), 'bearing'),
+        (ramp_down(-signals.joint_limit, -cfg.joint_limit_slow, -cfg.joint_limit_stop),
          'joint_limit'),
     )
     if not all(math.isfinite(c[0]) for c in candidates):   # min() would pass a NaN over

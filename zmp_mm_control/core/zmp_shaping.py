@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from .opspace import TaskDynamics
+from .speed_scaling import ramp_down
 from .types import BaseCommand, Dynamics, Observation, ZmpShapingInput
 from .zmp import PlanarPose
 from .zmp_feedforward import zmp_shift_rows
@@ -169,7 +170,7 @@ class ZmpShaping:
         # far off to the side gives the yaw back to them.
         reverse, heading_error = _reverse_heading(shaping.reference_velocity,
                                                   float(obs.base_pose[2]), cfg)
-        reverse *= _ramp_down(abs(projected[1]), REVERSE_BEARING_ON, REVERSE_BEARING_OFF)
+        reverse *= ramp_down(abs(projected[1]), REVERSE_BEARING_ON, REVERSE_BEARING_OFF)
         if reverse > 0 and g00 != 0:
             a_heading = cfg.reverse_yaw_damping * (cfg.reverse_heading_gain * heading_error - v_y)
             a_y += (a_heading - a_y) * reverse
@@ -254,20 +255,24 @@ class _ArmGeometry:
         a, b = self.upper, self.fore
         return math.sqrt(max(a * a + b * b + 2.0 * a * b * math.cos(elbow), 0.0))
 
+    def _horizontal(self, elbow: float, height: float, height_rate: float
+                    ) -> tuple[float, float]:
+        """The wrist's horizontal reach [m] at an elbow angle and height, and its rate [m/s]
+        (0 with the wrist higher than that elbow reaches)."""
+        d = self.wrist_distance(elbow)
+        r2 = d * d - height * height
+        if r2 <= 1e-6:
+            return 0.0, 0.0
+        r = math.sqrt(r2)
+        return r, -height * height_rate / r
+
     def reach_reference(self, reach_ref: float, height: float, height_rate: float,
                         cfg: ControllerConfig) -> tuple[float, float]:
         """The reach loop's reference [m] and its rate [m/s]: the reach when tracking began,
         moved so that its deadband ends where the elbow leaves [reach_elbow_min,
         reach_elbow_max] at the wrist's present height above the shoulder."""
-        def horizontal(elbow: float) -> tuple[float, float]:
-            d = self.wrist_distance(elbow)
-            r2 = d * d - height * height
-            if r2 <= 1e-6:
-                return 0.0, 0.0
-            r = math.sqrt(r2)
-            return r, -height * height_rate / r
-        far, far_rate = horizontal(cfg.reach_elbow_min)
-        near, near_rate = horizontal(cfg.reach_elbow_max)
+        far, far_rate = self._horizontal(cfg.reach_elbow_min, height, height_rate)
+        near, near_rate = self._horizontal(cfg.reach_elbow_max, height, height_rate)
         band = cfg.reach_deadband
         if reach_ref > far - band:         # straightening: the danger, it wins
             return far - band, far_rate
@@ -310,15 +315,10 @@ REVERSE_FROM, REVERSE_FULL = 0.7, 0.9
 REVERSE_BEARING_ON, REVERSE_BEARING_OFF = 0.5, 0.9
 
 
-def _ramp_down(value: float, full: float, zero: float) -> float:
-    """1 up to `full`, 0 from `zero` on, linear between."""
-    return min(1.0, max(0.0, (zero - value) / (zero - full)))
-
-
 def _reverse_heading(velocity, yaw: float, cfg: ControllerConfig) -> tuple[float, float]:
     """(weight in [0, 1], heading error [rad]) of the reverse heading loop: the error to the
-    reversed direction of the tool reference's motion, weighted in as that motion turns
-    backward (more than 90 degrees from the heading) and with speed up to REVERSE_FULL_SPEED."""
+    reversed direction of the tool reference's motion, weighted in as that motion comes
+    within REVERSE_FROM of the base's back and with speed up to REVERSE_FULL_SPEED."""
     if cfg.reverse_heading_gain <= 0:
         return 0.0, 0.0
     vx, vy = float(velocity[0]), float(velocity[1])
