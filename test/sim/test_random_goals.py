@@ -13,9 +13,9 @@ SEED = 1
 GOALS = (15, 19, 21, 25, 36, 37, 52, 58, 69, 77, 99, 113, 120, 130, 141, 144, 147, 149, 157,
          165)
 MAX_PLAN = 2.5          # [s]
-MIN_MARGIN = 0.026      # [m] least true-CoP margin to the support polygon's edges (measured:
-                        # 39.1 mm, goal 1:141)
-MAX_ERROR_ACCEL = 1.85e-3   # [m] tool error while accelerating (measured: at most 1.24 mm, 1:141)
+MIN_MARGIN = 0.0366     # [m] least true-CoP margin to the support polygon's edges (measured:
+                        # 55.0 mm, goal 1:141)
+MAX_ERROR_ACCEL = 0.80e-3   # [m] tool error while accelerating (measured: at most 0.53 mm, 1:141)
 
 
 @pytest.mark.slow

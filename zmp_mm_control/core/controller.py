@@ -112,8 +112,8 @@ class ControllerConfig:
                                        # which the present rate could be stopped at this rate
     # ... and the elbow (arm_joint_4) kept within this range: the reach's band is moved
     # so that a tool that rises or sinks brings the base nearer or further
-    reach_elbow_min: float = 0.6       # [rad] straighter is near the arm's singularity
-    reach_elbow_max: float = 2.3       # [rad]
+    reach_elbow_min: float = 0.9       # [rad] straighter is near the arm's singularity
+    reach_elbow_max: float = 2.0       # [rad]
     # Reversing: eq. 29 and the bearing loop turn the base toward a tool that drifts sideways,
     # which for a tool moving backward turns the base round (and the wrist roll into its
     # limit); then the heading is held along the tool's reversed direction of motion
