@@ -1,4 +1,4 @@
-"""A scenario's ``plant:`` section: the true robot's model errors and initial pose.
+"""A scenario's ``plant:`` section: the true robot's model errors, initial pose, disturbances.
 
 One parser for the plant node and the in-process runner (``sim/scenario.py``), so that a
 scenario means the same in both. No rclpy.
@@ -12,9 +12,11 @@ from pathlib import Path
 import yaml
 
 from ..paths import scenario_path
+from .disturbances import Disturbances
 from .model_errors import ModelErrors
 
-PLANT_SECTION_KEYS = ('model_errors', 'initial_arm_positions', 'initial_base_pose')
+PLANT_SECTION_KEYS = ('model_errors', 'initial_arm_positions', 'initial_base_pose',
+                      'disturbances')
 
 
 @dataclass(frozen=True)
@@ -24,6 +26,7 @@ class PlantConditions:
     model_errors_label: str | None = None     # 'default', 'none', 'scenario'
     initial_arm_positions: tuple | None = None   # (7,) [rad]
     initial_base_pose: tuple | None = None       # (x [m], y [m], yaw [rad])
+    disturbances: Disturbances = Disturbances()  # pushes and payloads (none: empty)
 
 
 def _numbers(value, n: int, what: str) -> tuple:
@@ -71,7 +74,8 @@ def plant_conditions(scenario: dict, source: str = 'scenario') -> PlantCondition
     if 'initial_base_pose' in section:
         base = _numbers(section['initial_base_pose'], 3,
                         f'{source}: plant.initial_base_pose [x m, y m, yaw rad]')
-    return PlantConditions(errors, label, arm, base)
+    disturbances = Disturbances.parse(section.get('disturbances'), source)
+    return PlantConditions(errors, label, arm, base, disturbances)
 
 
 def load_plant_conditions(name_or_path: str) -> PlantConditions:
