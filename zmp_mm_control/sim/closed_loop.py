@@ -32,6 +32,7 @@ from ..core.support_polygon import support_polygon_from_urdf
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, Waypoint, plan
 from ..core.zmp import to_base_frame
 from ..core.zmp_dob import ZmpObserver, ZmpObserverParams
+from .disturbances import Disturbances
 from .model_errors import ModelErrors, apply_model_errors
 from .world import PlantConfig, PlantState, World
 
@@ -111,11 +112,13 @@ class ClosedLoop:
                  stability: StabilityGains | None = None, stability_enabled: bool = True,
                  observer: ZmpObserverParams = ZmpObserverParams(), base_xy_yaw=(0.0, 0.0, 0.0),
                  zmp_shaping: bool = True,
-                 speed_scaling: SpeedScalingConfig | bool = True):
+                 speed_scaling: SpeedScalingConfig | bool = True,
+                 disturbances: Disturbances | None = None):
         self.model = RobotModel.from_urdf()
         errors = ModelErrors.default() if model_errors is None else model_errors
         self.world = World(apply_model_errors(self.model.urdf_text, errors), plant)
         self.state = self.world.reset(arm_positions, base_xy_yaw)
+        self.world.schedule(disturbances)     # pushes and payloads at their sim times
         self.controller = WholeBodyController(self.model, controller)
         self.observer = ZmpObserver(self.model, observer)
         self.polygon = support_polygon_from_urdf(self.model.urdf_text)

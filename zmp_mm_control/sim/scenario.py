@@ -1,14 +1,15 @@
 """Scenarios in-process: a scenario file -> plant conditions + goal, run in the ClosedLoop.
 
 No rclpy. ``load_scenario`` reads what the plant node and ``send_goal`` read from a scenario
-(docs/scenarios.md): the ``plant:`` section (initial arm positions, base pose, model errors) and
-the ``goal:`` section (parsed by ``cli.send_goal``'s own functions). ``run_in_process`` runs it
-the way the node graph would: the reference holds the end-effector pose measured at t = 0 (the
-trajectory generator's hold), the goal is planned from that pose at t = ``hold`` with the
-generator's checks and defaults (``core.goal_validation.validate_goal``: relative goals, kept
-orientations, the scenario's limits, timed waypoints), and the loop runs ``tail`` seconds past
-its end. The stability controller, when on, steers the base from the first tick, as the
-controller node does with the generator's hold reference.
+(docs/scenarios.md): the ``plant:`` section (initial arm positions, base pose, model errors,
+disturbances: docs/disturbances.md) and the ``goal:`` section (parsed by ``cli.send_goal``'s
+own functions). ``run_in_process`` runs it the way the node graph would: the reference holds
+the end-effector pose measured at t = 0 (the trajectory generator's hold), the goal is planned
+from that pose at t = ``hold`` with the generator's checks and defaults
+(``core.goal_validation.validate_goal``: relative goals, kept orientations, the scenario's
+limits, timed waypoints), and the loop runs ``tail`` seconds past its end. The stability
+controller, when on, steers the base from the first tick, as the controller node does with the
+generator's hold reference.
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ from ..core.trajectory import hold as hold_trajectory
 from ..core.zmp_dob import ZmpObserverParams
 from ..paths import scenario_path
 from .closed_loop import ClosedLoop, LoopLog
+from .disturbances import Disturbances
 from .model_errors import ModelErrors
 from .plant_conditions import plant_conditions
 
@@ -54,6 +56,7 @@ class Scenario:
     model_errors: ModelErrors
     model_errors_label: str                 # 'default', 'none', 'scenario'
     goal: GoalSpec = field(default_factory=GoalSpec)
+    disturbances: Disturbances = Disturbances()   # pushes and payloads in sim time from t = 0
 
     def limits(self) -> Limits:
         """The generator's limits with the scenario's on top (what send_goal sets)."""
@@ -86,7 +89,7 @@ def scenario_from_dict(data, source: str = 'scenario') -> Scenario:
     return Scenario(name=str(data.get('name', Path(source).stem)), path=Path(source),
                     description=str(data.get('description', '')).strip(),
                     initial_arm_positions=arm, initial_base_pose=base, model_errors=errors,
-                    model_errors_label=label, goal=goal)
+                    model_errors_label=label, goal=goal, disturbances=plant.disturbances)
 
 
 def load_scenario(name_or_path) -> Scenario:
@@ -153,13 +156,15 @@ def run_in_process(scenario: Scenario, stability: bool | StabilityGains = True, 
     False: the classic ZMP of eqs. 9-10 (``ZmpObserverParams(zmp_form='classic')``).
     seconds: stop after this much sim time in all [s] (a piece of a long scenario); None:
     hold + the goal + tail.
-    ``closed_loop_kwargs`` go to ``ClosedLoop`` (plant, controller, observer, ...).
+    ``closed_loop_kwargs`` go to ``ClosedLoop`` (plant, controller, observer, ...; the
+    scenario's disturbances unless ``disturbances`` is given).
     The goal's time 0 is sim time ``loop.goal_start`` [s]; its plan is ``loop.trajectory``.
     """
     if not (math.isfinite(hold) and hold >= 0 and math.isfinite(tail) and tail >= 0):
         raise ValueError(f'hold and tail must be finite and >= 0 [s], got {hold}, {tail}')
     kwargs = dict(closed_loop_kwargs)
     kwargs.setdefault('base_xy_yaw', scenario.initial_base_pose)
+    kwargs.setdefault('disturbances', scenario.disturbances)
     if not dob:
         kwargs['observer'] = replace(kwargs.get('observer', ZmpObserverParams()),
                                      zmp_form='classic')

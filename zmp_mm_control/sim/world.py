@@ -7,6 +7,9 @@ Friction is PyBullet's velocity motor with ``targetVelocity = 0`` and a force li
 friction that also sticks (``static_friction`` below ``stiction_velocity``, ``dynamic_friction``
 above; by default the robot's ``ARM_FRICTION``).
 The wheels get rolling resistance the same way, ``c_rr * N * R`` with N the wheel's normal force.
+
+Disturbances (``sim/disturbances.py``, docs/disturbances.md): ``schedule(disturbances)`` for
+timed pushes and payloads, ``push(...)`` and ``set_payload(...)`` from the next step on.
 """
 from __future__ import annotations
 
@@ -21,10 +24,15 @@ import pybullet as p
 from ..core.model import ARM_FRICTION, ARM_JOINTS, JOINT_NAMES, WHEEL_JOINTS, parse_urdf
 from ..core.parameters import param
 from ..core.small_arrays import all_finite, floats
+from .disturbances import PUSH_POINTS, Disturbances, Payload, Push
 
 N_JOINTS = len(JOINT_NAMES)
 WHEEL_LINKS = ('left_wheel_link', 'right_wheel_link')
 CASTER_LINKS = ('caster_1_link', 'caster_2_link')
+PAYLOAD_RADIUS = 0.05        # [m] a held payload is a solid sphere this big (inertia 2/5 m r^2)
+# [N] the fixed constraint that holds a payload to the tool: far above any load it carries
+# (50 kg accelerated at a few g), so that it never gives way
+PAYLOAD_MAX_FORCE = 1e5
 
 
 @dataclass(frozen=True)
@@ -116,6 +124,11 @@ class PlantState:
     tilt: float = 0.0               # [rad] angle of base z from vertical
     tipped: bool = False
     braking: bool = False
+    # pushes: 'tool' (ee_link origin) / 'base' (base_link origin) -> force [N], odom axes,
+    # applied over the step that led to this state (like effort); empty: none
+    external_forces: dict = field(default_factory=dict)
+    payload_mass: float = 0.0       # [kg] held at the tool now (a disturbance, not model_errors)
+    payload_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))  # [m] tool frame
 
     @property
     def base_yaw(self) -> float:
@@ -187,12 +200,19 @@ class World:
         self._tipped = False
         self._applied = np.zeros(N_JOINTS)
         self._braking = False
+        self._k = 0                 # steps since reset: the step from t = k dt is step k
+        self._schedule: list = []   # (first step, Push | Payload) not applied yet, by time
+        self._pushes: list = []     # [link index, point, force (3,) N odom, steps left]
+        self._external: dict = {}   # point -> force [N] of the last step (ground truth)
+        self._payload: tuple | None = None   # (body, constraint, mass [kg], offset [m]) held
         self.reset()
 
     # --- lifecycle --------------------------------------------------------------------
     def reset(self, arm_positions=None, base_xy_yaw=(0.0, 0.0, 0.0)) -> PlantState:
-        """Put the robot at rest on the ground and let it settle, braked; t becomes 0."""
+        """Put the robot at rest on the ground and let it settle, braked; t becomes 0.
+        Disturbances are cleared: nothing scheduled, no push, no payload."""
         c = self.client
+        self._clear_disturbances()
         arm = np.zeros(7) if arm_positions is None else np.asarray(arm_positions, float)
         if arm.shape != (7,) or not np.all(np.isfinite(arm)):
             raise ValueError(f'initial arm positions must be 7 finite angles, got {arm}')
@@ -212,6 +232,7 @@ class World:
             p.stepSimulation(physicsClientId=c)
             self._read_contacts()
         self.t = 0.0
+        self._k = 0
         self._braking = False
         self._applied = np.zeros(N_JOINTS)
         self._tipped = False
@@ -254,10 +275,123 @@ class World:
             p.setJointMotorControlArray(self.robot, self.indices, p.TORQUE_CONTROL,
                                         forces=self._applied.tolist(), physicsClientId=c)
             self._braking = False
+        if self._schedule or self._pushes:
+            self._disturb()
+        elif self._external:
+            self._external = {}
         p.stepSimulation(physicsClientId=c)
+        self._k += 1
         self.t += self.config.dt
         self._read_contacts()
         return self.state()
+
+    # --- disturbances -----------------------------------------------------------------
+    def schedule(self, disturbances: Disturbances | None) -> None:
+        """Apply `disturbances` at their sim times (on top of what is scheduled): an event is
+        due in the first step that starts at t >= its time, and applied once."""
+        if not disturbances:
+            return
+        dt = self.config.dt
+        for event in disturbances:
+            first = max(self._k, math.ceil(event.time / dt - 1e-9))
+            self._schedule.append((first, event))
+        self._schedule.sort(key=lambda item: item[0])    # stable: equal times keep their order
+
+    def push(self, at: str, force, duration: float) -> None:
+        """A force [N] (odom axes) at `at` ('tool': the ee_link origin, 'base': the base_link
+        origin) over the next `duration` [s] (whole steps, at least one)."""
+        if at not in PUSH_POINTS:
+            raise ValueError(f'push point must be one of {list(PUSH_POINTS)}, got {at!r}')
+        force = np.asarray(force, float)
+        if force.shape != (3,) or not all_finite(force):
+            raise ValueError(f'push force must be 3 finite numbers [N], got {force}')
+        if not (math.isfinite(duration) and duration > 0):
+            raise ValueError(f'push duration must be > 0 [s], got {duration}')
+        link = self.ee_index if at == 'tool' else -1
+        self._pushes.append([link, at, force, self._push_steps(duration)])
+
+    def _push_steps(self, duration: float) -> int:
+        return max(1, int(round(duration / self.config.dt)))
+
+    def set_payload(self, mass: float, offset=(0.0, 0.0, 0.0)) -> None:
+        """From the next step: `mass` [kg] held rigidly at `offset` [m] in the tool frame
+        (ee_link), replacing what was held; 0: put down. It starts with the tool's velocity
+        (taken, not caught: no impulse)."""
+        offset = np.asarray(offset, float)
+        if not (math.isfinite(mass) and mass >= 0) or offset.shape != (3,) \
+                or not all_finite(offset):
+            raise ValueError(f'payload must be a mass >= 0 [kg] and a 3-vector offset [m], '
+                             f'got {mass}, {offset}')
+        c = self.client
+        self._drop_payload()
+        if mass == 0:
+            return
+        # A body of its own held by a fixed constraint, not a change of the tool link's mass:
+        # PyBullet cannot move a link's centre of mass at run time, so an offset needs a body.
+        ls = p.getLinkState(self.robot, self.ee_index, computeLinkVelocity=1,
+                            computeForwardKinematics=1, physicsClientId=c)
+        com_pos, com_orn, frame_pos, frame_orn, v_com, omega = ls[0], ls[1], ls[4], ls[5], \
+            ls[6], ls[7]
+        pos, _ = p.multiplyTransforms(frame_pos, frame_orn, offset.tolist(), [0, 0, 0, 1])
+        visual = (p.createVisualShape(p.GEOM_SPHERE, radius=PAYLOAD_RADIUS,
+                                      rgbaColor=[0.9, 0.5, 0.1, 1], physicsClientId=c)
+                  if self.config.gui else -1)
+        body = p.createMultiBody(baseMass=mass, baseCollisionShapeIndex=-1,
+                                 baseVisualShapeIndex=visual, basePosition=pos,
+                                 baseOrientation=frame_orn, physicsClientId=c)
+        inertia = 0.4 * mass * PAYLOAD_RADIUS ** 2
+        p.changeDynamics(body, -1, localInertiaDiagonal=[inertia] * 3, linearDamping=0.0,
+                         angularDamping=0.0, physicsClientId=c)
+        p.resetBaseVelocity(body, _point_velocity(v_com, omega, pos, com_pos).tolist(), omega,
+                            physicsClientId=c)
+        # constraint frames are relative to the link's centre of mass, not its URDF frame
+        parent_pos, parent_orn = p.multiplyTransforms(*p.invertTransform(com_pos, com_orn),
+                                                      pos, frame_orn)
+        constraint = p.createConstraint(self.robot, self.ee_index, body, -1, p.JOINT_FIXED,
+                                        [0, 0, 0], parent_pos, [0, 0, 0],
+                                        parentFrameOrientation=parent_orn,
+                                        childFrameOrientation=[0, 0, 0, 1], physicsClientId=c)
+        p.changeConstraint(constraint, maxForce=PAYLOAD_MAX_FORCE, physicsClientId=c)
+        self._payload = (body, constraint, float(mass), offset.copy())
+
+    def _drop_payload(self) -> None:
+        if self._payload is not None:
+            body, constraint, _, _ = self._payload
+            p.removeConstraint(constraint, physicsClientId=self.client)
+            p.removeBody(body, physicsClientId=self.client)
+            self._payload = None
+
+    def _clear_disturbances(self) -> None:
+        self._drop_payload()
+        self._schedule, self._pushes, self._external = [], [], {}
+
+    def _disturb(self) -> None:
+        """Due events, then the running pushes' forces for this step (PyBullet clears external
+        forces after each step)."""
+        c = self.client
+        while self._schedule and self._schedule[0][0] <= self._k:
+            _, event = self._schedule.pop(0)
+            if isinstance(event, Push):
+                n = self._push_steps(event.duration)    # the whole impulse in whole steps
+                self.push(event.at, np.asarray(event.impulse) / (n * self.config.dt),
+                          n * self.config.dt)
+            elif isinstance(event, Payload):
+                self.set_payload(event.mass, event.offset)
+        external: dict = {}
+        for push in self._pushes:
+            link, at, force, _ = push
+            if link == -1:
+                com_pos, com_orn = p.getBasePositionAndOrientation(self.robot, physicsClientId=c)
+                point = p.multiplyTransforms(com_pos, com_orn, *self._base_from_com)[0]
+            else:
+                point = p.getLinkState(self.robot, link, computeForwardKinematics=1,
+                                       physicsClientId=c)[4]
+            p.applyExternalForce(self.robot, link, force.tolist(), point, p.WORLD_FRAME,
+                                 physicsClientId=c)
+            external[at] = external[at] + force if at in external else force.copy()
+            push[3] -= 1
+        self._pushes = [push for push in self._pushes if push[3] > 0]
+        self._external = external
 
     def _apply_friction(self) -> None:
         cfg = self.config
@@ -327,7 +461,13 @@ class World:
                           base_linear_velocity=v_base, base_angular_velocity=np.array(omega),
                           ee_position=np.asarray(ee[4]), ee_orientation=np.asarray(ee[5]),
                           cop=self._cop.copy(), normal_forces=dict(self._normal), tilt=tilt,
-                          tipped=self._tipped, braking=self._braking)
+                          tipped=self._tipped, braking=self._braking,
+                          external_forces=dict(self._external), **self._payload_state())
+
+    def _payload_state(self) -> dict:
+        if self._payload is None:
+            return {}
+        return dict(payload_mass=self._payload[2], payload_offset=self._payload[3].copy())
 
     def model_configuration(self, state: PlantState | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The core model's (q, v): [x0, y0, psi0, q1..q7] and rates, from the ground truth."""
