@@ -27,7 +27,8 @@ RECORD_EXCLUDE = r'^/(parameter_events|rosout)$'
 # bag's topics against PUBLISHES).
 PUBLISHES = {
     'plant': ('/clock', '/joint_states', '/odom', '/ground_truth/ee_pose', '/ground_truth/cop',
-              '/plant/status', '/robot_description'),
+              '/ground_truth/external_wrench', '/ground_truth/payload', '/plant/status',
+              '/robot_description'),
     'zmp_observer': ('/zmp', '/zmp/classic', '/com', '/stability', '/markers',
                      '/support_polygon', '/zmp_observer/status'),
     'trajectory_generator': ('/planned_trajectory', '/planned_path', '/trajectory_status'),

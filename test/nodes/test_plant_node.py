@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import InertiaStamped, PointStamped, PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from rosgraph_msgs.msg import Clock
@@ -332,6 +332,84 @@ def test_bad_scenario_plant_section_is_refused(graph, tmp_path):
     assert node.popen.wait(timeout=60) != 0
     log = node.log_text()
     assert "'scenario'" in log and 'typo_key' in log
+
+
+def test_a_push_moves_the_robot_shows_as_ground_truth_and_a_bad_one_is_dropped(graph, probe):
+    """/plant/push at base_link: 100 N forward for push_duration 0.05 s from the next step, on
+    /ground_truth/external_wrench for exactly those steps; the robot (zero torques, free
+    wheels) rolls forward. A payload shows on the latched /ground_truth/payload. Bad ones: an
+    unknown frame, a non-finite or too large force, a negative mass: dropped, counted, named."""
+    graph.start('plant', params={'model_errors': 'none', 'push_duration': 0.05})
+    c = Controller(probe, topics=('joint_states',))
+    probe.subscribe('/odom', Odometry, depth=5000)
+    probe.subscribe('/ground_truth/external_wrench', WrenchStamped, depth=5000)
+    probe.subscribe('/ground_truth/payload', InertiaStamped, latched=True)
+    push = probe.publisher('/plant/push', WrenchStamped)
+    payload = probe.publisher('/plant/payload', InertiaStamped)
+    c.connect()
+    assert probe.spin_until(lambda: c.m['/ground_truth/payload'], 10.0)
+    assert c.m['/ground_truth/payload'][0].inertia.m == 0.0      # nothing held at t = 0
+    assert probe.spin_until(lambda: push.get_subscription_count() > 0
+                            and payload.get_subscription_count() > 0, 10.0)
+
+    def wrench(frame, force, torque=(0.0, 0.0, 0.0)):
+        msg = WrenchStamped()
+        msg.header.frame_id = frame
+        msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = force
+        msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = torque
+        return msg
+
+    for k, (msg, named) in enumerate([
+            (wrench('elbow_link', (10.0, 0.0, 0.0)), "'elbow_link'"),
+            (wrench('base_link', (float('nan'), 0.0, 0.0)), 'non-finite'),
+            (wrench('ee_link', (0.0, 2e4, 0.0)), 'above 500 N s'),      # 1000 N s in 0.05 s
+            (wrench('ee_link', (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)), 'torque')], start=1):
+        push.publish(msg)
+        st = c.wait_status(lambda s, k=k: s['disturbances_rejected'] == str(k))
+        assert '/plant/push' in st['last_disturbance_reject_reason']
+        assert named in st['last_disturbance_reject_reason'], st['last_disturbance_reject_reason']
+    bad = InertiaStamped()
+    bad.header.frame_id, bad.inertia.m = 'ee_link', -1.0
+    payload.publish(bad)
+    st = c.wait_status(lambda s: s['disturbances_rejected'] == '5')
+    assert 'payload.mass' in st['last_disturbance_reject_reason']
+    assert st['pushes'] == '0' and st['payloads'] == '0' and st['steps'] == '0'
+
+    for _ in range(10):
+        c.step()
+    x0 = c.m['/odom'][-1].pose.pose.position.x
+    start = c.latest_stamp()
+    push.publish(wrench('base_link', (100.0, 0.0, 0.0)))
+    held = InertiaStamped()
+    held.header.frame_id, held.inertia.m, held.inertia.com.z = 'ee_link', 2.0, 0.05
+    payload.publish(held)
+    c.wait_status(lambda s: s['pushes'] == '1' and s['payloads'] == '1')
+    for _ in range(200):
+        c.step()
+    probe.spin_until(lambda: stamp_to_ns(c.m['/ground_truth/external_wrench'][-1].header.stamp)
+                     == start + 200 * DT_NS, 5.0)
+    pushed = [(stamp_to_ns(m.header.stamp) - start) // DT_NS
+              for m in c.m['/ground_truth/external_wrench'] if m.wrench.force.x != 0.0]
+    assert pushed == list(range(1, 51))          # the 50 steps from the next one on
+    acting = [m for m in c.m['/ground_truth/external_wrench'] if m.wrench.force.x != 0.0]
+    assert all(m.header.frame_id == 'base_link' and m.wrench.force.x == pytest.approx(100.0)
+               for m in acting)
+    assert c.m['/ground_truth/external_wrench'][-1].header.frame_id == 'base_link'
+    assert c.m['/ground_truth/external_wrench'][-1].wrench.force.x == 0.0   # over: zero
+    od = c.m['/odom'][-1]
+    print(f'after the push: v {od.twist.twist.linear.x:.4f} m/s, rolled '
+          f'{(od.pose.pose.position.x - x0) * 1e3:.1f} mm')
+    # 5 N s on 44 kg with free wheels: about 0.1 m/s; 0.2 s later it has rolled ~2 cm
+    assert od.twist.twist.linear.x > 0.05, od.twist.twist.linear
+    assert od.pose.pose.position.x - x0 > 0.01
+    assert probe.spin_until(lambda: c.m['/ground_truth/payload'][-1].inertia.m == 2.0, 5.0)
+    gt = c.m['/ground_truth/payload'][-1]
+    assert gt.header.frame_id == 'ee_link' and gt.inertia.com.z == pytest.approx(0.05)
+    assert stamp_to_ns(gt.header.stamp) == start + DT_NS    # held from the next step on
+    st = c.wait_status(lambda s: s['steps'] == '210')
+    assert st['disturbances_rejected'] == '5' and st['payload_mass'] == '2'
+    assert st['tipped'] == 'false'
+    assert graph.dead() == []
 
 
 # --- in-process ----------------------------------------------------------------------------

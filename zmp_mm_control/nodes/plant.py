@@ -2,10 +2,18 @@
 
 A thin shell around ``World``: parameters -> ``PlantConfig`` + model errors + initial pose,
 ``/joint_commands`` -> ``World.step(effort)``, ``PlantState`` -> state messages. Publishes
-``/clock``, ``/joint_states``, ``/odom``, ``/ground_truth/ee_pose``, ``/ground_truth/cop`` (all
-stamped with the sim time t_k they describe; lockstep every step, realtime every
-``realtime_publish_period``), ``/plant/status`` (DiagnosticArray) and ``/robot_description``
-(the nominal URDF, latched).
+``/clock``, ``/joint_states``, ``/odom``, ``/ground_truth/ee_pose``, ``/ground_truth/cop``,
+``/ground_truth/external_wrench`` (all stamped with the sim time t_k they describe; lockstep every
+step, realtime every ``realtime_publish_period``), ``/ground_truth/payload`` (latched, on
+change), ``/plant/status`` (DiagnosticArray) and ``/robot_description`` (the nominal URDF,
+latched).
+
+Disturbances (docs/disturbances.md): the scenario's ``plant: disturbances:`` at their sim times,
+and at run time ``/plant/push`` (WrenchStamped: ``header.frame_id`` ``ee_link`` or
+``base_link`` is where the force acts, ``wrench.force`` [N] in odom axes, torque zero; applied
+for ``push_duration`` from the next step) and ``/plant/payload`` (InertiaStamped, frame
+``ee_link``: ``inertia.m`` [kg] held at ``inertia.com`` [m] in the tool frame from the next
+step; m = 0 puts it down). Bad ones are dropped, counted and logged with the reason.
 
 Modes (docs/conventions.md, "Lockstep"; docs/plant.md):
 - ``lockstep``: publish t_k, wait for a valid command stamped exactly t_k, step, publish
@@ -28,7 +36,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import InertiaStamped, PointStamped, PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
@@ -62,9 +70,10 @@ from ..ros.common import (
 )
 from ..ros.diagnostics import Diagnostics
 from ..ros.params import REALTIME_PERIOD
+from ..sim.disturbances import MAX_IMPULSE, Payload, Push
 from ..sim.model_errors import ModelErrors, apply_model_errors
 from ..sim.plant_conditions import PlantConditions, load_plant_conditions
-from ..sim.world import CASTER_LINKS, WHEEL_LINKS, PlantConfig, PlantState, World
+from ..sim.world import CASTER_LINKS, PAYLOAD_RADIUS, WHEEL_LINKS, PlantConfig, PlantState, World
 
 NODE_NAME = 'plant'
 N_JOINTS = len(JOINT_NAMES)
@@ -79,6 +88,11 @@ MAX_CATCH_UP_PERIODS = 2
 LOG_THROTTLE = 1.0          # [s wall] at most one rejection / stale log line this often
 TIMING_WINDOW = 1000        # [steps] ring buffer of step timings for the status medians
 STATUS_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+
+# /plant/push frames -> the push point; the tool frame is what /ground_truth/ee_pose reports
+PUSH_FRAMES = {'ee_link': 'tool', 'base_link': 'base'}
+POINT_FRAMES = {point: frame for frame, point in PUSH_FRAMES.items()}
+TOOL_FRAME = 'ee_link'
 
 # PlantConfig fields that are no plant parameter (gui is one of the node's, below).
 _NOT_PARAMETERS = ('contact_stiffness', 'contact_damping', 'gui')
@@ -95,6 +109,12 @@ def _dt_check(v) -> str | None:
     ns = v * 1e9
     if ns < 1000 or abs(ns - round(ns)) > 1e-3:
         return 'must be a whole number of nanoseconds, at least 1 us [s]'
+    return None
+
+
+def _push_duration_check(v) -> str | None:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0 < v <= 1.0):
+        return 'must be a finite number in (0, 1] [s]'
     return None
 
 
@@ -162,6 +182,9 @@ def parameter_specs() -> list[ParameterSpec]:
         ParameterSpec('duration', 0.0,
                       'stop stepping (braked, final status) at this sim time; 0 = forever '
                       '[s sim time]', non_negative, read_only=True),
+        ParameterSpec('push_duration', 0.1,
+                      'a /plant/push force acts this long from the next step (whole steps, at '
+                      'least one) [s sim time]', _push_duration_check),
     ]
     specs += [s for s in dataclass_specs(PlantConfig, check=lambda name: _dt_check
                                          if name == 'dt' else None)
@@ -237,6 +260,39 @@ class CommandCheck:
         if missing:
             problems.append(f'missing joint names {missing}')
         return '; '.join(problems) if problems else None
+
+
+def check_push(msg: WrenchStamped, duration: float) -> tuple[Push | None, str | None]:
+    """A /plant/push message as a Push of `duration` [s] (time: the caller's), or a reason."""
+    frame = msg.header.frame_id
+    if frame not in PUSH_FRAMES:
+        return None, f'frame_id {frame!r} is not one of {list(PUSH_FRAMES)}'
+    f, m = msg.wrench.force, msg.wrench.torque
+    force = (f.x, f.y, f.z)
+    if not all(math.isfinite(x) for x in force):
+        return None, f'non-finite force {list(force)} [N]'
+    if any(x != 0.0 for x in (m.x, m.y, m.z)):
+        return None, (f'torque {[m.x, m.y, m.z]} must be zero (a push is a force at the frame '
+                      'origin)')
+    impulse = tuple(x * duration for x in force)
+    magnitude = math.sqrt(sum(x * x for x in impulse))
+    if magnitude > MAX_IMPULSE:
+        return None, (f'force {list(force)} N for push_duration {duration:g} s is '
+                      f'{magnitude:.4g} N s, above {MAX_IMPULSE:g} N s')
+    return Push(0.0, impulse, PUSH_FRAMES[frame], duration), None
+
+
+def check_payload(msg: InertiaStamped) -> tuple[Payload | None, str | None]:
+    """A /plant/payload message as a Payload (time: the caller's), or a reason."""
+    if msg.header.frame_id != TOOL_FRAME:
+        return None, f'frame_id {msg.header.frame_id!r} is not the tool frame {TOOL_FRAME!r}'
+    c = msg.inertia.com
+    payload = Payload(0.0, msg.inertia.m, (c.x, c.y, c.z))
+    try:
+        payload.validate('payload')
+    except ValueError as exc:
+        return None, str(exc)
+    return payload, None
 
 
 class _Throttled:
@@ -322,6 +378,7 @@ class PlantNode(Node):
                                  f'{exc}') from None
         self.world = World(true_urdf, config)
         self._state: PlantState = self.world.reset(arm, base)
+        self.world.schedule(conditions.disturbances)     # pushes and payloads at their times
 
         # Counters and flags (the status).
         self._steps = 0
@@ -343,8 +400,13 @@ class PlantNode(Node):
         self._cmd = np.zeros(N_JOINTS)        # realtime: the newest valid command [N m]
         self.watchdog = self._make_watchdog(p)
         self._check = CommandCheck()
+        self.pushes = 0                       # /plant/push and /plant/payload messages applied
+        self.payloads = 0
+        self.disturbances_rejected = 0
+        self.last_disturbance_reject_reason = ''
         log = self.get_logger()
         self._log_reject = _Throttled(log.warning)
+        self._log_disturbance = _Throttled(log.warning)
         self._log_stale = _Throttled(log.warning)
         self._world_us = np.zeros(TIMING_WINDOW)   # [us] World.step per step
         self._node_us = np.zeros(TIMING_WINDOW)    # [us] whole step incl. publishing
@@ -360,6 +422,10 @@ class PlantNode(Node):
         self.pub_odom = self.create_publisher(Odometry, 'odom', STATE_QOS)
         self.pub_ee = self.create_publisher(PoseStamped, 'ground_truth/ee_pose', STATE_QOS)
         self.pub_cop = self.create_publisher(PointStamped, 'ground_truth/cop', STATE_QOS)
+        self.pub_wrench = self.create_publisher(WrenchStamped, 'ground_truth/external_wrench',
+                                                STATE_QOS)
+        self.pub_payload = self.create_publisher(InertiaStamped, 'ground_truth/payload',
+                                                 LATCHED_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'plant/status', STATUS_QOS)
         self.diagnostics = Diagnostics(self, 'physics', 'pybullet')
         self.pub_description = self.create_publisher(String, 'robot_description', LATCHED_QOS)
@@ -368,6 +434,8 @@ class PlantNode(Node):
 
         self._cmd_sub = self.create_subscription(JointState, 'joint_commands', self._on_command,
                                                  STATE_QOS)
+        self.create_subscription(WrenchStamped, 'plant/push', self._on_push, STATUS_QOS)
+        self.create_subscription(InertiaStamped, 'plant/payload', self._on_payload, STATUS_QOS)
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p['status_period'], self.publish_status, clock=self._wall)
         self._step_timer = None
@@ -442,10 +510,19 @@ class PlantNode(Node):
         cop = PointStamped()
         cop.header.frame_id = 'odom'
         self._cop_msg = cop
+        # one per push point, frame_id = where the force acts, force in odom axes
+        self._wrench_msgs = {point: WrenchStamped() for point in POINT_FRAMES}
+        for point, msg in self._wrench_msgs.items():
+            msg.header.frame_id = POINT_FRAMES[point]
+        self._no_wrench_msg = WrenchStamped()          # none acts: zero, at base_link
+        self._no_wrench_msg.header.frame_id = 'base_link'
+        self._payload_published: tuple | None = None   # (mass, offset) last on the topic
         self._status_values = {}
         keys = ['mode', 'tipped', 'braking', 'braking_reason', 'finished', 'commands_accepted',
                 'commands_rejected', 'last_reject_reason', 'stale_commands',
-                'last_stale_reason', 'real_time_factor', 'sim_time', 'steps', 'dt', 'tilt']
+                'last_stale_reason', 'pushes', 'payloads', 'disturbances_rejected',
+                'last_disturbance_reject_reason', 'external_force', 'payload_mass',
+                'real_time_factor', 'sim_time', 'steps', 'dt', 'tilt']
         keys += [f'normal_force.{n}' for n in WHEEL_LINKS + CASTER_LINKS]
         keys += ['world_step_us', 'node_step_us', 'overruns', 'model_errors',
                  'watchdog_timeout', 'late_commands', 'command_age_ms_median',
@@ -501,6 +578,39 @@ class PlantNode(Node):
             c = s.cop.tolist()
             cop.point.x, cop.point.y, cop.point.z = c[0], c[1], c[2]
             self.pub_cop.publish(cop)
+        if self.pub_wrench.get_subscription_count():
+            self._publish_wrench(s, stamp)
+        payload = (s.payload_mass, tuple(s.payload_offset.tolist()))
+        if payload != self._payload_published:
+            self._publish_payload(payload, stamp)
+
+    def _publish_wrench(self, s: PlantState, stamp) -> None:
+        """The pushes of the step that led to t_k: one message per point (frame_id the link,
+        force [N] in odom axes, torque zero), or one zero message at base_link."""
+        if not s.external_forces:
+            self._no_wrench_msg.header.stamp = stamp
+            self.pub_wrench.publish(self._no_wrench_msg)
+            return
+        for point, force in s.external_forces.items():
+            msg = self._wrench_msgs[point]
+            msg.header.stamp = stamp
+            f = msg.wrench.force
+            f.x, f.y, f.z = (float(x) for x in force)
+            self.pub_wrench.publish(msg)
+
+    def _publish_payload(self, payload: tuple, stamp) -> None:
+        """The payload held from t_k on (latched): mass [kg], its centre in ee_link [m] and a
+        solid sphere's inertia about it [kg m^2]; m = 0: none."""
+        mass, offset = payload
+        msg = InertiaStamped()
+        msg.header.stamp = stamp
+        msg.header.frame_id = TOOL_FRAME
+        msg.inertia.m = float(mass)
+        msg.inertia.com.x, msg.inertia.com.y, msg.inertia.com.z = offset
+        i = 0.4 * mass * PAYLOAD_RADIUS ** 2
+        msg.inertia.ixx = msg.inertia.iyy = msg.inertia.izz = i
+        self.pub_payload.publish(msg)
+        self._payload_published = payload
 
     def publish_status(self) -> None:
         now = time.monotonic()
@@ -521,6 +631,14 @@ class PlantNode(Node):
         v['last_reject_reason'].value = self.last_reject_reason
         v['stale_commands'].value = str(self.stale)
         v['last_stale_reason'].value = self.last_stale_reason
+        v['pushes'].value = str(self.pushes)
+        v['payloads'].value = str(self.payloads)
+        v['disturbances_rejected'].value = str(self.disturbances_rejected)
+        v['last_disturbance_reject_reason'].value = self.last_disturbance_reject_reason
+        v['external_force'].value = ' '.join(
+            f'{point}:[{", ".join(f"{x:.3f}" for x in force)}]'
+            for point, force in s.external_forces.items())
+        v['payload_mass'].value = f'{s.payload_mass:g}'
         v['real_time_factor'].value = f'{self.real_time_factor:.4f}'
         v['sim_time'].value = f'{self._t_ns * 1e-9:.9f}'
         v['steps'].value = str(self._steps)
@@ -644,6 +762,31 @@ class PlantNode(Node):
         self._cmd[:] = effort
         self.watchdog.arrive(ns, self._t_ns)
 
+    def _reject_disturbance(self, topic: str, reason: str) -> None:
+        self.disturbances_rejected += 1
+        self.last_disturbance_reject_reason = f'{topic}: {reason}'
+        self._log_disturbance(f'{topic} dropped: {reason}')
+
+    def _on_push(self, msg: WrenchStamped) -> None:
+        push, reason = check_push(msg, self._p['push_duration'])
+        if push is None:
+            self._reject_disturbance('/plant/push', reason)
+            return
+        self.pushes += 1
+        self.world.push(push.at, push.force, push.duration)
+        self.get_logger().info(f'push at t = {self._t_ns * 1e-9:.3f} s: {push.at}, force '
+                               f'{list(push.force)} N for {push.duration:g} s')
+
+    def _on_payload(self, msg: InertiaStamped) -> None:
+        payload, reason = check_payload(msg)
+        if payload is None:
+            self._reject_disturbance('/plant/payload', reason)
+            return
+        self.payloads += 1
+        self.world.set_payload(payload.mass, payload.offset)
+        self.get_logger().info(f'payload at t = {self._t_ns * 1e-9:.3f} s: {payload.mass:g} '
+                               f'kg at {list(payload.offset)} m in {TOOL_FRAME}')
+
     def _open_gate(self) -> None:
         """lockstep start gate: publish the first state once every awaited (node, topic)
         subscription exists and GATE_SETTLE has passed since."""
@@ -676,7 +819,8 @@ class PlantNode(Node):
         """(topic, awaited readers) of the plant's state topics whose writer has matched
         fewer readers than the gate awaits on them."""
         out = []
-        for pub in (self.pub_clock, self.pub_joints, self.pub_odom, self.pub_ee, self.pub_cop):
+        for pub in (self.pub_clock, self.pub_joints, self.pub_odom, self.pub_ee, self.pub_cop,
+                    self.pub_wrench):
             want = sum(1 for _, t in self._awaited if t == pub.topic_name)
             if want and pub.get_subscription_count() < want:
                 out.append((pub.topic_name, want))
