@@ -85,3 +85,8 @@ def test_the_plant_section_and_the_scenario_give_the_same_disturbances(tmp_path)
     with pytest.raises(ScenarioError, match=r'mine\.yaml: plant\.disturbances\[0\]\.push'):
         load_scenario(str(path))
 
+
+def test_push_while_holding_scenario_loads():
+    s = load_scenario('push_while_holding')
+    pushes = [e for e in s.disturbances if isinstance(e, Push)]
+    assert pushes and all(p.at == 'tool' for p in pushes)

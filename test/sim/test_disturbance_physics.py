@@ -218,3 +218,22 @@ def test_events_are_due_once_at_their_time_and_reported(model):
     assert s.external_forces == {} and s.payload_mass == 0.0 and world._payload is None
     assert world.step(brake=True).external_forces == {}
     world.close()
+
+
+def test_push_while_holding_is_survived_in_process():
+    """config/scenarios/push_while_holding.yaml in the ClosedLoop (its disturbances handed to
+    the World): 5 N s forward at the tool at 3 s while holding. Measured at this commit: the
+    true-CoP margin 195 mm before, 98 mm least after (stability off: 15.5 mm), tool 2.3 mm."""
+    from zmp_mm_control.sim.scenario import first_tip, load_scenario, run_in_process
+    loop, log = run_in_process(load_scenario('push_while_holding'), tail=2.0)
+    loop.close()
+    a = log.arrays()
+    before, after = (a['t'] > 2.5) & (a['t'] < 3.0), a['t'] >= 3.0
+    error = np.linalg.norm(a['ee_position'] - a['ref_position'], axis=1)
+    print(f"margin before {a['margin'][before].min() * 1e3:.1f} mm, least after "
+          f"{a['margin'][after].min() * 1e3:.1f} mm, tool error {error[after].max() * 1e3:.2f} "
+          f'mm, at the end {error[-1] * 1e3:.3f} mm')
+    assert first_tip(log) is None
+    assert a['margin'][before].min() > 0.18               # [m] at rest: 195 mm
+    assert 0.06 < a['margin'][after].min() < 0.15         # the push acted; 98 mm left
+    assert error[after].max() < 0.005 and error[-1] < 0.5e-3   # [m] and back on the pose
