@@ -336,13 +336,14 @@ def test_bad_scenario_plant_section_is_refused(graph, tmp_path):
 
 def test_a_push_moves_the_robot_shows_as_ground_truth_and_a_bad_one_is_dropped(graph, probe):
     """/plant/push at base_link: 100 N forward for push_duration 0.05 s from the next step, on
-    /ground_truth/external_wrench for exactly those steps; the robot (zero torques, free
-    wheels) rolls forward. A payload shows on the latched /ground_truth/payload. Bad ones: an
-    unknown frame, a non-finite or too large force, a negative mass: dropped, counted, named."""
+    the latched /ground_truth/external_wrench from the next state on, zero again after those 50
+    steps; the robot (zero torques, free wheels) rolls forward. A payload shows on the latched
+    /ground_truth/payload. Bad ones: an unknown frame, a non-finite or too large force, a
+    negative mass: dropped, counted, named."""
     graph.start('plant', params={'model_errors': 'none', 'push_duration': 0.05})
     c = Controller(probe, topics=('joint_states',))
     probe.subscribe('/odom', Odometry, depth=5000)
-    probe.subscribe('/ground_truth/external_wrench', WrenchStamped, depth=5000)
+    probe.subscribe('/ground_truth/external_wrench', WrenchStamped, depth=10, latched=True)
     probe.subscribe('/ground_truth/payload', InertiaStamped, latched=True)
     push = probe.publisher('/plant/push', WrenchStamped)
     payload = probe.publisher('/plant/payload', InertiaStamped)
@@ -386,16 +387,14 @@ def test_a_push_moves_the_robot_shows_as_ground_truth_and_a_bad_one_is_dropped(g
     c.wait_status(lambda s: s['pushes'] == '1' and s['payloads'] == '1')
     for _ in range(200):
         c.step()
-    probe.spin_until(lambda: stamp_to_ns(c.m['/ground_truth/external_wrench'][-1].header.stamp)
-                     == start + 200 * DT_NS, 5.0)
-    pushed = [(stamp_to_ns(m.header.stamp) - start) // DT_NS
-              for m in c.m['/ground_truth/external_wrench'] if m.wrench.force.x != 0.0]
-    assert pushed == list(range(1, 51))          # the 50 steps from the next one on
-    acting = [m for m in c.m['/ground_truth/external_wrench'] if m.wrench.force.x != 0.0]
-    assert all(m.header.frame_id == 'base_link' and m.wrench.force.x == pytest.approx(100.0)
-               for m in acting)
-    assert c.m['/ground_truth/external_wrench'][-1].header.frame_id == 'base_link'
-    assert c.m['/ground_truth/external_wrench'][-1].wrench.force.x == 0.0   # over: zero
+    probe.spin_until(lambda: len(c.m['/ground_truth/external_wrench']) >= 3, 5.0)
+    wrenches = c.m['/ground_truth/external_wrench']
+    changes = [((stamp_to_ns(m.header.stamp) - start) // DT_NS, m.header.frame_id,
+                m.wrench.force.x) for m in wrenches]
+    # on change: zero at t = 0, 100 N from the next step, zero again after the 50 steps
+    assert stamp_to_ns(wrenches[0].header.stamp) == 0 and wrenches[0].wrench.force.x == 0.0
+    assert changes[1:] == [(1, 'base_link', pytest.approx(100.0)), (51, 'base_link', 0.0)], \
+        changes
     od = c.m['/odom'][-1]
     print(f'after the push: v {od.twist.twist.linear.x:.4f} m/s, rolled '
           f'{(od.pose.pose.position.x - x0) * 1e3:.1f} mm')

@@ -2,11 +2,11 @@
 
 A thin shell around ``World``: parameters -> ``PlantConfig`` + model errors + initial pose,
 ``/joint_commands`` -> ``World.step(effort)``, ``PlantState`` -> state messages. Publishes
-``/clock``, ``/joint_states``, ``/odom``, ``/ground_truth/ee_pose``, ``/ground_truth/cop``,
-``/ground_truth/external_wrench`` (all stamped with the sim time t_k they describe; lockstep every
-step, realtime every ``realtime_publish_period``), ``/ground_truth/payload`` (latched, on
-change), ``/plant/status`` (DiagnosticArray) and ``/robot_description`` (the nominal URDF,
-latched).
+``/clock``, ``/joint_states``, ``/odom``, ``/ground_truth/ee_pose``, ``/ground_truth/cop``
+(all stamped with the sim time t_k they describe; lockstep every step, realtime every
+``realtime_publish_period``), ``/ground_truth/external_wrench`` and ``/ground_truth/payload``
+(latched, on change), ``/plant/status`` (DiagnosticArray) and ``/robot_description`` (the
+nominal URDF, latched).
 
 Disturbances (docs/disturbances.md): the scenario's ``plant: disturbances:`` at their sim times,
 and at run time ``/plant/push`` (WrenchStamped: ``header.frame_id`` ``ee_link`` or
@@ -41,7 +41,7 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -88,6 +88,10 @@ MAX_CATCH_UP_PERIODS = 2
 LOG_THROTTLE = 1.0          # [s wall] at most one rejection / stale log line this often
 TIMING_WINDOW = 1000        # [steps] ring buffer of step timings for the status medians
 STATUS_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+# /ground_truth/external_wrench: latched, one message per push point (two at most)
+WRENCH_QOS = QoSProfile(depth=2, reliability=QoSReliabilityPolicy.RELIABLE,
+                        durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
+                        history=QoSHistoryPolicy.KEEP_LAST)
 
 # /plant/push frames -> the push point; the tool frame is what /ground_truth/ee_pose reports
 PUSH_FRAMES = {'ee_link': 'tool', 'base_link': 'base'}
@@ -423,7 +427,7 @@ class PlantNode(Node):
         self.pub_ee = self.create_publisher(PoseStamped, 'ground_truth/ee_pose', STATE_QOS)
         self.pub_cop = self.create_publisher(PointStamped, 'ground_truth/cop', STATE_QOS)
         self.pub_wrench = self.create_publisher(WrenchStamped, 'ground_truth/external_wrench',
-                                                STATE_QOS)
+                                                WRENCH_QOS)
         self.pub_payload = self.create_publisher(InertiaStamped, 'ground_truth/payload',
                                                  LATCHED_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'plant/status', STATUS_QOS)
@@ -517,6 +521,7 @@ class PlantNode(Node):
         self._no_wrench_msg = WrenchStamped()          # none acts: zero, at base_link
         self._no_wrench_msg.header.frame_id = 'base_link'
         self._payload_published: tuple | None = None   # (mass, offset) last on the topic
+        self._wrench_published: tuple | None = None    # ((point, force), ...) likewise
         self._status_values = {}
         keys = ['mode', 'tipped', 'braking', 'braking_reason', 'finished', 'commands_accepted',
                 'commands_rejected', 'last_reject_reason', 'stale_commands',
@@ -578,15 +583,19 @@ class PlantNode(Node):
             c = s.cop.tolist()
             cop.point.x, cop.point.y, cop.point.z = c[0], c[1], c[2]
             self.pub_cop.publish(cop)
-        if self.pub_wrench.get_subscription_count():
+        # on change only: a 1 kHz topic of zeros would cost every recorded run a topic
+        wrench = tuple((point, tuple(force.tolist())) for point, force
+                       in sorted(s.external_forces.items()))
+        if wrench != self._wrench_published:
             self._publish_wrench(s, stamp)
+            self._wrench_published = wrench
         payload = (s.payload_mass, tuple(s.payload_offset.tolist()))
         if payload != self._payload_published:
             self._publish_payload(payload, stamp)
 
     def _publish_wrench(self, s: PlantState, stamp) -> None:
-        """The pushes of the step that led to t_k: one message per point (frame_id the link,
-        force [N] in odom axes, torque zero), or one zero message at base_link."""
+        """The pushes from the step that led to t_k on: one message per point (frame_id the
+        link, force [N] in odom axes, torque zero), or one zero message at base_link."""
         if not s.external_forces:
             self._no_wrench_msg.header.stamp = stamp
             self.pub_wrench.publish(self._no_wrench_msg)
