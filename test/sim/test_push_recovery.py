@@ -26,6 +26,7 @@ def test_the_bench_parser_and_help_agree_with_the_cases(capsys):
     assert bench.POINTS == push_recovery.POINTS
     assert bench.DIRECTIONS == tuple(push_recovery.DIRECTIONS)
     assert bench.PHASES == push_recovery.PHASES
+    assert bench.CRITERIA == push_recovery.CRITERIA
     with pytest.raises(SystemExit) as exit_:
         bench.main(['--help'])
     assert exit_.value.code == 0
@@ -40,7 +41,7 @@ def test_the_bench_parser_and_help_agree_with_the_cases(capsys):
 def _fake_run(first_tip: float):
     calls = []
 
-    def run(controller, point, direction, phase, impulse):
+    def run(controller, point, direction, phase, impulse, criterion='tipped'):
         calls.append(impulse)
         fell = impulse >= first_tip
         return RunResult(controller, f'{point} {direction} {phase}', impulse, fell,
@@ -79,5 +80,18 @@ def test_default_survives_5_n_s_at_the_tool_forward_while_holding_and_tips_at_15
                                        + push_recovery.AFTER_PUSH, abs=2e-3)
     r = run_push('default', 'tool', 'forward', 'holding', 15.0)
     print(r)
-    assert r.fell and 0.0 < r.tip_time < 1.0      # [s] after the push: 0.11 s
+    assert r.fell and r.tipped and 0.0 < r.tip_time < 1.0      # [s] after the push: 0.11 s
     assert r.sim_time < push_recovery.HOLD_PUSH_TIME + 1.5     # it stopped once tipped
+
+
+@pytest.mark.slow
+def test_15_n_s_at_the_tool_lifts_a_wheel_but_the_robot_does_not_go_over():
+    """The plant reports tipped for a wheel off the ground 0.1 s; by the tilt alone (criterion
+    'over') the same push is survived. Measured at the commit that added it: tipped 0.11 s after
+    the push at a tilt of 0.0024 rad; the largest tilt 0.0059 rad, the tool back to 0.03 mm."""
+    r = run_push('default', 'tool', 'forward', 'holding', 15.0, criterion='over')
+    print(r)
+    assert r.tipped and 0.0 < r.tipped_time < 0.5            # the plant's latch fired
+    assert r.tilt_at_tipped < 0.05                           # [rad] on a wheel lift, not a tilt
+    assert not r.fell and math.isnan(r.tip_time) and r.goal_done
+    assert r.max_tilt < 0.05 and r.final_error < 1e-3        # [rad], [m] came back down

@@ -18,7 +18,13 @@ axes are the robot's start frame):
 
 A run lasts until ``AFTER_PUSH`` s after the push's start (moving: at least until the line is
 done and ``MOVE_TAIL`` s more, at most ``MAX_TIME_FACTOR`` times its duration after its start),
-and stops early once the plant reports tipped.
+and stops early once it fell by its criterion (CRITERIA):
+
+- ``tipped``: the plant reports tipped (``state.tipped``, latched: the base tilted more than the
+  plant's ``tilt_limit``, 0.1 rad, or a wheel was off the ground for its ``lift_time``, 0.1 s).
+- ``over``: the base tilted more than ``tilt_limit`` (it is going over), whatever the wheels
+  did: a robot that rocked on a wheel for 0.1 s and came back down survived. Every run records
+  both (``tipped``, ``max_tilt``).
 """
 from __future__ import annotations
 
@@ -48,7 +54,8 @@ MOVE_LIMITS = Limits(linear_velocity=0.2, linear_acceleration=0.5, linear_jerk=5
                      angular_velocity=0.5, angular_acceleration=2.0, angular_jerk=50.0)
 MOVE_TAIL = 0.5              # [s] after the line is done
 MAX_TIME_FACTOR = 4.0        # the line may take this times its unscaled duration
-CHUNK = 0.1                  # [s] sim time between tipped checks
+CHUNK = 0.01                 # [s] sim time between checks of tipped and the tilt
+CRITERIA = ('tipped', 'over')
 #: The arm reached out forward for the payload: the tool at about (0.80, 0, 0.95) m, pointing
 #: down as in START_ARM (arm_joint_2, 4 and 6 changed, the tool's pitch kept).
 REACH_ARM = (0.0, 0.65, 0.0, 0.45, 0.0, 2.042, 0.0)
@@ -64,8 +71,8 @@ class RunResult:
     controller: str
     case: str                    # 'tool forward holding', 'payload 5 kg reached out', ...
     impulse: float               # [N s] (0 for the payload)
-    fell: bool                   # the plant reported tipped
-    tip_time: float              # [s] after the disturbance (nan: upright)
+    fell: bool                   # by the run's criterion (CRITERIA)
+    tip_time: float              # [s] after the disturbance it fell (nan: upright)
     min_margin: float            # [m] least true-CoP margin from the disturbance on
     margin_before: float         # [m] least true-CoP margin before it
     goal_done: bool              # moving: the line's end reached; holding: True unless fell
@@ -74,13 +81,55 @@ class RunResult:
     braked: bool                 # the controller gave up tracking (mode 'brake') at some tick
     sim_time: float              # [s]
     wall_time: float             # [s]
+    criterion: str = 'tipped'
+    tipped: bool = False         # the plant reported tipped (latched)
+    tipped_time: float = math.nan   # [s] after the disturbance it first did
+    tilt_at_tipped: float = math.nan   # [rad] the base's tilt then
+    max_tilt: float = 0.0        # [rad] the base's largest tilt from the disturbance on
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
+class _Watch:
+    """The base's tilt and the plant's tipped report at each chunk's end, from `event_time`
+    on; `fallen` by `criterion`."""
+
+    def __init__(self, loop: ClosedLoop, event_time: float, criterion: str):
+        if criterion not in CRITERIA:
+            raise ValueError(f'criterion must be one of {CRITERIA}, got {criterion!r}')
+        self.loop, self.event_time, self.criterion = loop, event_time, criterion
+        self.tilt_limit = loop.world.config.tilt_limit
+        self.max_tilt, self.tipped_time, self.tilt_at_tipped = 0.0, math.nan, math.nan
+        self.over_time = math.nan
+
+    def __call__(self) -> None:
+        s = self.loop.state
+        if s.t >= self.event_time - 1e-9:
+            self.max_tilt = max(self.max_tilt, float(s.tilt))
+        if s.tipped and math.isnan(self.tipped_time):
+            self.tipped_time, self.tilt_at_tipped = s.t - self.event_time, float(s.tilt)
+        if s.tilt > self.tilt_limit and math.isnan(self.over_time):
+            self.over_time = s.t - self.event_time
+
+    @property
+    def fallen(self) -> bool:
+        return self.loop.state.tipped if self.criterion == 'tipped' else \
+            not math.isnan(self.over_time)
+
+    def fill(self, result: dict) -> None:
+        result.update(criterion=self.criterion, tipped=not math.isnan(self.tipped_time),
+                      tipped_time=self.tipped_time, tilt_at_tipped=self.tilt_at_tipped,
+                      max_tilt=self.max_tilt)
+        result['fell'] = result['tipped'] if self.criterion == 'tipped' else \
+            not math.isnan(self.over_time)
+        result['tip_time'] = (self.tipped_time if self.criterion == 'tipped'
+                              else self.over_time)
+
+
 def _measure(loop: ClosedLoop, log: LoopLog, event_time: float, result: dict) -> None:
     a = log.arrays()
+    result['sim_time'] = float(loop.state.t)
     if not len(a['t']):
         return
     t, margin = a['t'], np.asarray(a['margin'], float)
@@ -93,14 +142,7 @@ def _measure(loop: ClosedLoop, log: LoopLog, event_time: float, result: dict) ->
     result['final_error'] = float(err[-1])
     if np.any(after):
         result['max_error'] = float(err[after].max())
-    tipped = np.asarray(a['tipped'], bool)
-    result['fell'] = bool(tipped.any() or loop.state.tipped)
-    if tipped.any():
-        result['tip_time'] = float(t[np.argmax(tipped)] - event_time)
-    elif loop.state.tipped:
-        result['tip_time'] = float(loop.state.t - event_time)
     result['braked'] = bool(np.any(np.asarray(a['mode']) == 'brake'))
-    result['sim_time'] = float(loop.state.t)
 
 
 def _new_result(controller: str, case: str, impulse: float) -> dict:
@@ -111,9 +153,10 @@ def _new_result(controller: str, case: str, impulse: float) -> dict:
 
 
 def run_push(controller: str, point: str, direction: str, phase: str, impulse: float,
-             model_errors: ModelErrors | None = None) -> RunResult:
+             model_errors: ModelErrors | None = None, criterion: str = 'tipped') -> RunResult:
     """One push of `impulse` [N s] at `point` (POINTS) towards `direction` (DIRECTIONS) while
-    `phase` (PHASES), with the CONTROLLERS preset `controller`; see the module's docstring."""
+    `phase` (PHASES), with the CONTROLLERS preset `controller`, judged by `criterion`
+    (CRITERIA); see the module's docstring."""
     if point not in POINTS or direction not in DIRECTIONS or phase not in PHASES:
         raise ValueError(f'unknown case {point!r} {direction!r} {phase!r}: points {POINTS}, '
                          f'directions {list(DIRECTIONS)}, phases {PHASES}')
@@ -134,20 +177,23 @@ def run_push(controller: str, point: str, direction: str, phase: str, impulse: f
             trajectory = straight_line(start, MOVE_OFFSET, MOVE_LIMITS)
             goal_start, duration = MOVE_HOLD, float(trajectory.duration)
             push_time = goal_start + 0.5 * duration
+        watch = _Watch(loop, push_time, criterion)
         # scheduled before the first step: due at its sim time (World.schedule)
         loop.world.schedule(Disturbances((Push(push_time, vector, point, PUSH_DURATION),)))
         if phase == 'moving':
             loop.run(held, goal_start, log=log)     # at rest before the line
         end = push_time + AFTER_PUSH
         limit = end if phase == 'holding' else max(end, goal_start + MAX_TIME_FACTOR * duration)
-        while loop.state.t < limit - 1e-9 and not loop.state.tipped:
+        while loop.state.t < limit - 1e-9 and not watch.fallen:
             loop.run(trajectory, max(min(CHUNK, limit - loop.state.t), loop.dt), log=log,
                      start_time=goal_start)
+            watch()
             if phase == 'moving' and not result['goal_done'] and loop.follower is not None \
                     and loop.follower.done:
                 result['goal_done'] = True
                 limit = max(end, loop.state.t + MOVE_TAIL)
         _measure(loop, log, push_time, result)
+        watch.fill(result)
         if phase == 'holding':
             result['goal_done'] = not result['fell']
     finally:
@@ -156,24 +202,30 @@ def run_push(controller: str, point: str, direction: str, phase: str, impulse: f
 
 
 def sweep(controller: str, point: str, direction: str, phase: str, step: float = 5.0,
-          cap: float = 60.0, on_run=None) -> dict:
-    """Impulses step, 2 step, ... up to the first that tips (or `cap`): the largest survived
-    [N s] (0: the first tipped; `cap`: none did), its run and the one that tipped.
-    `on_run(RunResult)` is called after each run."""
+          cap: float = 60.0, on_run=None, first: float | None = None,
+          criterion: str = 'tipped') -> dict:
+    """Impulses `first` (default `step`), first + step, ... up to the first run that falls by
+    `criterion` (or `cap`): the largest survived [N s] (0: the first fell; capped: none did),
+    its run and the one that fell. `on_run(RunResult)` is called after each run. A `first`
+    above `step` takes the impulses below it as survived (``survived`` is then None until a
+    run survives): only sound when they are known to be."""
+    first = step if first is None else first
     survived, fell_at, runs = None, None, []
-    n = 1
-    while n * step <= cap + 1e-9:
-        r = run_push(controller, point, direction, phase, n * step)
+    n = 0
+    largest = first - step
+    while first + n * step <= cap + 1e-9:
+        r = run_push(controller, point, direction, phase, first + n * step,
+                     criterion=criterion)
         runs.append(r)
         if on_run is not None:
             on_run(r)
         if r.fell:
             fell_at = r
             break
-        survived = r
+        survived, largest = r, r.impulse
         n += 1
     return dict(controller=controller, point=point, direction=direction, phase=phase,
-                largest_survived=survived.impulse if survived is not None else 0.0,
+                criterion=criterion, first=first, largest_survived=max(largest, 0.0),
                 survived=survived.as_dict() if survived is not None else None,
                 first_fell=fell_at.as_dict() if fell_at is not None else None,
                 capped=fell_at is None, runs=[r.as_dict() for r in runs])
@@ -181,9 +233,10 @@ def sweep(controller: str, point: str, direction: str, phase: str, step: float =
 
 def run_payload(controller: str, mass: float = PAYLOAD_MASS, offset=PAYLOAD_OFFSET,
                 arm=REACH_ARM, pick_time: float = PAYLOAD_TIME, hold_time: float = PAYLOAD_HOLD,
-                model_errors: ModelErrors | None = None) -> RunResult:
+                model_errors: ModelErrors | None = None,
+                criterion: str = 'tipped') -> RunResult:
     """Hold the tool still with the arm at `arm`; `mass` [kg] taken at `offset` (ee_link) at
-    `pick_time`, held `hold_time` s more (stopped early once tipped)."""
+    `pick_time`, held `hold_time` s more (stopped early once fallen by `criterion`)."""
     wall0 = time.perf_counter()
     result = _new_result(controller, f'payload {mass:g} kg reached out', 0.0)
     errors = ModelErrors.default() if model_errors is None else model_errors
@@ -193,10 +246,13 @@ def run_payload(controller: str, mass: float = PAYLOAD_MASS, offset=PAYLOAD_OFFS
     try:
         start = loop.start_sample()
         trajectory, log = hold(start.position, start.quaternion), LoopLog()
+        watch = _Watch(loop, pick_time, criterion)
         limit = pick_time + hold_time
-        while loop.state.t < limit - 1e-9 and not loop.state.tipped:
+        while loop.state.t < limit - 1e-9 and not watch.fallen:
             loop.run(trajectory, max(min(CHUNK, limit - loop.state.t), loop.dt), log=log)
+            watch()
         _measure(loop, log, pick_time, result)
+        watch.fill(result)
         result['goal_done'] = not result['fell']
     finally:
         loop.close()
