@@ -115,7 +115,7 @@ def print_table(cases: list, controllers, cap: float, criterion: str) -> None:
             wins[c] += v == best
     falls = [c['first_fell'] for c in cases if c['first_fell'] is not None]
     lifts = [f for f in falls if f.get('tipped') and f.get('tilt_at_tipped', 1.0) <= 0.1]
-    if falls and 'tilt_at_tipped' in falls[0]:
+    if criterion == 'tipped' and falls and 'tilt_at_tipped' in falls[0]:
         print(f'of {len(falls)} first falls, {len(lifts)} were reported tipped for a wheel off the '
               f'ground 0.1 s, the base tilted at most '
               f'{max((f["tilt_at_tipped"] for f in lifts), default=math.nan):.3f} rad then; '
