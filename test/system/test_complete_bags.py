@@ -1,6 +1,6 @@
 """Two lockstep ``scripts/start --record`` runs of the same goal give the same bag.
 
-The goal is stamped 1.0 s of sim time (the generator starts a goal at its stamp when that lies
+The goal is stamped 3.0 s of sim time (the generator starts a goal at its stamp when that lies
 ahead: core/goal_validation.py) and sent long before, so it starts at the same tick in both
 runs whenever it arrives. The plant's start gate (graph.py ``start_gate``) holds the first
 state until every node has its inputs and the recorder every topic of the graph, so every
@@ -24,8 +24,9 @@ from zmp_mm_control.bag.reader import BagReader
 from zmp_mm_control.graph import GraphOptions, recorded_topics
 
 ROOT = Path(__file__).resolve().parents[2]
-GOAL_STAMP_NS = 1_000_000_000
-DURATION = 1.8            # [s sim] the 5 cm goal runs from 1.0 s to ~1.45 s
+# 3 s ahead: on a loaded machine the recorder's match to the goal's writer took until 1.44 s
+GOAL_STAMP_NS = 3_000_000_000
+DURATION = 3.8            # [s sim] the 5 cm goal runs from 3.0 s to ~3.45 s
 DT_NS = 1_000_000
 # published on wall-clock timers: their number of messages differs from run to run
 WALL_TIMED = ('/plant/status', '/controller/status', '/zmp_observer/status', '/diagnostics')
@@ -101,7 +102,7 @@ def _run(tmp: Path, probe, domain_id: int) -> tuple[Path, str]:
                     return v
         assert probe.spin_until(lambda: verdict() is not None, 60)
         v = verdict()
-        assert v['state'] == 'accepted' and v['start_time'] == '1.000000000', v
+        assert v['state'] == 'accepted' and v['start_time'] == '3.000000000', v
         out, _ = proc.communicate(timeout=600)
     finally:
         if proc.poll() is None:
