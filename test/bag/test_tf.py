@@ -2,7 +2,7 @@
 
 In process: the link transforms of core/link_poses.py, chained from odom, against PyBullet's
 link frames of the plant's true robot (model errors: masses, inertias, a payload; the same
-kinematics), after it moved under random torques. Through the graph: a recorded 1 s run,
+kinematics), after it moved under random torques. Through the graph: a recorded 2 s run,
 opened with rosbags; every state stamp has every link, and the chain odom -> ... -> ee_link is
 /ground_truth/ee_pose of the same stamp.
 """
@@ -26,7 +26,9 @@ from zmp_mm_control.sim.world import PlantConfig, World
 JAZZY = get_typestore(Stores.ROS2_JAZZY)
 POSITION_MARGIN = 1e-6     # [m] the same kinematics, float64 on both sides
 ANGLE_MARGIN = 1e-6        # [rad]
-DURATION = 1.0             # [s sim time] of the recorded run
+# [s sim time] of the recorded run: the goal starts when it arrives, which on a loaded machine
+# was after 1 s once (the recorder matched the goal's writer late) and the tool never moved
+DURATION = 2.0
 
 
 def _se3(translation, rotation_xyzw) -> pin.SE3:
@@ -127,7 +129,7 @@ def _goal_ahead(start, dx: float):
 
 @pytest.fixture
 def recorded_bag(graph, probe, tmp_path):
-    """A 1 s lockstep run of the default graph with the recorder, the tool sent 10 cm ahead."""
+    """A 2 s lockstep run of the default graph with the recorder, the tool sent 10 cm ahead."""
     from rosgraph_msgs.msg import Clock
     from trajectory_msgs.msg import MultiDOFJointTrajectory
     bag = tmp_path / 'bag'
