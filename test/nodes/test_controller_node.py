@@ -41,9 +41,10 @@ def test_plant_and_controller_alone_make_a_working_loop(graph, probe):
     cmds = probe.messages['/joint_commands']
     assert cmds and all(len(c.effort) == 9 for c in cmds)
     # every command answers a state: its stamp is one the clock published (from the first
-    # /clock the probe heard: it may match the controller's publisher before the plant's)
+    # /clock the probe heard: it may match the controller's publisher before the plant's; up
+    # to the last it took: commands taken after it answer clocks still queued)
     clock = {stamp_to_ns(c.clock) for c in probe.messages['/clock']}
-    answered = {ns(c) for c in cmds[:-1] if ns(c) >= min(clock)}
+    answered = {ns(c) for c in cmds[:-1] if min(clock) <= ns(c) <= max(clock)}
     assert answered and answered <= clock
     poses = probe.messages['/ground_truth/ee_pose']
     p = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in poses])
