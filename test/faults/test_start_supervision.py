@@ -197,7 +197,9 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
 
 def test_recorder_sigkill_the_graph_runs_to_its_duration(ros_domain, probe, tmp_path):
     probe.subscribe('/plant/status', DiagnosticArray, depth=10000)
-    start = Start(tmp_path, ros_domain, '--record', str(tmp_path / 'bag'), '--duration', '1.0')
+    # 2 s: the launcher must see the recorder's exit before the plant's end (at 1 s it once
+    # did not: the plant finished 0.3 s of sim after the kill, first)
+    start = Start(tmp_path, ros_domain, '--record', str(tmp_path / 'bag'), '--duration', '2.0')
     try:
         # after the recorder's first flush (0.5 s of log time)
         wait_plant(probe, start, lambda s: float(s['sim_time']) >= 0.7, 180, 'running')
@@ -213,9 +215,9 @@ def test_recorder_sigkill_the_graph_runs_to_its_duration(ros_domain, probe, tmp_
           f'{last["sim_time"]} s (finished {last["finished"]}); scripts/start exit {code}')
     assert re.search(r'recorder \(pid \d+\) exited with status -9', out), out[-3000:]
     assert 'the graph runs on without a recorder' in out
-    assert 'the plant reached --duration 1 s' in out, out[-3000:]
-    assert last['finished'] == 'true' and float(last['sim_time']) >= 1.0 - 1e-9
-    assert t_kill < 1_000_000_000
+    assert 'the plant reached --duration 2 s' in out, out[-3000:]
+    assert last['finished'] == 'true' and float(last['sim_time']) >= 2.0 - 1e-9
+    assert t_kill < 2_000_000_000
     assert code == 1
     kept = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
             for m in bag_messages(tmp_path / 'bag', '/joint_states', JointState)]
