@@ -522,6 +522,7 @@ class PlantNode(Node):
         self._no_wrench_msg.header.frame_id = 'base_link'
         self._payload_published: tuple | None = None   # (mass, offset) last on the topic
         self._wrench_published: tuple | None = None    # ((point, force), ...) likewise
+        self._epoch_published = -1                     # World.disturbance_epoch last seen
         self._status_values = {}
         keys = ['mode', 'tipped', 'braking', 'braking_reason', 'finished', 'commands_accepted',
                 'commands_rejected', 'last_reject_reason', 'stale_commands',
@@ -584,14 +585,16 @@ class PlantNode(Node):
             cop.point.x, cop.point.y, cop.point.z = c[0], c[1], c[2]
             self.pub_cop.publish(cop)
         # on change only: a 1 kHz topic of zeros would cost every recorded run a topic
-        wrench = tuple((point, tuple(force.tolist())) for point, force
-                       in sorted(s.external_forces.items()))
-        if wrench != self._wrench_published:
-            self._publish_wrench(s, stamp)
-            self._wrench_published = wrench
-        payload = (s.payload_mass, tuple(s.payload_offset.tolist()))
-        if payload != self._payload_published:
-            self._publish_payload(payload, stamp)
+        if self.world.disturbance_epoch != self._epoch_published:
+            self._epoch_published = self.world.disturbance_epoch
+            wrench = tuple((point, tuple(force.tolist())) for point, force
+                           in sorted(s.external_forces.items()))
+            if wrench != self._wrench_published:
+                self._publish_wrench(s, stamp)
+                self._wrench_published = wrench
+            payload = (s.payload_mass, tuple(s.payload_offset.tolist()))
+            if payload != self._payload_published:
+                self._publish_payload(payload, stamp)
 
     def _publish_wrench(self, s: PlantState, stamp) -> None:
         """The pushes from the step that led to t_k on: one message per point (frame_id the

@@ -205,6 +205,8 @@ class World:
         self._pushes: list = []     # [link index, point, force (3,) N odom, steps left]
         self._external: dict = {}   # point -> force [N] of the last step (ground truth)
         self._payload: tuple | None = None   # (body, constraint, mass [kg], offset [m]) held
+        # counts changes of the pushes acting or the payload: a reader compares one int a step
+        self.disturbance_epoch = 0
         self.reset()
 
     # --- lifecycle --------------------------------------------------------------------
@@ -279,6 +281,7 @@ class World:
             self._disturb()
         elif self._external:
             self._external = {}
+            self.disturbance_epoch += 1
         p.stepSimulation(physicsClientId=c)
         self._k += 1
         self.t += self.config.dt
@@ -353,6 +356,7 @@ class World:
                                         childFrameOrientation=[0, 0, 0, 1], physicsClientId=c)
         p.changeConstraint(constraint, maxForce=PAYLOAD_MAX_FORCE, physicsClientId=c)
         self._payload = (body, constraint, float(mass), offset.copy())
+        self.disturbance_epoch += 1
 
     def _drop_payload(self) -> None:
         if self._payload is not None:
@@ -360,10 +364,12 @@ class World:
             p.removeConstraint(constraint, physicsClientId=self.client)
             p.removeBody(body, physicsClientId=self.client)
             self._payload = None
+            self.disturbance_epoch += 1
 
     def _clear_disturbances(self) -> None:
         self._drop_payload()
         self._schedule, self._pushes, self._external = [], [], {}
+        self.disturbance_epoch += 1
 
     def _disturb(self) -> None:
         """Due events, then the running pushes' forces for this step (PyBullet clears external
@@ -391,6 +397,9 @@ class World:
             external[at] = external[at] + force if at in external else force.copy()
             push[3] -= 1
         self._pushes = [push for push in self._pushes if push[3] > 0]
+        if external.keys() != self._external.keys() or any(
+                not np.array_equal(f, self._external[k]) for k, f in external.items()):
+            self.disturbance_epoch += 1
         self._external = external
 
     def _apply_friction(self) -> None:
