@@ -11,7 +11,6 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from fault_helpers import (
     DT_NS,
@@ -32,6 +31,7 @@ from zmp_mm_control.core.controller import ControllerConfig
 
 ROOT = Path(__file__).resolve().parents[2]
 WATCHDOG_NS = 20_000_000      # [ns sim] the plant's default watchdog_timeout
+RELEASE_NS = 200_000_000      # [ns sim] its default brake_release_time
 KILL_AFTER_NS = 120_000_000   # [ns sim] after the goal is accepted (test_controller_killed.py)
 
 
@@ -156,15 +156,22 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
     # the bag is complete across the kill and the respawn: a state every step, none twice
     gaps = np.diff(s_stamps)
     # the hand-over: the new controller's commands change by at most its torque rate limit
-    # per tick, and so does the effort the plant applies from the brake to them
+    # per tick (while the plant brakes they chase the brake's torques, core/controller.py
+    # take_over), and so does the effort the plant applies when its brake lets go of them
     new = c_stamps > t_cmd + WATCHDOG_NS
     step = ControllerConfig().torque_rate_limit * DT_NS * 1e-9      # [N m] per tick
     d_cmd = np.abs(np.diff(c_eff[new], axis=0)) / (np.diff(c_stamps[new])[:, None] / DT_NS)
-    sel = s_stamps > t_cmd + WATCHDOG_NS
-    d_applied = np.abs(np.diff(s_eff[sel], axis=0)).max(axis=1)
-    # from the state the first new command answers on (before it: the brake's own onset)
-    k = np.searchsorted(s_stamps[sel], c_stamps[new][0])
-    window = d_applied[k:k + 50]
+    # the release: the plant applies commands once they have been fresh for its
+    # brake_release_time (0.2 s); the first state after that applying an earlier command
+    # (while braked, a state's torques equal only the command that copies them, same stamp)
+    first_sent = {}
+    for t, e in zip(c_stamps[new], c_eff[new], strict=True):
+        first_sent.setdefault(tuple(e), t)
+    later = np.nonzero(s_stamps >= c_stamps[new][0] + RELEASE_NS)[0]
+    applied_ours = [i for i in later if first_sent.get(tuple(s_eff[i]), s_stamps[i]) < s_stamps[i]]
+    assert applied_ours, 'the plant never applied a new command'
+    k = applied_ours[0]
+    window = np.abs(np.diff(s_eff[k - 1:k + 50], axis=0)).max(axis=1)
     print(f'controller SIGKILLed at sim {t_kill * 1e-9:.3f} s; plant: {braked["braking_reason"]}; '
           f'brake latency {latency * 1e-6:.1f} ms sim after the last command (watchdog '
           f'{WATCHDOG_NS * 1e-6:.0f} ms + 1 step); wheels {at_kill:.2f} rad/s at the last '
@@ -174,7 +181,8 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
           f'/joint_states {s_stamps[0] * 1e-9:.3f}..{s_stamps[-1] * 1e-9:.3f} s, '
           f'{len(s_stamps)} states, largest gap {gaps.max() * 1e-6:.0f} ms; new controller: '
           f'{new.sum()} commands, max change {d_cmd.max():.3f} N m per tick (limit '
-          f'{step:.1f}); applied effort across the hand-over max step {window.max():.3f} N m')
+          f'{step:.1f}); applied effort: release step {window[0]:.3f}, in the 50 ticks after '
+          f'{window.max():.3f} N m; released at state {s_stamps[k] * 1e-9:.3f} s')
     assert WATCHDOG_NS <= latency <= WATCHDOG_NS + DT_NS
     # it was moving; the brake (velocity motors at the effort limits) stops the wheels within
     # one step and holds them until the respawned controller's first command, however soon
@@ -188,11 +196,9 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
     tipped = [s for s in (status_values(m) for m in probe.messages['/plant/status'])
               if s['tipped'] == 'true']
     assert not tipped, tipped[0]
-    if d_cmd.max() > step + 1e-9 or window.max() > step + 1e-6:
-        # Known and open (#19): about one run in three, here and at 5101e4d, the respawned
-        # controller's command jumps by 80-100 N m in one tick (applied up to 125 N m)
-        pytest.xfail(f'hand-over jump: command {d_cmd.max():.1f}, applied {window.max():.1f} '
-                     f'N m in a tick (limit {step:.1f})')
+    # measured (4 runs): commands at most 4.8 N m a tick, 4.8 N m in the 50 ticks from the release
+    assert d_cmd.max() <= step + 1e-9, d_cmd.max()
+    assert window.max() <= step + 1e-6, (window[0], window.max())
 
 
 def test_recorder_sigkill_the_graph_runs_to_its_duration(ros_domain, probe, tmp_path):

@@ -210,7 +210,8 @@ class WholeBodyController:
                                   support_polygon_from_urdf(model.urdf_text).vertices,
                                   config.zmp_band)
         self._hold: Reference | None = None
-        self._last_effort: np.ndarray | None = None
+        self._last_effort: np.ndarray | None = None     # the last command [N m]
+        self._override: np.ndarray | None = None        # this tick's plant-applied effort
         self._ticks = 0
         self._q_star_velocity = np.zeros(7)
         self._q_star_prev: np.ndarray | None = None
@@ -244,18 +245,23 @@ class WholeBodyController:
         return self._hold_reference(obs)
 
     def take_over(self, effort) -> None:
-        """Rate-limit the next command from `effort` [N m] (9, the torques the plant applies
-        now, e.g. its brake's), not from nothing: no step where a brake hands over."""
+        """The plant applies `effort` [N m] (9, e.g. its brake's), not our command: the next
+        command is that effort, reached at the rate limit from the last command (the first
+        command: it exactly), so neither the commands nor the applied torque step when the
+        brake lets go. Called on every tick the plant overrides; a bad effort is ignored."""
         effort = np.asarray(effort, float)
         if effort.shape == (9,) and np.all(np.isfinite(effort)):
-            self._last_effort = np.minimum(np.maximum(effort, -self.effort_limit),
-                                           self.effort_limit)
+            effort = np.minimum(np.maximum(effort, -self.effort_limit), self.effort_limit)
+            self._override = effort
+            if self._last_effort is None:
+                self._last_effort = effort.copy()
 
     def reset(self) -> None:
+        """Forget filters, observers and the held pose; the last command stays, so the
+        commands go on from it at the rate limit."""
         self.dob.reset()
         self.manipulability.reset()
         self._hold = None
-        self._last_effort = None
         self._ticks = 0
         self.shaping.reset()
         self._q_star_prev = None
@@ -546,6 +552,8 @@ class WholeBodyController:
         # comparison (one C loop over 9 floats, where (a != b).any() is two numpy calls)
         limit = self.effort_limit
         clipped = np.minimum(np.maximum(effort, -limit), limit)
+        if self._override is not None:     # the plant overrides us: command what it applies
+            clipped, self._override = self._override, None
         clipped_list = clipped.tolist()
         saturated = clipped_list != effort.tolist()
         if self._last_effort is not None:
