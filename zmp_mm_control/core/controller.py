@@ -84,6 +84,8 @@ class ControllerConfig:
     dob_enabled: bool = True
     dob_cutoff: float = 400.0          # [rad/s] joint DOB cut-off: fast enough for the
                                        # shaped base's accelerations (docs/zmp.md)
+    dob_limit_band: float = 0.005      # [rad] within this of a position limit the DOB does not
+                                       # push the joint toward it (its stop is no disturbance)
     torque_rate_limit: float = 20000.0  # [N m/s] largest change of a joint torque
     max_condition: float = 1e8         # [-] J M^-1 J^T condition beyond which the task is singular
     brake_arm_damping: float = 20.0    # [N m s/rad] arm damping in the safe brake
@@ -143,8 +145,9 @@ class ControllerConfig:
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f'controller parameter {f.name} must be a finite number >= 0, '
                                  f'got {v}')
-        for name in ('dob_cutoff', 'torque_rate_limit', 'max_condition', 'kp_position',
-                     'breakaway_velocity', 'reach_deceleration', 'reach_damping_ramp'):
+        for name in ('dob_cutoff', 'dob_limit_band', 'torque_rate_limit', 'max_condition',
+                     'kp_position', 'breakaway_velocity', 'reach_deceleration',
+                     'reach_damping_ramp'):
             if getattr(self, name) <= 0:
                 raise ValueError(f'controller parameter {name} must be > 0')
         if not self.reach_elbow_min < self.reach_elbow_max <= math.pi:
@@ -181,6 +184,8 @@ class WholeBodyController:
         mconf = manipulability or ManipulabilityConfig(task_dims=self.n_task)
         self.manipulability = ManipulabilityObserver(model, replace(mconf, task_dims=self.n_task))
         self.dob = JointDisturbanceObserver(NU, config.dob_cutoff)
+        self._arm_lower = model.limits.lower.tolist()      # [rad] the arm's position limits
+        self._arm_upper = model.limits.upper.tolist()
         self.effort_limit = np.concatenate([model.limits.effort,
                                             np.full(2, _wheel_effort_limit(model))])
         Jkinv = dd.J_k_inverse(self.base)
@@ -411,6 +416,7 @@ class WholeBodyController:
             if self._breakaway is not None:
                 tau_applied = tau_applied - self._breakaway
             dhat = self.dob.update(M, hr, tau_applied, nu, dt)
+            self._limit_windup(obs.arm_position, dhat)
             tau = tau + dhat
         else:
             dhat = np.zeros(NU)
@@ -536,6 +542,21 @@ class WholeBodyController:
         if self._q_star_prev is not None:
             self._q_star_velocity = (q_star - self._q_star_prev) / interval
         self._q_star_prev = q_star.copy()
+
+    def _limit_windup(self, arm_position, dhat: np.ndarray) -> None:
+        """Anti-windup at the arm's position limits: a joint's stop holds it against what the
+        DOB would add (it learns the stop's reaction as a disturbance, and pushed at the
+        effort limit the reaction turns the base); within dob_limit_band of a limit, the
+        estimate (and the observer's state) toward that limit is cut to zero, in place."""
+        band = self.config.dob_limit_band
+        q = arm_position
+        lower, upper = self._arm_lower, self._arm_upper
+        for j in range(7):
+            i = 2 + j
+            if q[j] <= lower[j] + band and dhat[i] < 0.0:
+                dhat[i] = 0.0
+            elif q[j] >= upper[j] - band and dhat[i] > 0.0:
+                dhat[i] = 0.0
 
     def _posture_acceleration(self, obs: Observation) -> np.ndarray:
         """Eq. 40 on the arm coordinates, plus damping of the last null space."""

@@ -39,6 +39,8 @@ CONTROLLER: dict[str, Param | None] = {
     'joint_damping': NN('1/s', 'arm damping in the last null space'),
     'dob_enabled': P('-', 'joint disturbance observer on every coordinate'),
     'dob_cutoff': POS('rad/s', 'joint DOB cut-off'),
+    'dob_limit_band': POS('rad', 'within this of a position limit the joint DOB does not '
+                          'push the joint toward it'),
     'torque_rate_limit': POS('N m/s', 'largest change of a joint torque'),
     'max_condition': POS('-', 'cond(J M^-1 J^T) beyond which the task is singular'),
     'brake_arm_damping': NN('N m s/rad', 'arm damping in the safe brake'),
