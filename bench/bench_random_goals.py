@@ -113,7 +113,7 @@ def print_summary(name: str, results: list, goals: dict) -> dict:
         if some:
             print(f'  {label}: {", ".join(r.goal for r in some)}')
     for r in results:
-        if r.outcome in ('error', 'rejected', 'unfinished'):
+        if r.outcome in ('error', 'rejected', 'aborted', 'unfinished'):
             print(f'  {r.outcome} {r.goal}: {r.detail}')
     return s
 
@@ -188,12 +188,12 @@ def main(argv=None) -> int:
     if args.ablation:
         print('\n--- ablation, same goals: falls')
         by_goal = {c: {r.goal: r for r in results[c]} for c in controllers}
-        print(f'{"controller":14}{"falls":>7}{"braked":>8}{"edge":>6}{"unfinished":>12}'
-              f'{"ok":>5}{"margin min [mm]":>17}{"margin median [mm]":>20}')
+        print(f'{"controller":14}{"falls":>7}{"braked":>8}{"edge":>6}{"aborted":>9}'
+              f'{"unfinished":>12}{"ok":>5}{"margin min [mm]":>17}{"margin median [mm]":>20}')
         for c in controllers:
             s, out = summaries[c], summaries[c]['outcomes']
             print(f'{c:14}{s["falls"]:>7}{out.get("braked", 0):>8}{out.get("edge", 0):>6}'
-                  f'{out.get("unfinished", 0):>12}{out.get("ok", 0):>5}'
+                  f'{out.get("aborted", 0):>9}{out.get("unfinished", 0):>12}{out.get("ok", 0):>5}'
                   f'{_fmt(s["min_margin"]["p0"], 1e3):>17}{_fmt(s["min_margin"]["p50"], 1e3):>20}')
         fell_any = sorted({name for c in controllers for name, r in by_goal[c].items() if r.fell},
                           key=lambda n: goals[n].index)

@@ -183,23 +183,52 @@ def test_the_acceleration_preview_lowers_f_ahead_of_a_fast_segment():
 
 
 def test_stall_after_stall_timeout():
+    """Stalled once the plan advanced less than stall_level x stall_timeout over the last
+    stall_timeout (to a tick); a free plan is not."""
     cfg = SpeedScalingConfig(stall_timeout=1.0)
     s = SpeedScaling(cfg)
     blocked = StabilitySignals(zmp_margin=cfg.margin_stop - 0.01)
-    low_at = None
-    for k in range(5000):
-        s.step(blocked, DT)
-        if low_at is None and s.f < cfg.stall_level:
-            low_at = k
-        if s.stalled:
-            break
-    assert s.stalled and low_at is not None
-    # stalled after stall_timeout below stall_level (to a tick), not before
-    assert (k - low_at + 1) * DT == pytest.approx(cfg.stall_timeout, abs=1.5 * DT)
-    s.step(StabilitySignals(), DT)
-    for _ in range(200):
+    fs, stalled = [], []
+    for _ in range(5000):
+        fs.append(s.step(blocked, DT))
+        stalled.append(s.stalled)
+    k = stalled.index(True)
+    window = int(round(cfg.stall_timeout / DT))
+    progress = np.convolve(np.array(fs) * DT, np.ones(window), 'valid')   # each window's
+    # the first tick whose last stall_timeout advanced less than stall_level x stall_timeout
+    first = int(np.argmax(progress < cfg.stall_level * cfg.stall_timeout)) + window - 1
+    assert abs(k - first) <= 1, (k, first)
+    assert s.recent_progress < cfg.stall_level * cfg.stall_timeout
+    for _ in range(int(round(1.5 * cfg.stall_timeout / DT))):   # let go: the window refills
         s.step(StabilitySignals(), DT)
     assert not s.stalled and s.f > cfg.stall_level
+
+
+def test_a_crawl_stalls_too():
+    """f that keeps rising above stall_level and falling back (the speed scaling held by a
+    joint at its stop) advances the plan by less than stall_level on average: stalled."""
+    cfg = SpeedScalingConfig(stall_timeout=1.0)
+    span = cfg.margin_slow - cfg.margin_stop
+
+    def run(period, free, level, ticks=6000):
+        s, fs, first = SpeedScaling(cfg), [], None
+        for k in range(ticks):
+            blocked = k % period >= free
+            margin = cfg.margin_stop - 0.01 if blocked else cfg.margin_stop + level * span
+            fs.append(s.step(StabilitySignals(zmp_margin=margin), DT))
+            if first is None and s.stalled:
+                first = k
+        return np.array(fs), first
+
+    # let go 0.15 s of every 0.45 s (measured: f up to 0.075, mean 0.027): a crawl
+    fs, first = run(450, 150, 0.2)
+    assert first is not None
+    last = fs[first + 1 - int(round(cfg.stall_timeout / DT)):first + 1]
+    assert last.max() > cfg.stall_level          # never below stall_level all along
+    assert last.mean() < cfg.stall_level
+    # let go 0.3 s of every 0.6 s (f up to 0.15, mean 0.065): slow, not a stall
+    fs, first = run(600, 300, 0.5)
+    assert first is None and fs[2000:].mean() > cfg.stall_level
 
 
 @pytest.mark.parametrize('field, value', [('fall_rate', 0.0), ('preview', -1.0),

@@ -215,3 +215,34 @@ def test_a_stalled_goal_ends_unfinished_at_the_time_limit():
                                 RunOptions(), result)
     assert outcome == 'unfinished' and '4 x its duration' in detail
     assert 4 * 0.33355 + 2.0 <= loop.state.t < 4 * 0.33355 + 2.0 + 1e-3
+
+
+class _CrawlingLoop(_StalledLoop):
+    """A loop whose follower's speed scaling reports a stall after 1 s of sim time."""
+
+    def __init__(self, dt: float):
+        super().__init__(dt)
+        self.held = None
+        scaling = SimpleNamespace(stalled=False,
+                                  stall_reason=lambda: 'stalled: the plan advanced 0.01 s')
+        self.follower = SimpleNamespace(done=False, scaling=scaling)
+
+    def run(self, trajectory, seconds, log, start_time):
+        super().run(trajectory, seconds, log, start_time)
+        if self.follower.scaling.stalled:
+            self.held = trajectory                 # the hold run after the abort
+        self.follower.scaling.stalled = self.state.t >= 1.0 - 1e-9
+
+    def start_sample(self):
+        return SimpleNamespace(position=np.zeros(3), quaternion=np.array([0.0, 0.0, 0.0, 1.0]))
+
+
+def test_a_stalled_plan_is_aborted_and_the_pose_held_as_the_node_does():
+    loop = _CrawlingLoop(dt=1e-3)
+    log = SimpleNamespace(t=[], plan_time=[])
+    opts = RunOptions()
+    outcome, detail = _run_plan(loop, log, SimpleNamespace(duration=5.0), 0.0, opts, {})
+    assert outcome == 'aborted' and detail.startswith('stalled: the plan advanced'), detail
+    assert loop.held is not None and loop.held.duration == 0.0     # a hold, not the plan
+    # aborted at the first chunk boundary at or after the stall, then held for the tail
+    assert 1.0 + opts.tail - 1e-6 <= loop.state.t <= 1.0 + opts.chunk + opts.tail + 1e-6

@@ -40,13 +40,15 @@ def test_the_elbow_band_keeps_a_rising_reaching_tool_off_the_singularity():
     # so the base keeps up with the tool; without the band (c6792fd) the elbow went through 0
     # and the robot fell 1.4 s in. It does not finish (open, #13): the base turns round (yaw
     # +2.9 rad), the wrist roll reaches its +3.0 rad stop and the speed scaling holds the plan
-    # (joint_limit) at 3.45 of 3.54 s; until the DOB's anti-windup at the stops it completed
-    # by the DOB pushing the wrist into its stop, which elsewhere (1:133) tipped the robot
+    # (joint_limit) at 3.45 of 3.54 s until it is aborted as stalled; until the DOB's
+    # anti-windup at the stops it completed by the DOB pushing the wrist into its stop, which
+    # elsewhere (1:133) tipped the robot
     r = run_goal(draw_goal(1, 27), RunOptions())
     print(f'\nelbow band: {r.outcome}, least true-CoP margin {r.min_margin * 1e3:.1f} mm, '
           f'tool {r.max_error_accel * 1e3:.2f} mm while accelerating')
     assert not r.fell
-    assert r.outcome == 'unfinished', r.outcome     # a change either way is news
+    assert r.outcome == 'aborted', r.outcome     # a change either way is news
+    assert r.detail.startswith('stalled')
     assert r.min_margin > 0.0187             # measured 27.7 mm
     assert r.max_error_accel < 1.21e-3       # measured 0.77 mm
 

@@ -143,7 +143,8 @@ SPEED_SCALING: dict[str, Param | None] = {
         ('rise_rate', '1/s', 'largest rate at which it recovers'),
         ('max_f_acceleration', '1/s^2', "bound on the scaling's second derivative"),
         ('time_constant', 's', "the scaling's approach to its target"),
-        ('stall_timeout', 's', 'scaling below stall_level this long aborts the plan'),
+        ('stall_timeout', 's', 'a plan that advanced less than stall_level times this in '
+         'the last stall_timeout is aborted (stalled or crawling)'),
         ('stall_level', '-', 'see stall_timeout'),
     )
 }

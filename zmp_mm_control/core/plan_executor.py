@@ -86,8 +86,7 @@ class PlanExecutor:
         self._sample_time = follower.t
         sample = follower.step(signals, dt)
         if follower.scaling.stalled:
-            self.abort(f'stalled: speed scaling below {self.scaling_config.stall_level} for '
-                       f'{self.scaling_config.stall_timeout:g} s ({follower.scaling.reason})')
+            self.abort(follower.scaling.stall_reason())
             return self._hold
         if follower.done and self._state == EXECUTING:
             self._state = DONE

@@ -13,6 +13,7 @@ bounded rate and acceleration so that the reference stays smooth and the tool st
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, fields
 from typing import Protocol
 
@@ -56,8 +57,8 @@ class SpeedScalingConfig:
     rise_rate: float = 0.5          # [1/s] largest rate at which f recovers
     max_f_acceleration: float = 20.0  # [1/s^2] bound on f'' (the reference's jerk)
     time_constant: float = 0.05     # [s] f's approach to its target inside those bounds
-    stall_timeout: float = 10.0     # [s] f below stall_level this long: the plan is stalled
-    stall_level: float = 0.05       # [-]
+    stall_timeout: float = 10.0     # [s] the plan advanced less than stall_level times this
+    stall_level: float = 0.05       # [-] in the last stall_timeout: it is stalled (a crawl too)
 
     def validate(self) -> None:
         for f in fields(self):
@@ -134,14 +135,34 @@ class SpeedScaling:
         self.f_dot = 0.0            # [1/s]
         self.reason = ''
         self.time_lost = 0.0        # [s] wall of sim time minus trajectory time advanced
-        self._low_for = 0.0         # [s] f below stall_level
+        self._clock = 0.0           # [s] sim time scaled
+        self._progress = 0.0        # [s] trajectory time advanced
+        self._window: deque = deque()   # (clock, progress) of the ticks of the last stall_timeout
+        self._stalled = False
 
     def reset(self) -> None:
-        self.f, self.f_dot, self.reason, self.time_lost, self._low_for = 1.0, 0.0, '', 0.0, 0.0
+        self.f, self.f_dot, self.reason, self.time_lost = 1.0, 0.0, '', 0.0
+        self._clock, self._progress = 0.0, 0.0
+        self._window.clear()
+        self._stalled = False
 
     @property
     def stalled(self) -> bool:
-        return self._low_for >= self.config.stall_timeout
+        """The plan advanced less than stall_level x stall_timeout over the last
+        stall_timeout (held at f near 0, or crawling)."""
+        return self._stalled
+
+    def stall_reason(self) -> str:
+        """Why a stalled plan is aborted (the controller node's goal status, the campaign)."""
+        cfg = self.config
+        return (f'stalled: the plan advanced {self.recent_progress:.2f} s in the last '
+                f'{cfg.stall_timeout:g} s (less than stall_level {cfg.stall_level:g} of it; '
+                f'speed scaling: {self.reason or "free"})')
+
+    @property
+    def recent_progress(self) -> float:
+        """[s] trajectory time advanced over the last stall_timeout (or since the start)."""
+        return self._progress - self._window[0][1] if self._window else 0.0
 
     def step(self, signals: StabilitySignals, dt: float, cap: float = 1.0) -> float:
         """Advance f by one tick of dt [s] toward the stability signals' target and at most
@@ -166,8 +187,23 @@ class SpeedScaling:
             self.f_dot = 0.0
         self.f = f
         self.time_lost += (1.0 - f) * dt
-        self._low_for = self._low_for + dt if f < cfg.stall_level else 0.0
+        self._observe_progress(f, dt)
         return f
+
+    def _observe_progress(self, f: float, dt: float) -> None:
+        window, timeout = self._window, self.config.stall_timeout
+        if not window:
+            window.append((self._clock, self._progress))
+        self._clock += dt
+        self._progress += f * dt
+        # a sample every timeout / 1000 at most: bounded memory for any timeout
+        if self._clock - window[-1][0] >= 1e-3 * timeout - 1e-12:
+            window.append((self._clock, self._progress))
+        while len(window) > 2 and self._clock - window[1][0] >= timeout - 1e-9:
+            window.popleft()
+        covered = self._clock - window[0][0]
+        self._stalled = (covered >= timeout - 1e-9
+                         and self._progress - window[0][1] < self.config.stall_level * timeout)
 
 
 class PlanFollower:

@@ -43,9 +43,11 @@ CONTROLLERS = {
 #: throughout; edge: as ok, but the true CoP reached the polygon's edge (min_margin < 0: the
 #: robot rocked on it); braked: not tipped, but the controller gave up tracking for its safe
 #: command (mode 'brake': a tick it could not compute); fell: the plant reported tipped;
-#: unfinished: not done max_time_factor x the plan's duration after its start; rejected: by
-#: the validation at run time; error: an exception.
-OUTCOMES = ('ok', 'edge', 'braked', 'fell', 'unfinished', 'rejected', 'error')
+#: aborted: stalled (the speed scaling held the plan, core/speed_scaling.py), then held at the
+#: tool's pose, as the controller node aborts it; unfinished: not done max_time_factor x the
+#: plan's duration after its start; rejected: by the validation at run time; error: an
+#: exception.
+OUTCOMES = ('ok', 'edge', 'braked', 'fell', 'aborted', 'unfinished', 'rejected', 'error')
 #: Options passed only if ClosedLoop accepts them (features that may not exist yet).
 OPTIONAL_OPTIONS = ('speed_scaling',)
 #: Log fields the completion time is read from, when the loop logs them.
@@ -438,6 +440,14 @@ def _run_plan(loop: ClosedLoop, log, trajectory, now: float, opts: RunOptions,
             break
         if loop.state.t >= now + watch(log) + opts.tail - 1e-9:     # False while nan
             break
+        follower = getattr(loop, 'follower', None)
+        if follower is not None and not follower.done and follower.scaling.stalled:
+            # the controller node aborts the plan and holds the pose of now: so does this
+            reason = follower.scaling.stall_reason()
+            here = loop.start_sample()
+            loop.run(hold(here.position, here.quaternion), opts.tail, log=log,
+                     start_time=loop.state.t)
+            return ('fell', reason) if loop.state.tipped else ('aborted', reason)
     completion = watch.completion
     if not math.isnan(completion):
         result['completion_ratio'] = completion / duration if duration > 0 else 1.0
