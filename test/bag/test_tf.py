@@ -27,8 +27,9 @@ JAZZY = get_typestore(Stores.ROS2_JAZZY)
 POSITION_MARGIN = 1e-6     # [m] the same kinematics, float64 on both sides
 ANGLE_MARGIN = 1e-6        # [rad]
 # [s sim time] of the recorded run: the goal starts when it arrives, which on a loaded machine
-# was after 1 s once (the recorder matched the goal's writer late) and the tool never moved
-DURATION = 2.0
+# was after 1 s once and after 2 s in CI (the recorder matched the goal's writer late) and the
+# tool never moved
+DURATION = 5.0
 
 
 def _se3(translation, rotation_xyzw) -> pin.SE3:
@@ -129,7 +130,7 @@ def _goal_ahead(start, dx: float):
 
 @pytest.fixture
 def recorded_bag(graph, probe, tmp_path):
-    """A 2 s lockstep run of the default graph with the recorder, the tool sent 10 cm ahead."""
+    """A 5 s lockstep run of the default graph with the recorder, the tool sent 10 cm ahead."""
     from rosgraph_msgs.msg import Clock
     from trajectory_msgs.msg import MultiDOFJointTrajectory
     bag = tmp_path / 'bag'

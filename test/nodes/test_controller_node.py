@@ -469,17 +469,19 @@ def test_a_tip_reported_by_the_plant_latches_the_safe_mode(feed_context, respons
     cfg = c.core.config
     vel = np.array([answered[n] for n in JOINT_NAMES])
     effort = np.array(f.sent[0][-1][1])
-    wheel_expected = -cfg.brake_wheel_damping * vel[7:]
-    print(f'{response}: wheel velocity {vel[7:]}, effort {effort[7:]} (expected '
-          f'{wheel_expected}); arm effort {effort[:7].round(3)}')
+    # both within the effort limits and the torque rate limit from the command before (a
+    # limp arm flails, and a wheel it unloads can swing its damped velocity tick to tick)
+    last_stamp = f.sent[0][-1][0]
+    before = np.array(next(e for stamp, e in reversed(f.sent[0]) if stamp != last_stamp))
+    step = cfg.torque_rate_limit * c.dt
+    wheel_damped = -cfg.brake_wheel_damping * vel[7:]
+    wheel_expected = np.clip(wheel_damped, before[7:] - step, before[7:] + step)
+    print(f'{response}: wheel velocity {vel[7:]}, effort {effort[7:]} (damped '
+          f'{wheel_damped}, rate-limited {wheel_expected}); arm effort {effort[:7].round(3)}')
     assert np.allclose(effort[7:], wheel_expected, rtol=1e-9, atol=1e-9)
     limit = np.asarray(c.core.effort_limit)[:7]
     arm_damped = np.clip(-cfg.brake_arm_damping * vel[:7], -limit, limit)
-    if response == 'limp':      # no gravity compensation: damping only, within the effort
-        # limits and the torque rate limit from the command before (a limp arm flails)
-        last_stamp = f.sent[0][-1][0]
-        before = np.array(next(e for stamp, e in reversed(f.sent[0]) if stamp != last_stamp))
-        step = cfg.torque_rate_limit * c.dt
+    if response == 'limp':      # no gravity compensation: damping only
         expected = np.clip(arm_damped, before[:7] - step, before[:7] + step)
         assert np.allclose(effort[:7], expected, rtol=1e-9, atol=1e-9)
     else:   # held: gravity compensation on top (the shoulder and elbow carry the arm)
