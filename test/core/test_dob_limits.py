@@ -5,18 +5,11 @@ Measured before it (random goal 1:133, 21.5-22.1 s): arm_joint_1 at its -2.90 ra
 DOB's estimate on it wound from -4 to -208 N m in 0.5 s, the command saturated at -200 N m
 into the stop, and the robot tipped."""
 import numpy as np
-import pinocchio as pin
 import pytest
+from controller_at_rest import PAPER_ARM, at_rest
 
-from zmp_mm_control.core.controller import (
-    ControllerConfig,
-    Observation,
-    Reference,
-    WholeBodyController,
-)
+from zmp_mm_control.core.controller import ControllerConfig, WholeBodyController
 from zmp_mm_control.core.model import RobotModel
-
-ARM_HOME = np.array([0.0, 0.032, 0.0, 1.286, 0.0, 1.824, 0.0])
 
 
 @pytest.fixture(scope='module')
@@ -28,14 +21,9 @@ def _run(model, arm, push, joint, ticks=40):
     """Hold the pose `arm` at rest while the plant reports applying the command plus `push`
     [N m] on `joint` that does not move it (a stop's reaction, as the DOB sees it)."""
     ctrl = WholeBodyController(model)
-    oMe = model.ee_placement(np.concatenate([np.zeros(3), arm]))
-    ref = Reference(position=oMe.translation.copy(),
-                    quaternion=pin.Quaternion(oMe.rotation).coeffs().copy())
     applied = None
     for _ in range(ticks):
-        obs = Observation(t=0.0, arm_position=arm, arm_velocity=np.zeros(7),
-                          wheel_velocity=np.zeros(2), base_pose=np.zeros(3),
-                          base_velocity=np.zeros(2), applied_effort=applied)
+        obs, ref = at_rest(model, arm, applied)
         cmd = ctrl.step(obs, ref, None, 1e-3)
         applied = cmd.effort.copy()
         applied[joint] += push
@@ -48,9 +36,9 @@ def test_at_a_stop_the_dob_does_not_push_into_it(model, joint, side):
     band = ControllerConfig().dob_limit_band
     stop = lim.lower[joint] if side < 0 else lim.upper[joint]
     push = side * 0.5 * lim.effort[joint]        # the stop's reaction, pushing into it
-    at_stop = ARM_HOME.copy()
+    at_stop = PAPER_ARM.copy()
     at_stop[joint] = stop - side * 0.5 * band     # inside the band
-    inside = ARM_HOME.copy()
+    inside = PAPER_ARM.copy()
     inside[joint] = stop - side * 3.0 * band      # off the band: a disturbance like any other
     free = _run(model, inside, push, joint)
     held = _run(model, at_stop, push, joint)
@@ -64,7 +52,7 @@ def test_only_the_coordinate_toward_its_stop_is_cut(model):
     lim = model.limits
     band = ControllerConfig().dob_limit_band
     ctrl = WholeBodyController(model)
-    arm = ARM_HOME.copy()
+    arm = PAPER_ARM.copy()
     arm[1] = lim.lower[1] + 0.9 * band           # in the band of its lower stop
     arm[5] = lim.upper[5] - 0.9 * band           # in the band of its upper stop
     arm[3] = lim.upper[3] - 1.1 * band           # just off the band
@@ -81,7 +69,7 @@ def test_away_from_a_stop_the_dob_is_untouched(model):
     """A push away from the stop it sits at is learnt as before."""
     lim = model.limits
     band = ControllerConfig().dob_limit_band
-    arm = ARM_HOME.copy()
+    arm = PAPER_ARM.copy()
     arm[0] = lim.lower[0] + 0.5 * band
     push = 0.5 * lim.effort[0]                   # away from the lower stop
     held = _run(model, arm, push, 0)

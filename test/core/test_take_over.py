@@ -2,18 +2,11 @@
 plant overrides it, it commands what the plant applies, reached at the rate limit; after,
 it ramps from there. Neither its commands nor the applied torque step."""
 import numpy as np
-import pinocchio as pin
 import pytest
+from controller_at_rest import at_rest
 
-from zmp_mm_control.core.controller import (
-    ControllerConfig,
-    Observation,
-    Reference,
-    WholeBodyController,
-)
+from zmp_mm_control.core.controller import ControllerConfig, WholeBodyController
 from zmp_mm_control.core.model import RobotModel
-
-ARM_HOME = np.array([0.0, 0.032, 0.0, 1.286, 0.0, 1.824, 0.0])
 
 
 @pytest.fixture(scope='module')
@@ -21,21 +14,11 @@ def model():
     return RobotModel.from_urdf()
 
 
-def _obs_ref(model, applied):
-    obs = Observation(t=0.0, arm_position=ARM_HOME, arm_velocity=np.zeros(7),
-                      wheel_velocity=np.zeros(2), base_pose=np.zeros(3),
-                      base_velocity=np.zeros(2), applied_effort=applied)
-    oMe = model.ee_placement(np.concatenate([np.zeros(3), ARM_HOME]))
-    ref = Reference(position=oMe.translation.copy(),
-                    quaternion=pin.Quaternion(oMe.rotation).coeffs().copy())
-    return obs, ref
-
-
 def test_the_first_command_is_the_brake_torques_then_it_ramps(model):
     dt = 1e-3
     step = ControllerConfig().torque_rate_limit * dt            # 20 N m a tick
     brake = np.array([0.0, -52.7, 0.0, -25.0, 0.0, 2.2, 0.0, 0.0, 0.0])
-    obs, ref = _obs_ref(model, brake)
+    obs, ref = at_rest(model, applied=brake)
     free = WholeBodyController(model).step(obs, ref, None, dt).effort
     # the case must exercise the limit: the free first command is more than a tick away
     assert np.abs(free - brake).max() > 1.5 * step, np.round(free - brake, 2)
@@ -65,11 +48,11 @@ def test_a_brake_that_moves_is_chased_at_the_rate_limit_across_resets(model):
               for b in (-107.7, -115.9, -85.9, -67.8, -51.0, -39.7, -30.0, -25.0, -22.0,
                         -20.0, -19.0, -18.5, -18.2, -18.0)]
     ctrl = WholeBodyController(model)
-    obs, ref = _obs_ref(model, np.zeros(9))
+    obs, ref = at_rest(model, applied=np.zeros(9))
     last = ctrl.step(obs, ref, None, dt).effort          # the law's own command, far away
     assert np.abs(last - brakes[0]).max() > 3 * step
     for k, brake in enumerate(brakes):
-        obs, ref = _obs_ref(model, brake)
+        obs, ref = at_rest(model, applied=brake)
         ctrl.reset()
         ctrl.take_over(brake)
         effort = ctrl.step(obs, ref, None, dt).effort
@@ -80,7 +63,7 @@ def test_a_brake_that_moves_is_chased_at_the_rate_limit_across_resets(model):
 
 
 def test_a_bad_effort_is_ignored(model):
-    obs, ref = _obs_ref(model, None)
+    obs, ref = at_rest(model, applied=None)
     free = WholeBodyController(model).step(obs, ref, None, 1e-3).effort
     for bad in (None, np.full(9, np.nan), np.zeros(7)):
         ctrl = WholeBodyController(model)

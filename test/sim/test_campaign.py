@@ -196,6 +196,7 @@ class _StalledLoop:
     def __init__(self, dt: float):
         self.dt, self.calls = dt, 0
         self.state = SimpleNamespace(t=0.0, tipped=False)
+        self.follower = None
 
     def run(self, trajectory, seconds, log, start_time):
         self.calls += 1

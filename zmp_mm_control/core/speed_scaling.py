@@ -134,23 +134,27 @@ class SpeedScaling:
         self.f = 1.0
         self.f_dot = 0.0            # [1/s]
         self.reason = ''
-        self.time_lost = 0.0        # [s] wall of sim time minus trajectory time advanced
         self._clock = 0.0           # [s] sim time scaled
         self._progress = 0.0        # [s] trajectory time advanced
-        self._window: deque = deque()   # (clock, progress) of the ticks of the last stall_timeout
-        self._stalled = False
+        self._window: deque = deque()   # (clock, progress) over the last stall_timeout
 
     def reset(self) -> None:
-        self.f, self.f_dot, self.reason, self.time_lost = 1.0, 0.0, '', 0.0
+        self.f, self.f_dot, self.reason = 1.0, 0.0, ''
         self._clock, self._progress = 0.0, 0.0
         self._window.clear()
-        self._stalled = False
+
+    @property
+    def time_lost(self) -> float:
+        """[s] sim time scaled minus trajectory time advanced."""
+        return self._clock - self._progress
 
     @property
     def stalled(self) -> bool:
         """The plan advanced less than stall_level x stall_timeout over the last
         stall_timeout (held at f near 0, or crawling)."""
-        return self._stalled
+        window, timeout = self._window, self.config.stall_timeout
+        return (bool(window) and self._clock - window[0][0] >= timeout - 1e-9
+                and self.recent_progress < self.config.stall_level * timeout)
 
     def stall_reason(self) -> str:
         """Why a stalled plan is aborted (the controller node's goal status, the campaign)."""
@@ -186,11 +190,12 @@ class SpeedScaling:
             f = min(max(f, 0.0), 1.0)
             self.f_dot = 0.0
         self.f = f
-        self.time_lost += (1.0 - f) * dt
         self._observe_progress(f, dt)
         return f
 
     def _observe_progress(self, f: float, dt: float) -> None:
+        """Advance the clock and the progress; keep the window's first sample the newest one
+        at least stall_timeout old."""
         window, timeout = self._window, self.config.stall_timeout
         if not window:
             window.append((self._clock, self._progress))
@@ -201,9 +206,6 @@ class SpeedScaling:
             window.append((self._clock, self._progress))
         while len(window) > 2 and self._clock - window[1][0] >= timeout - 1e-9:
             window.popleft()
-        covered = self._clock - window[0][0]
-        self._stalled = (covered >= timeout - 1e-9
-                         and self._progress - window[0][1] < self.config.stall_level * timeout)
 
 
 class PlanFollower:

@@ -440,7 +440,7 @@ def _run_plan(loop: ClosedLoop, log, trajectory, now: float, opts: RunOptions,
             break
         if loop.state.t >= now + watch(log) + opts.tail - 1e-9:     # False while nan
             break
-        follower = getattr(loop, 'follower', None)
+        follower = loop.follower
         if follower is not None and not follower.done and follower.scaling.stalled:
             # the controller node aborts the plan and holds the pose of now: so does this
             reason = follower.scaling.stall_reason()
