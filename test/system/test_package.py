@@ -56,7 +56,8 @@ IMPORT_TO_PIP = {
     **{m: pip for pip, keys in PIP_TO_KEYS.items() if pip.startswith('ros-jazzy-')
        for m in keys},
 }
-LOCAL = {'zmp_mm_control', 'bag_helpers', 'demo_runner', 'fault_helpers', 'soak', 'bench_loop',
+LOCAL = {'zmp_mm_control', 'bag_helpers', 'controller_at_rest', 'demo_runner', 'fault_helpers',
+         'soak', 'bench_loop',
          'test_aggressive',
          'synthetic_run'}
 
