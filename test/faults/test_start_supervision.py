@@ -75,6 +75,19 @@ def wait_plant(probe, start: Start, predicate, timeout: float, what: str) -> dic
     return status_values(probe.messages['/plant/status'][-1])
 
 
+def wait_any_plant(probe, start: Start, seen: int, predicate, timeout: float,
+                   what: str) -> dict:
+    """As wait_plant, for any status after the first `seen` (a respawn that comes quickly
+    can end the brake between two checks of the newest)."""
+    def hit():
+        return next((v for v in (status_values(m) for m in probe.messages['/plant/status'][seen:])
+                     if predicate(v)), None)
+    assert probe.spin_until(lambda: hit() is not None or start.proc.poll() is not None,
+                            timeout) and start.proc.poll() is None, \
+        f'{what}: {probe.messages["/plant/status"][-1:]}\n{start.text()[-3000:]}'
+    return hit()
+
+
 def bag_messages(bag: Path, topic: str, msg_type) -> list:
     reader = BagReader(bag)
     return [deserialize_message(data, msg_type)
@@ -114,8 +127,9 @@ def test_controller_sigkill_plant_brakes_graph_runs_on_respawn_takes_over(
         controller = start.pid('controller')
         os.kill(controller, signal.SIGKILL)
         t_kill = plant_sim_ns(probe)
-        braked = wait_plant(probe, start, lambda s: s['braking'] == 'true'
-                            and 'watchdog' in s['braking_reason'], 60, 'watchdog brake')
+        seen = len(probe.messages['/plant/status'])
+        braked = wait_any_plant(probe, start, seen, lambda s: s['braking'] == 'true'
+                                and 'watchdog' in s['braking_reason'], 60, 'watchdog brake')
         # start reports it, respawns generator + controller; the new controller releases the
         # brake, and runs 0.5 s of sim
         assert probe.spin_until(lambda: 'respawned controller' in start.text(), 60), \
