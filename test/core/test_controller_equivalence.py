@@ -266,6 +266,12 @@ def model():
     return RobotModel.from_urdf()
 
 
+def _own(model: RobotModel) -> RobotModel:
+    """The reference's own model: with the controller's pinocchio data shared, a value one of
+    them leaves in data (the drift's accelerations once) hides a missing computation."""
+    return RobotModel(model.urdf_text)
+
+
 # The original algorithm has no break-away friction (an addition: test_breakaway.py). Random
 # joint rates are almost never below its 1 mrad/s, but the comparison must not hang on that.
 CONFIGS = [
@@ -285,7 +291,7 @@ def test_step_matches_the_original_algorithm(model, config):
     ctrl = WholeBodyController(model, config)
     if config.torque_rate_limit > 1e6:
         ctrl.effort_limit = np.full(9, 1e12)   # compare the unsaturated torques
-    reference = _ReferenceController(model, config, ctrl.base, ctrl.effort_limit.copy(),
+    reference = _ReferenceController(_own(model), config, ctrl.base, ctrl.effort_limit.copy(),
                                      ctrl._wheel_spin_inertia.copy())
     previous = None
     unsaturated = 0
@@ -323,7 +329,7 @@ def test_reduced_dynamics_match_the_original(model):
     rng = np.random.default_rng(7)
     for task in ('pose', 'position'):
         ctrl = WholeBodyController(model, ControllerConfig(task=task))
-        reference = _ReferenceController(model, ctrl.config, ctrl.base, ctrl.effort_limit,
+        reference = _ReferenceController(_own(model), ctrl.config, ctrl.base, ctrl.effort_limit,
                                          ctrl._wheel_spin_inertia)
         for _ in range(20):
             q = model.random_configuration(rng)

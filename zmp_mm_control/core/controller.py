@@ -353,10 +353,11 @@ class WholeBodyController:
         v0w0 = float(nu[0]) * float(nu[1])
         Sdot_nu = np.zeros(NQ)
         Sdot_nu[0], Sdot_nu[1] = -s * v0w0, c * v0w0
-        # One RNEA pass at (q, qdot, Sdot nu) gives h + A Sdot nu directly and leaves the joint
-        # velocities and accelerations of (qdot, Sdot nu) in data, which is what the drift
-        # needs; CRBA in world convention also fills the joint Jacobians.
+        # RNEA at (q, qdot, Sdot nu) gives h + A Sdot nu directly; it leaves the accelerations
+        # with gravity (data.a_gf), so the drift's come from forward kinematics. CRBA in world
+        # convention also fills the joint Jacobians.
         h_plus = pin.rnea(model, data, q, qdot, Sdot_nu)          # h + A Sdot nu
+        pin.forwardKinematics(model, data, q, qdot, Sdot_nu)
         pin.updateFramePlacement(model, data, frame)
         acc = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
         drift = np.array(acc.vector[:self.n_task])                # Jdot qdot + J Sdot nu
