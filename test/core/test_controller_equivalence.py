@@ -272,15 +272,16 @@ def _own(model: RobotModel) -> RobotModel:
     return RobotModel(model.urdf_text)
 
 
-# The original algorithm has no break-away friction (an addition: test_breakaway.py). Random
-# joint rates are almost never below its 1 mrad/s, but the comparison must not hang on that.
+# The original algorithm has no break-away friction and no payload estimate (additions:
+# test_breakaway.py, test_payload.py). Random joint rates are almost never below the break-away's
+# 1 mrad/s, but the comparison must not hang on that.
+ORIGINAL = dict(breakaway_friction=0.0, payload_estimation=False)
 CONFIGS = [
-    ControllerConfig(breakaway_friction=0.0),
-    ControllerConfig(task='position', breakaway_friction=0.0),
-    ControllerConfig(base_share='paper', breakaway_friction=0.0),
-    ControllerConfig(task='position', base_share='paper', dob_enabled=False,
-                     breakaway_friction=0.0),
-    ControllerConfig(torque_rate_limit=1e9, breakaway_friction=0.0),
+    ControllerConfig(**ORIGINAL),
+    ControllerConfig(task='position', **ORIGINAL),
+    ControllerConfig(base_share='paper', **ORIGINAL),
+    ControllerConfig(task='position', base_share='paper', dob_enabled=False, **ORIGINAL),
+    ControllerConfig(torque_rate_limit=1e9, **ORIGINAL),
 ]
 
 

@@ -223,7 +223,8 @@ def test_events_are_due_once_at_their_time_and_reported(model):
 def test_push_while_holding_is_survived_in_process():
     """config/scenarios/push_while_holding.yaml in the ClosedLoop (its disturbances handed to
     the World): 5 N s forward at the tool at 3 s while holding. Measured at this commit: the
-    true-CoP margin 195 mm before, 98 mm least after (stability off: 15.5 mm), tool 2.3 mm."""
+    true-CoP margin 195 mm before, 158 mm least after (98 mm without the payload estimate;
+    stability off: 15.5 mm), tool 0.44 mm after (2.3 mm without)."""
     from zmp_mm_control.sim.scenario import first_tip, load_scenario, run_in_process
     loop, log = run_in_process(load_scenario('push_while_holding'), tail=2.0)
     loop.close()
@@ -235,5 +236,5 @@ def test_push_while_holding_is_survived_in_process():
           f'mm, at the end {error[-1] * 1e3:.3f} mm')
     assert first_tip(log) is None
     assert a['margin'][before].min() > 0.18               # [m] at rest: 195 mm
-    assert 0.06 < a['margin'][after].min() < 0.15         # the push acted; 98 mm left
-    assert error[after].max() < 0.005 and error[-1] < 0.5e-3   # [m] and back on the pose
+    assert 0.14 < a['margin'][after].min() < 0.18         # the push acted; 158 mm left
+    assert error[after].max() < 0.7e-3 and error[-1] < 0.05e-3   # [m] and back on the pose

@@ -66,30 +66,35 @@ def test_a_sweep_stops_at_the_first_fall_and_reports_the_one_before(monkeypatch,
 
 
 @pytest.mark.slow
-def test_default_survives_5_n_s_at_the_tool_forward_while_holding_and_tips_at_15():
-    """The benchmark's first case, default controller, judged on ground truth. Measured at the
-    commit that added it: 196 mm of true-CoP margin before the push, 114 mm least after 5 N s,
-    the tool 2.2 mm off at most and back to 0.02 mm; 15 N s tips 0.11 s after the push."""
+def test_default_survives_15_n_s_at_the_tool_forward_while_holding_and_tips_at_20():
+    """The benchmark's first case, default controller, judged on ground truth. Measured at this
+    commit (the payload estimate in the model; before it 15 N s tipped): 196 mm of true-CoP
+    margin before the push, 153 mm least after 5 N s, the tool 0.40 mm off at most and back to
+    0.020 mm; 15 N s brings the CoP to the edge (-0.3 mm) without lifting a wheel; 20 N s tips
+    0.11 s after the push."""
     r = run_push('default', 'tool', 'forward', 'holding', 5.0)
     print(r)
     assert not r.fell and r.goal_done and not r.braked
     assert r.margin_before > 0.18                 # [m] at rest: 196 mm
-    assert 0.07 < r.min_margin < 0.16             # [m] the push acted and was survived: 114 mm
-    assert r.max_error < 0.005 and r.final_error < 0.5e-3      # [m] and back on the pose
+    assert 0.13 < r.min_margin < 0.18             # [m] the push acted and was survived: 153 mm
+    assert r.max_error < 0.6e-3 and r.final_error < 0.03e-3    # [m] and back on the pose
     assert r.sim_time == pytest.approx(push_recovery.HOLD_PUSH_TIME
                                        + push_recovery.AFTER_PUSH, abs=2e-3)
     r = run_push('default', 'tool', 'forward', 'holding', 15.0)
+    print(r)
+    assert not r.fell and not r.tipped and r.goal_done
+    r = run_push('default', 'tool', 'forward', 'holding', 20.0)
     print(r)
     assert r.fell and r.tipped and 0.0 < r.tip_time < 1.0      # [s] after the push: 0.11 s
     assert r.sim_time < push_recovery.HOLD_PUSH_TIME + 1.5     # it stopped once tipped
 
 
 @pytest.mark.slow
-def test_15_n_s_at_the_tool_lifts_a_wheel_but_the_robot_does_not_go_over():
+def test_20_n_s_at_the_tool_lifts_a_wheel_but_the_robot_does_not_go_over():
     """The plant reports tipped for a wheel off the ground 0.1 s; by the tilt alone (criterion
-    'over') the same push is survived. Measured at the commit that added it: tipped 0.11 s after
-    the push at a tilt of 0.0024 rad; the largest tilt 0.0059 rad, the tool back to 0.03 mm."""
-    r = run_push('default', 'tool', 'forward', 'holding', 15.0, criterion='over')
+    'over') the same push is survived. Measured at this commit: tipped 0.11 s after the push at
+    a tilt of 0.0137 rad; the largest tilt 0.0139 rad, the tool back to 0.015 mm."""
+    r = run_push('default', 'tool', 'forward', 'holding', 20.0, criterion='over')
     print(r)
     assert r.tipped and 0.0 < r.tipped_time < 0.5            # the plant's latch fired
     assert r.tilt_at_tipped < 0.05                           # [rad] on a wheel lift, not a tilt

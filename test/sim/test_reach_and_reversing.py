@@ -38,19 +38,16 @@ def test_the_elbow_band_keeps_a_rising_reaching_tool_off_the_singularity():
     # random goal 1:27 (the generator accepts it): 0.26 m left and 0.20 m up while going back,
     # then 1.47 m back, at 0.97 m/s. The reach loop's band keeps the elbow in [0.9, 2.0] rad,
     # so the base keeps up with the tool; without the band (c6792fd) the elbow went through 0
-    # and the robot fell 1.4 s in. It does not finish (open, #13): the base turns round (yaw
-    # +2.9 rad), the wrist roll reaches its +3.0 rad stop and the speed scaling holds the plan
-    # (joint_limit) at 3.45 of 3.54 s until it is aborted as stalled; until the DOB's
-    # anti-windup at the stops it completed by the DOB pushing the wrist into its stop, which
-    # elsewhere (1:133) tipped the robot
+    # and the robot fell 1.4 s in. The base turns round (yaw +2.9 rad); before the payload
+    # estimate the wrist roll then reached its +3.0 rad stop and the plan stalled (aborted);
+    # with it the goal completes
     r = run_goal(draw_goal(1, 27), RunOptions())
     print(f'\nelbow band: {r.outcome}, least true-CoP margin {r.min_margin * 1e3:.1f} mm, '
           f'tool {r.max_error_accel * 1e3:.2f} mm while accelerating')
     assert not r.fell
-    assert r.outcome == 'aborted', r.outcome     # a change either way is news
-    assert r.detail.startswith('stalled')
-    assert r.min_margin > 0.0187             # measured 27.7 mm
-    assert r.max_error_accel < 1.21e-3       # measured 0.77 mm
+    assert r.outcome == 'ok', (r.outcome, r.detail)     # a change either way is news
+    assert r.min_margin > 0.0093             # measured 13.9 mm
+    assert r.max_error_accel < 1.23e-3       # measured 0.82 mm
 
 
 @pytest.mark.slow

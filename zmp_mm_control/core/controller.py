@@ -50,6 +50,7 @@ from .dob import JointDisturbanceObserver
 from .manipulability import ManipulabilityConfig, ManipulabilityObserver
 from .model import ARM, ARM_FRICTION, NQ, RobotModel
 from .opspace import SingularTaskError, TaskDynamics, task_bias_force, task_dynamics
+from .payload import PayloadEstimator
 from .robot_parameters import RobotParameters
 from .small_arrays import all_finite, floats
 from .support_polygon import support_polygon_from_urdf
@@ -86,6 +87,15 @@ class ControllerConfig:
                                        # shaped base's accelerations (docs/zmp.md)
     dob_limit_band: float = 0.005      # [rad] within this of a position limit the DOB does not
                                        # push the joint toward it (its stop is no disturbance)
+    # The payload (core/payload.py): learnt from the DOB into the controller's model, so
+    # that its inertia is known when the tool accelerates (the DOB alone lags it)
+    payload_estimation: bool = True
+    payload_time_constant: float = 0.2   # [s] the model's approach to the fit
+    payload_window: float = 0.5          # [s] forgetting time of the samples
+    payload_max_mass: float = 15.0       # [kg] the fit is held within this
+    payload_dead_band: float = 0.5       # [kg] of the fit the model is not given (the links'
+                                         # errors fake a few hundred grams)
+    payload_offset: float = 0.05         # [m] the model holds it this far along the tool axis
     torque_rate_limit: float = 20000.0  # [N m/s] largest change of a joint torque
     max_condition: float = 1e8         # [-] J M^-1 J^T condition beyond which the task is singular
     brake_arm_damping: float = 20.0    # [N m s/rad] arm damping in the safe brake
@@ -147,7 +157,7 @@ class ControllerConfig:
                                  f'got {v}')
         for name in ('dob_cutoff', 'dob_limit_band', 'torque_rate_limit', 'max_condition',
                      'kp_position', 'breakaway_velocity', 'reach_deceleration',
-                     'reach_damping_ramp'):
+                     'reach_damping_ramp', 'payload_time_constant', 'payload_window'):
             if getattr(self, name) <= 0:
                 raise ValueError(f'controller parameter {name} must be > 0')
         if not self.reach_elbow_min < self.reach_elbow_max <= math.pi:
@@ -172,6 +182,7 @@ class WholeBodyController:
     def __init__(self, model: RobotModel, config: ControllerConfig = ControllerConfig(),
                  manipulability: ManipulabilityConfig | None = None):
         config.validate()
+        model = RobotModel(model.urdf_text)       # our own: the payload estimate changes it
         self.model = model
         self.config = config
         params = RobotParameters.from_model(model)
@@ -184,6 +195,9 @@ class WholeBodyController:
         mconf = manipulability or ManipulabilityConfig(task_dims=self.n_task)
         self.manipulability = ManipulabilityObserver(model, replace(mconf, task_dims=self.n_task))
         self.dob = JointDisturbanceObserver(NU, config.dob_cutoff)
+        self.payload = PayloadEstimator(
+            model, config.payload_time_constant, config.payload_window, config.payload_max_mass,
+            config.payload_dead_band, (0.0, 0.0, config.payload_offset))
         self._arm_lower = model.limits.lower.tolist()      # [rad] the arm's position limits
         self._arm_upper = model.limits.upper.tolist()
         self.effort_limit = np.concatenate([model.limits.effort,
@@ -265,6 +279,7 @@ class WholeBodyController:
         """Forget filters, observers and the held pose; the last command stays, so the
         commands go on from it at the rate limit."""
         self.dob.reset()
+        self.payload.reset()
         self.manipulability.reset()
         self._hold = None
         self._ticks = 0
@@ -309,6 +324,12 @@ class WholeBodyController:
         self.wheel_controller.K_v = config.wheel_velocity_gain
         self.dob.cutoff = config.dob_cutoff
         self.shaping.set_band(config.zmp_band)
+        p = self.payload
+        p.time_constant, p.window = config.payload_time_constant, config.payload_window
+        p.max_mass, p.dead_band = config.payload_max_mass, config.payload_dead_band
+        p.com = np.array([0.0, 0.0, config.payload_offset])
+        if not config.payload_estimation:
+            self.model.set_payload(0.0, p.com)
 
     def brake(self, obs: Observation, reason: str, dt: float = 1e-3,
               arm_gravity: bool = True) -> Command:
@@ -417,8 +438,10 @@ class WholeBodyController:
             if self._breakaway is not None:
                 tau_applied = tau_applied - self._breakaway
             dhat = self.dob.update(M, hr, tau_applied, nu, dt)
-            self._limit_windup(obs.arm_position, dhat)
+            free = self._limit_windup(obs.arm_position, dhat)
             tau = tau + dhat
+            if cfg.payload_estimation:
+                self.payload.update(q, rd.qdot, dhat, dt, usable=free)
         else:
             dhat = np.zeros(NU)
         self._breakaway = self._breakaway_torque(nu, nud)
@@ -435,6 +458,8 @@ class WholeBodyController:
         return Command(effort=effort, mode=mode, saturated=saturated, base_command=base_cmd,
                        ee_position=pose[:3], ee_quaternion=pose[3:],
                        ee_twist=ee_twist, disturbance=dhat.copy(),
+                       payload_mass=self.model.payload_mass,
+                       payload_com=self.model.payload_com.copy(),
                        # w at q from this tick's Jacobian (no second kinematics pass)
                        manipulability=self.manipulability.measure(J_full[:, ARM]))
 
@@ -544,20 +569,27 @@ class WholeBodyController:
             self._q_star_velocity = (q_star - self._q_star_prev) / interval
         self._q_star_prev = q_star.copy()
 
-    def _limit_windup(self, arm_position, dhat: np.ndarray) -> None:
+    def _limit_windup(self, arm_position, dhat: np.ndarray) -> bool:
         """Anti-windup at the arm's position limits: a joint's stop holds it against what the
         DOB would add (it learns the stop's reaction as a disturbance, and pushed at the
         effort limit the reaction turns the base); within dob_limit_band of a limit, the
-        estimate (and the observer's state) toward that limit is cut to zero, in place."""
+        estimate (and the observer's state) toward that limit is cut to zero, in place.
+        True when no joint is within the band."""
         band = self.config.dob_limit_band
         q = arm_position
         lower, upper = self._arm_lower, self._arm_upper
+        free = True                                   # no joint within the band of a limit
         for j in range(7):
             i = 2 + j
-            if q[j] <= lower[j] + band and dhat[i] < 0.0:
-                dhat[i] = 0.0
-            elif q[j] >= upper[j] - band and dhat[i] > 0.0:
-                dhat[i] = 0.0
+            if q[j] <= lower[j] + band:
+                free = False
+                if dhat[i] < 0.0:
+                    dhat[i] = 0.0
+            elif q[j] >= upper[j] - band:
+                free = False
+                if dhat[i] > 0.0:
+                    dhat[i] = 0.0
+        return free
 
     def _posture_acceleration(self, obs: Observation) -> np.ndarray:
         """Eq. 40 on the arm coordinates, plus damping of the last null space."""

@@ -179,6 +179,31 @@ class RobotModel:
         assert idx == list(range(2, 9)), idx
         self.total_mass = float(sum(i.mass for i in self.model.inertias))
         self.gravity = float(-self.model.gravity.linear[2])   # [m/s^2]
+        ee = self.model.frames[self.ee_frame_id]
+        self.tool_joint = ee.parentJoint                      # the link that holds a payload
+        self._tool_placement = pin.SE3(ee.placement)          # ee_link in that joint's frame
+        self._tool_inertia = pin.Inertia(self.model.inertias[self.tool_joint])
+        # [m, m c] in ee_link -> [m, m c] in the tool joint's frame (ee_link is not rotated)
+        assert np.allclose(ee.placement.rotation, np.eye(3))
+        self.tool_lever_map = np.eye(4)
+        self.tool_lever_map[1:, 0] = ee.placement.translation
+        self._nominal_mass = self.total_mass
+        self.payload_mass = 0.0                               # [kg] set_payload's
+        self.payload_com = np.zeros(3)                        # [m] in ee_link
+
+    def set_payload(self, mass: float, com) -> None:
+        """A point mass `mass` [kg] held at `com` [m] in ee_link, added to the nominal tool link
+        (0: none). Every dynamics and mass call after this includes it."""
+        com = np.asarray(com, float)
+        if not (math.isfinite(mass) and mass >= 0 and com.shape == (3,)
+                and np.all(np.isfinite(com))):
+            raise ValueError(f'payload: mass {mass} must be >= 0 [kg], com {com} finite [m]')
+        lever = self._tool_placement.act(com)
+        self.model.inertias[self.tool_joint] = self._tool_inertia + pin.Inertia(
+            float(mass), lever, np.zeros((3, 3)))
+        self.payload_mass = float(mass)
+        self.payload_com = com.copy()
+        self.total_mass = self._nominal_mass + float(mass)
 
     @classmethod
     def from_urdf(cls, path: str | Path | None = None) -> RobotModel:

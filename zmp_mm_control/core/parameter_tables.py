@@ -41,6 +41,13 @@ CONTROLLER: dict[str, Param | None] = {
     'dob_cutoff': POS('rad/s', 'joint DOB cut-off'),
     'dob_limit_band': POS('rad', 'within this of a position limit the joint DOB does not '
                           'push the joint toward it'),
+    'payload_estimation': P('-', "learn the tool's payload from the joint DOB into the "
+                            "controller's model"),
+    'payload_time_constant': POS('s', "the model's payload approaches the fit with this"),
+    'payload_window': POS('s', 'forgetting time of the samples of the payload fit'),
+    'payload_max_mass': NN('kg', 'the payload fit is held within this'),
+    'payload_dead_band': NN('kg', "of the payload fit the controller's model is not given"),
+    'payload_offset': NN('m', 'the model holds the payload this far along the tool axis'),
     'torque_rate_limit': POS('N m/s', 'largest change of a joint torque'),
     'max_condition': POS('-', 'cond(J M^-1 J^T) beyond which the task is singular'),
     'brake_arm_damping': NN('N m s/rad', 'arm damping in the safe brake'),

@@ -65,6 +65,8 @@ class Command:
     ee_twist: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))  # odom [lin; ang]
     manipulability: float = float('nan')
     disturbance: np.ndarray = field(default_factory=lambda: np.zeros(NU))     # DOB estimate
+    payload_mass: float = 0.0     # [kg] the payload in the controller's model ...
+    payload_com: np.ndarray = field(default_factory=lambda: np.zeros(3))      # [m] ... ee_link
     compute_time: float = 0.0     # [s] wall time of this step
 
 

@@ -601,6 +601,7 @@ class ControllerNode(Node):
         status.level = (DiagnosticStatus.ERROR if command.mode == 'brake' else
                         DiagnosticStatus.WARN if self._stale else DiagnosticStatus.OK)
         status.message = command.reason or command.mode
+        fit = self.core.payload.fit
         values = {
             'mode': command.mode,
             'reason': command.reason,
@@ -614,6 +615,10 @@ class ControllerNode(Node):
             'overridden_ticks': str(self._stats['overridden']),
             'stability': 'on' if self._stability_active() else 'off',
             'manipulability': f'{command.manipulability:.5f}',
+            # the payload: the fit to the DOB [kg, m in ee_link], and what the model holds
+            'payload_fit_mass': f'{fit.mass:.3f}',
+            'payload_fit_com': ' '.join(f'{x:.4f}' for x in fit.com),
+            'payload_mass': f'{command.payload_mass:.3f}',
             'base_v0_cmd': f'{command.base_command.v0:.5f}',
             'base_psi0dot_cmd': f'{command.base_command.psi0_dot:.5f}',
             'tipped': str(self.tip.tipped).lower(),
