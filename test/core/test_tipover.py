@@ -63,7 +63,14 @@ def test_with_stability_control_the_robot_stays_upright(scenario):
 
 
 def test_with_stability_control_the_dash_stays_upright(dash):
-    _check_upright(*_run(dash, stability=True))
+    loop, a, t_tip, wall = _run(dash, stability=True)
+    _check_upright(loop, a, t_tip, wall)
+    # the tool against the (scaled) reference while it accelerates: measured 0.052 mm (1.20 mm
+    # before the controller learnt the 7.5 kg payload into its model; the issue's bound 1 mm)
+    error = np.linalg.norm(a['ee_position'] - a['ref_position'], axis=1)
+    accelerating = np.linalg.norm(a['ref_acceleration'], axis=1) > 0.05
+    print(f'tool {error[accelerating].max() * 1e3:.3f} mm while accelerating')
+    assert error[accelerating].max() < 0.078e-3
 
 
 def _check_upright(loop, a, t_tip, wall):

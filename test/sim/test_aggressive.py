@@ -3,8 +3,8 @@ backward, sideways and diagonal at 0.5-1.0 m/s and 1.5-3 m/s^2, a closed loop at
 generator's default limits that turns the base around (config/scenarios/fast_*.yaml,
 brisk_forward.yaml, curve_around.yaml). With the default controller (ZMP shaping, reach loops,
 speed scaling) each goal completes, the plant never reports a tip, the true CoP stays inside the
-support polygon at every tick, and the tool stays within 1 mm of the (scaled) reference while
-it accelerates. Without the authority (the paper's controller with no speed scaling) some of
+support polygon at every tick, and the tool stays within 0.083 mm of the (scaled) reference
+while it accelerates (1.5x the measured; the issue's bound is 1 mm). Without the authority (the paper's controller with no speed scaling) some of
 them are lost: test_ablation counts.
 """
 import time
@@ -17,7 +17,7 @@ from zmp_mm_control.sim.scenario import first_tip, load_scenario, run_in_process
 SCENARIOS = ['fast_forward', 'fast_backward', 'fast_sideways', 'fast_sideways_right',
              'fast_diagonal', 'brisk_forward', 'curve_around']
 MARGIN_FLOOR = 0.02     # [m] true CoP at least this far inside (measured: >= 38 mm)
-TOOL_BOUND = 1e-3       # [m] the issue's bound while accelerating (measured: <= 0.5 mm)
+TOOL_BOUND = 0.083e-3   # [m] while accelerating: measured <= 0.055 mm (the issue's bound: 1 mm)
 
 
 def _run(name, **kwargs):
