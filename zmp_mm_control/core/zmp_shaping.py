@@ -50,6 +50,9 @@ class ZmpShaping:
         self.predicted_zmp: tuple | None = None
         self.projected_reach = (0.0, 0.0)
         self.band_active = False        # the ZMP target was moved into the safety band
+        self.stop_gate = 1.0            # share of the base motion toward an arm stop let through
+        self._arm_lower = model.limits.lower.tolist()
+        self._arm_upper = model.limits.upper.tolist()
 
     def set_band(self, zmp_band: float) -> None:
         """The safety band [m] the predicted ZMP is kept inside the support polygon by."""
@@ -180,6 +183,7 @@ class ZmpShaping:
                                                      cfg.bearing_deadband, cfg)
         # the bearing a reversing base leaves to the arm does not slow the task either
         self.projected_reach = (projected[0], (1.0 - reverse) * projected[1])
+        a_x, a_y = self._stop_gate(obs, rd, a_x, a_y, v_x, v_y, cfg)
         pred_x = free_x + off_x + g00 * a_x + g01 * a_y
         pred_y = free_y + off_y + g10 * a_x + g11 * a_y
         self.predicted_zmp = (pred_x, pred_y)
@@ -198,6 +202,44 @@ class ZmpShaping:
         v_ref_x, v_ref_y = self._v_shaped
         self._v_shaped = (v_ref_x + a_x * dt, v_ref_y + a_y * dt)
         return BaseCommand(v0=v_ref_x, psi0_dot=v_ref_y, v0_dot=a_x, psi0_ddot=a_y)
+
+    def _stop_gate(self, obs: Observation, rd: Dynamics, a_x: float, a_y: float,
+                   v_x: float, v_y: float, cfg: ControllerConfig) -> tuple[float, float]:
+        """The base's accelerations [m/s^2, rad/s^2] less what would wind an arm joint into
+        its stop: with the tool held, base rates u need the arm at ``-J_arm^+ J_base u``; an arm
+        joint within STOP_GATE_FROM of a limit that this moves toward it takes that direction
+        from the base's acceleration (all of it at STOP_GATE_FULL) and brakes the base's rate
+        in it."""
+        q = obs.arm_position
+        lower, upper = self._arm_lower, self._arm_upper
+        gap = [min(float(q[j]) - lower[j], upper[j] - float(q[j])) for j in range(7)]
+        if min(gap) >= STOP_GATE_FROM:
+            self.stop_gate = 1.0
+            return a_x, a_y
+        J = rd.J
+        winding = -np.linalg.pinv(J[:, 2:]).dot(J[:, :2])    # arm rates per base rates (7 x 2)
+        acc, rate = [a_x, a_y], [v_x, v_y]
+        least = 1.0
+        for k, (floor, damping) in enumerate(((STOP_GATE_WINDING_X, cfg.reach_damping),
+                                             (STOP_GATE_WINDING_YAW, cfg.reverse_yaw_damping))):
+            gate, toward = 1.0, 0.0
+            for j in range(7):
+                w = float(winding[j, k])
+                if gap[j] >= STOP_GATE_FROM or abs(w) < floor:
+                    continue
+                to_limit = 1.0 if upper[j] - float(q[j]) < float(q[j]) - lower[j] else -1.0
+                g = ramp_down(STOP_GATE_FROM - gap[j], 0.0, STOP_GATE_FROM - STOP_GATE_FULL)
+                if g < gate:
+                    gate, toward = g, math.copysign(1.0, w * to_limit)
+            # `toward`: the sign of this base rate that winds the nearest such joint to its stop
+            if toward != 0.0:
+                if acc[k] * toward > 0:
+                    acc[k] *= gate
+                if rate[k] * toward > 0:
+                    acc[k] -= (1.0 - gate) * damping * rate[k]
+            least = min(least, gate)
+        self.stop_gate = least
+        return acc[0], acc[1]
 
     def _reach(self, obs: Observation, rd: Dynamics) -> tuple[float, ...]:
         """The tool's horizontal reach [m] from the arm's mount, its bearing from the heading
@@ -313,6 +355,11 @@ REVERSE_FROM, REVERSE_FULL = 0.7, 0.9
 #: [rad] projected bearing change up to which the reverse heading loop has its weight, and
 #: beyond which it has none (the bearing loop turns the base toward the tool again)
 REVERSE_BEARING_ON, REVERSE_BEARING_OFF = 0.5, 0.9
+# The stop gate: an arm joint this close to a stop [rad] starts to take the base motion that
+# winds it there, all of it this close; joints moving less than STOP_GATE_WINDING_* per unit
+# of base motion [rad/m, rad/rad] are left alone
+STOP_GATE_FROM, STOP_GATE_FULL = 0.25, 0.05
+STOP_GATE_WINDING_X, STOP_GATE_WINDING_YAW = 0.2, 0.2
 
 
 def _reverse_heading(velocity, yaw: float, cfg: ControllerConfig) -> tuple[float, float]:
