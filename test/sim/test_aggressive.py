@@ -4,8 +4,8 @@ generator's default limits that turns the base around (config/scenarios/fast_*.y
 brisk_forward.yaml, curve_around.yaml). With the default controller (ZMP shaping, reach loops,
 speed scaling) each goal completes, the plant never reports a tip, the true CoP stays inside the
 support polygon at every tick, and the tool stays within 0.083 mm of the (scaled) reference
-while it accelerates (1.5x the measured; the issue's bound is 1 mm). Without the authority (the paper's controller with no speed scaling) some of
-them are lost: test_ablation counts.
+while it accelerates (1.5x the measured; the issue's bound is 1 mm). Without the authority
+(the paper's controller with no speed scaling) some of them are lost: test_ablation counts.
 """
 import time
 

@@ -22,9 +22,10 @@ def figures():
 
 
 def test_the_tool_tracks_within_fig_7_and_8(figures):
-    assert figures['tool_position_accelerating'] < MARGIN * 0.136e-3      # [m] paper < 1 mm
-    assert figures['tool_position_constant'] < MARGIN * 0.078e-3
-    assert figures['tool_velocity_moving'] < MARGIN * 0.0056              # [m/s] paper 0.01
+    # at 8cde729, the payload learnt into the model (0.136 mm, 0.078 mm, 0.0056 m/s before)
+    assert figures['tool_position_accelerating'] < MARGIN * 0.035e-3      # [m] paper < 1 mm
+    assert figures['tool_position_constant'] < MARGIN * 0.032e-3
+    assert figures['tool_velocity_moving'] < MARGIN * 0.0013              # [m/s] paper 0.01
 
 
 def test_the_base_follows_eq_28_within_fig_12(figures):

@@ -33,9 +33,11 @@ def test_the_robot_stays_upright_with_margin(run):
 
 def test_end_effector_tracks_every_moving_phase(run):
     _, m = run
-    assert m['tool_position_accelerating'] < MARGIN * 0.146e-3      # [m] paper < 1 mm
-    assert m['tool_position_constant'] < MARGIN * 0.094e-3
-    assert m['tool_velocity_moving'] < 0.01                 # [m/s] (0.0070) fig. 8's bound
+    # the tool's figures at 8cde729 (the payload learnt into the model; 0.146 mm, 0.094 mm and
+    # 0.0070 m/s before)
+    assert m['tool_position_accelerating'] < MARGIN * 0.034e-3      # [m] paper < 1 mm
+    assert m['tool_position_constant'] < MARGIN * 0.036e-3
+    assert m['tool_velocity_moving'] < MARGIN * 0.0016      # [m/s] fig. 8's bound 0.01
 
 
 def test_true_zmp_stays_at_zmp_des(run):

@@ -24,9 +24,10 @@ def test_the_demo_runs_records_analyses_and_stops_cleanly(paper):
 
 
 def test_the_paper_bounds_hold_on_the_bag(paper):
-    """Every bound is the figure a graph run measured (in brackets; 2026-12-18, goal at ~2.6 s)
-    with a 1.5x margin, or the paper's / the issue's where that is tighter. Runs differ a
-    little (the goal reaches the generator at a slightly different sim time)."""
+    """Every bound is the figure a graph run measured (in brackets; 2026-12-18, goal at ~2.6 s;
+    the tool's 2026-12-24 at 8cde729, with the payload estimate) with a 1.5x margin, or the
+    paper's / the issue's where that is tighter. Runs differ a little (the goal reaches the
+    generator at a slightly different sim time)."""
     m = paper.metrics
     print(f"\nEE {m['ee_position_error_accel_max']:.3f} mm accelerating, velocity "
           f"{m['ee_velocity_error_moving_max']:.4f} m/s every phase; true ZMP_x "
@@ -38,9 +39,9 @@ def test_the_paper_bounds_hold_on_the_bag(paper):
           f"{m['base_velocity_error_max']:.4f} m/s; true-CoP margin "
           f"{m['true_cop_margin_min']:.0f} mm")
     assert m['tipped'] is False
-    assert m['ee_position_error_accel_max'] < 1.5 * 0.148      # [mm] fig. 7: < 1
-    assert m['ee_position_error_const_max'] < 1.5 * 0.085
-    assert m['ee_velocity_error_moving_max'] < 0.01            # [m/s] (0.0073) fig. 8
+    assert m['ee_position_error_accel_max'] < 1.5 * 0.035      # [mm] fig. 7: < 1
+    assert m['ee_position_error_const_max'] < 1.5 * 0.034
+    assert m['ee_velocity_error_moving_max'] < 1.5 * 0.0016    # [m/s] fig. 8: < 0.01
     assert m['zmp_x_error_peak_max'] < 5.0                     # [mm] (4.33) fig. 10, true ZMP
     assert m['zmp_x_error_moving_max'] < 1.5 * 7.15            # right after the first pulse
     assert m['zmp_x_error_const_rms'] < 1.5 * 1.39
@@ -54,6 +55,7 @@ def test_the_paper_bounds_hold_on_the_bag(paper):
 
 def test_the_zmp_angle_stays_within_0_02_rad(paper):
     """The true ZMP (the plant's CoP) within 0.02 rad of the base's x axis at every sample of
-    the run (issue 4): 0.0143 rad in the run of 2026-12-18 (0.0134-0.0142 in three earlier
-    ones; 0.0174-0.0191 without break-away friction, docs/zmp.md)."""
+    the run (issue 4): 0.0168 rad at 8cde729 (0.0143 in the run of 2026-12-18 before the
+    payload estimate, 0.0134-0.0142 in three earlier ones; 0.0174-0.0191 without break-away
+    friction, docs/zmp.md)."""
     assert paper.metrics['zmp_angle_deviation_max'] < 0.02
