@@ -60,7 +60,8 @@ def payload_regressor(model: RobotModel, q: np.ndarray, qdot: np.ndarray,
 
 class PayloadEstimator:
     """``update(q, qdot, dhat, dt)`` every tick. ``fit``: the last least-squares payload (mass,
-    COM in ee_link); the model holds ``max(fit mass - dead_band, 0)`` at `com`."""
+    COM in ee_link); the model holds ``max(fit mass - dead_band, 0)`` at `com`
+    (``model.payload_mass``, ``model.payload_com``)."""
 
     def __init__(self, model: RobotModel, time_constant: float, window: float, max_mass: float,
                  dead_band: float, com, period: int = 20):
@@ -83,11 +84,6 @@ class PayloadEstimator:
         self._dsum = np.zeros(7)
         self._count = 0
         self.samples = 0                       # windows in the fit
-
-    @property
-    def estimate(self) -> PayloadEstimate:
-        """What the model holds now."""
-        return PayloadEstimate(self.model.payload_mass, tuple(self.model.payload_com))
 
     def update(self, q: np.ndarray, qdot: np.ndarray, dhat: np.ndarray, dt: float,
                usable: bool = True) -> None:

@@ -210,26 +210,29 @@ class ZmpShaping:
         joint within STOP_GATE_FROM of a limit that this moves toward it takes that direction
         from the base's acceleration (all of it at STOP_GATE_FULL) and brakes the base's rate
         in it."""
-        q = obs.arm_position
+        q = [float(x) for x in obs.arm_position]
         lower, upper = self._arm_lower, self._arm_upper
-        gap = [min(float(q[j]) - lower[j], upper[j] - float(q[j])) for j in range(7)]
-        if min(gap) >= STOP_GATE_FROM:
+        # (joint, share let through, +1 toward its upper stop / -1 its lower) of the near ones
+        near = []
+        for j in range(7):
+            below, above = q[j] - lower[j], upper[j] - q[j]
+            gap = min(below, above)
+            if gap < STOP_GATE_FROM:
+                near.append((j, ramp_down(STOP_GATE_FROM - gap, 0.0,
+                                          STOP_GATE_FROM - STOP_GATE_FULL),
+                             1.0 if above < below else -1.0))
+        if not near:
             self.stop_gate = 1.0
             return a_x, a_y
         J = rd.J
         winding = -np.linalg.pinv(J[:, 2:]).dot(J[:, :2])    # arm rates per base rates (7 x 2)
         acc, rate = [a_x, a_y], [v_x, v_y]
         least = 1.0
-        for k, (floor, damping) in enumerate(((STOP_GATE_WINDING_X, cfg.reach_damping),
-                                             (STOP_GATE_WINDING_YAW, cfg.reverse_yaw_damping))):
+        for k, damping in enumerate((cfg.reach_damping, cfg.reverse_yaw_damping)):
             gate, toward = 1.0, 0.0
-            for j in range(7):
+            for j, g, to_limit in near:
                 w = float(winding[j, k])
-                if gap[j] >= STOP_GATE_FROM or abs(w) < floor:
-                    continue
-                to_limit = 1.0 if upper[j] - float(q[j]) < float(q[j]) - lower[j] else -1.0
-                g = ramp_down(STOP_GATE_FROM - gap[j], 0.0, STOP_GATE_FROM - STOP_GATE_FULL)
-                if g < gate:
+                if abs(w) >= STOP_GATE_WINDING and g < gate:
                     gate, toward = g, math.copysign(1.0, w * to_limit)
             # `toward`: the sign of this base rate that winds the nearest such joint to its stop
             if toward != 0.0:
@@ -356,10 +359,9 @@ REVERSE_FROM, REVERSE_FULL = 0.7, 0.9
 #: beyond which it has none (the bearing loop turns the base toward the tool again)
 REVERSE_BEARING_ON, REVERSE_BEARING_OFF = 0.5, 0.9
 # The stop gate: an arm joint this close to a stop [rad] starts to take the base motion that
-# winds it there, all of it this close; joints moving less than STOP_GATE_WINDING_* per unit
-# of base motion [rad/m, rad/rad] are left alone
-STOP_GATE_FROM, STOP_GATE_FULL = 0.25, 0.05
-STOP_GATE_WINDING_X, STOP_GATE_WINDING_YAW = 0.2, 0.2
+# winds it there, all of it this close; joints moving less than STOP_GATE_WINDING per unit of
+# base motion [rad/m, rad/rad] are left alone
+STOP_GATE_FROM, STOP_GATE_FULL, STOP_GATE_WINDING = 0.25, 0.05, 0.2
 
 
 def _reverse_heading(velocity, yaw: float, cfg: ControllerConfig) -> tuple[float, float]:
