@@ -1,9 +1,10 @@
 """Goals beyond the paper's speed, in-process, against the plant's ground truth: lines forward,
 backward, sideways and diagonal at 0.5-1.0 m/s and 1.5-3 m/s^2, a closed loop at the
-generator's default limits that turns the base around (config/scenarios/fast_*.yaml,
-brisk_forward.yaml, curve_around.yaml). With the default controller (ZMP shaping, reach loops,
+generator's default limits that turns the base around, a loop and payload goals that stop and
+turn back at the generator's upper limits (config/scenarios/fast_*.yaml, brisk_forward.yaml,
+curve_around.yaml, payload_*.yaml). With the default controller (ZMP shaping, reach loops,
 speed scaling) each goal completes, the plant never reports a tip, the true CoP stays inside the
-support polygon at every tick, and the tool stays within 0.083 mm of the (scaled) reference
+support polygon at every tick, and the tool stays within 0.10 mm of the (scaled) reference
 while it accelerates (1.5x the measured; the issue's bound is 1 mm). Without the authority
 (the paper's controller with no speed scaling) some of them are lost: test_ablation counts.
 """
@@ -15,9 +16,10 @@ import pytest
 from zmp_mm_control.sim.scenario import first_tip, load_scenario, run_in_process
 
 SCENARIOS = ['fast_forward', 'fast_backward', 'fast_sideways', 'fast_sideways_right',
-             'fast_diagonal', 'brisk_forward', 'curve_around']
-MARGIN_FLOOR = 0.02     # [m] true CoP at least this far inside (measured: >= 38 mm)
-TOOL_BOUND = 0.083e-3   # [m] while accelerating: measured <= 0.055 mm (the issue's bound: 1 mm)
+             'fast_diagonal', 'brisk_forward', 'curve_around', 'fast_loop', 'payload_reversal',
+             'payload_zigzag']
+MARGIN_FLOOR = 0.054    # [m] true CoP at least this far inside (measured >= 80.7 mm, / 1.5)
+TOOL_BOUND = 0.10e-3    # [m] while accelerating: measured <= 0.068 mm (the issue's bound: 1 mm)
 
 
 def _run(name, **kwargs):

@@ -132,6 +132,8 @@ class ControllerConfig:
     reverse_heading_gain: float = 2.0  # [1/s] heading error -> yaw rate; 0: off
     reverse_yaw_damping: float = 5.0   # [1/s] yaw rate error -> yaw acceleration
     zmp_band: float = 0.04             # [m] the ZMP target stays this far inside the polygon
+    traction_coefficient: float = 0.6  # [-] wheel-floor friction the band counts on: the ZMP
+                                       # is kept where the wheels can brake without slipping
     zmp_max_acceleration: float = 4.0  # [m/s^2] bound on the shaping's base acceleration
     zmp_max_angular_acceleration: float = 3.0  # [rad/s^2]
     # Break-away: an arm joint at rest that is to accelerate gets its identified friction in

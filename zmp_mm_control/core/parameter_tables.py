@@ -76,6 +76,8 @@ CONTROLLER: dict[str, Param | None] = {
                                "reversed direction of motion -> yaw rate; 0: off"),
     'reverse_yaw_damping': NN('1/s', '... yaw rate error -> yaw acceleration'),
     'zmp_band': NN('m', 'the shaping keeps the predicted ZMP this far inside the polygon'),
+    'traction_coefficient': NN('-', 'wheel-floor friction the ZMP band counts on (the ZMP is '
+                                    'kept where the wheels brake without slipping); 0: off'),
     'zmp_max_acceleration': NN('m/s^2', "bound on the shaping's base acceleration"),
     'zmp_max_angular_acceleration': NN('rad/s^2', "bound on the shaping's yaw acceleration"),
     'breakaway_friction': NN('N m', 'identified friction given at once to an arm joint at '

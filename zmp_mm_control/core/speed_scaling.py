@@ -49,8 +49,9 @@ class SpeedScalingConfig:
     joint_limit_stop: float = 0.03  # [rad] ... to 0 here (a last guard: the generator keeps
                                     # plans 0.25 rad in, the arm's redundancy may not)
     joint_limit_deceleration: float = 5.0  # [rad/s^2] slack projected at this stopping rate
-    acceleration_limit: float = 2.0  # [m/s^2] the tool's planned acceleration is scaled to at
-                                     # most this (f^2 |a|), f lowered ahead over `preview`
+    acceleration_limit: float = 1.4  # [m/s^2] the tool's planned acceleration is scaled to at
+                                     # most this (f^2 |a|), f lowered ahead over `preview`:
+                                     # about what the base brakes with on its wheels' grip
     preview: float = 0.5            # [s] of plan time looked ahead for that
     preview_rate: float = 1.0       # [1/s] largest rate at which f falls for the preview
     fall_rate: float = 2.0          # [1/s] largest rate at which f falls

@@ -36,6 +36,8 @@ class ZmpShaping:
         self._arm = _ArmGeometry.of(model)
         self._vertices = np.asarray(polygon_vertices, float)
         self._band_box = _band_box(self._vertices, zmp_band)
+        # [m] base_link x of the wheels' axle (the polygon's back) and the casters' (its front)
+        self._axles = (float(self._vertices[:, 0].min()), float(self._vertices[:, 0].max()))
         # (x, y) float pairs (base_link [m], or [m/s, rad/s] for v)
         self._v_shaped: tuple | None = None
         self._zmp_predicted: tuple | None = None
@@ -51,6 +53,7 @@ class ZmpShaping:
         self.projected_reach = (0.0, 0.0)
         self.band_active = False        # the ZMP target was moved into the safety band
         self.stop_gate = 1.0            # share of the base motion toward an arm stop let through
+        self.traction_front = math.inf  # [m] the ZMP's x beyond which the wheels would slip
         self._arm_lower = model.limits.lower.tolist()
         self._arm_upper = model.limits.upper.tolist()
 
@@ -187,7 +190,8 @@ class ZmpShaping:
         pred_x = free_x + off_x + g00 * a_x + g01 * a_y
         pred_y = free_y + off_y + g10 * a_x + g11 * a_y
         self.predicted_zmp = (pred_x, pred_y)
-        band_x, band_y = self._inside_band(pred_x, pred_y)
+        self.traction_front = self._traction_front(com_x, float(com[2]), cfg)
+        band_x, band_y = self._inside_band(pred_x, pred_y, self.traction_front)
         self.band_active = (band_x, band_y) != (pred_x, pred_y)
         if self.band_active:
             a_x, a_y = _solve2(g00, g01, g10, g11, det, band_x - off_x - free_x,
@@ -268,9 +272,24 @@ class ZmpShaping:
         return (reach, math.atan2(y, x), (x * vx + y * vy) / reach,
                 (x * vy - y * vx) / (reach * reach), height, twist[2])
 
-    def _inside_band(self, x: float, y: float) -> tuple[float, float]:
-        """(x, y) [m] base_link moved into the support polygon shrunk by ``zmp_band``."""
+    def _traction_front(self, com_x: float, com_z: float, cfg: ControllerConfig) -> float:
+        """[m] base_link x the ZMP may reach before the wheels slip. The casters roll freely, so
+        the wheels carry all the horizontal force, ``W (x - x_com) / h`` with the ZMP at x,
+        on their axle's share of the load, ``W (x_c - x) / L``: within ``mu`` that puts x
+        behind ``(x_com + k x_c) / (1 + k)``, ``k = mu h / L`` (docs/zmp.md)."""
+        mu = cfg.traction_coefficient
+        if mu <= 0 or com_z <= 0:
+            return math.inf
+        x_w, x_c = self._axles
+        k = mu * com_z / (x_c - x_w)
+        return (com_x + k * x_c) / (1.0 + k)
+
+    def _inside_band(self, x: float, y: float, front: float = math.inf
+                     ) -> tuple[float, float]:
+        """(x, y) [m] base_link moved into the support polygon shrunk by ``zmp_band``, and
+        behind `front`."""
         x0, x1, w0, w1 = self._band_box
+        x = min(x, front)
         x = min(max(x, x0), x1)
         half = w0 + (w1 - w0) * (x - x0) / (x1 - x0) if x1 > x0 else w0
         return x, min(max(y, -half), half)

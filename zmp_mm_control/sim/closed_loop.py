@@ -53,6 +53,7 @@ class LoopLog:
     margin: list = field(default_factory=list)            # [m] true CoP to the polygon's edges
     base_pose: list = field(default_factory=list)         # x, y, yaw (ground truth)
     base_velocity: list = field(default_factory=list)     # v0, psi0_dot (ground truth)
+    wheel_velocity: list = field(default_factory=list)    # [rad/s] left, right (ground truth)
     base_command: list = field(default_factory=list)      # v0_cmd, psi0dot_cmd
     effort: list = field(default_factory=list)
     mode: list = field(default_factory=list)
@@ -215,6 +216,7 @@ class ClosedLoop:
                 log.margin.append(self.polygon.margin(state_cop_base(state, q))[0])
                 log.base_pose.append(obs.base_pose)
                 log.base_velocity.append(obs.base_velocity)
+                log.wheel_velocity.append(obs.wheel_velocity)
                 log.base_command.append([cmd.base_command.v0, cmd.base_command.psi0_dot])
                 log.effort.append(cmd.effort)
                 log.mode.append(cmd.mode)
