@@ -6,7 +6,8 @@ curve_around.yaml, payload_*.yaml). With the default controller (ZMP shaping, re
 speed scaling) each goal completes, the plant never reports a tip, the true CoP stays inside the
 support polygon at every tick, and the tool stays within 0.10 mm of the (scaled) reference
 while it accelerates (1.5x the measured; the issue's bound is 1 mm). Without the authority
-(the paper's controller with no speed scaling) some of them are lost: test_ablation counts.
+some of them are lost: no stability control tips on four, the paper's controller (eqs. 28-30,
+no shaping, no speed scaling) loses the tool on two (test_without_the_authority_*).
 """
 import time
 
@@ -52,3 +53,29 @@ def test_the_default_controller_survives(name):
     assert r['margin'] > MARGIN_FLOOR
     assert r['err_accel'] < TOOL_BOUND
     assert r['done'], 'the plan did not complete'
+
+
+# Measured in-process: no stability control tips at 3.39 / 3.11 / 3.22 s (and curve_around at
+# 7.33 s: left out, its fall takes a minute to simulate)
+TIPPED_WITHOUT_STABILITY = ['fast_sideways', 'fast_sideways_right', 'fast_loop']
+# ... and the paper's controller leaves the tool 1.6 m (fast_loop: the true CoP 0.7 mm past the
+# edge) and 2.8 mm (fast_diagonal) off its reference while accelerating
+LOST_BY_THE_PAPER = {'fast_loop': 1.0, 'fast_diagonal': 1.4e-3}   # [m] more than this
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', TIPPED_WITHOUT_STABILITY)
+def test_without_the_authority_no_stability_control_tips(name):
+    r = _run(name, stability=False)
+    print(f"\n{name}, no stability control: tip {r['tip']}, least true margin "
+          f"{r['margin'] * 1e3:.1f} mm")
+    assert r['tip'] is not None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', sorted(LOST_BY_THE_PAPER))
+def test_without_the_authority_the_paper_controller_loses_the_tool(name):
+    r = _run(name, zmp_shaping=False, speed_scaling=False)
+    print(f"\n{name}, the paper's controller: tool {r['err_accel'] * 1e3:.2f} mm accelerating, "
+          f"least true margin {r['margin'] * 1e3:.1f} mm")
+    assert r['err_accel'] > LOST_BY_THE_PAPER[name]
