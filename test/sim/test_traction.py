@@ -9,6 +9,7 @@ import pytest
 
 from zmp_mm_control.core.controller import ControllerConfig, WholeBodyController
 from zmp_mm_control.core.model import RobotModel
+from zmp_mm_control.sim.closed_loop import tracking_errors
 from zmp_mm_control.sim.scenario import first_tip, load_scenario, run_in_process
 
 G = 9.81
@@ -55,15 +56,13 @@ def _run(mu):
     loop.close()
     a = log.arrays()
     goal = a['t'] >= loop.goal_start
-    err = np.linalg.norm(a['ee_position'] - a['ref_position'], axis=1)
-    accel = np.linalg.norm(a['ref_acceleration'], axis=1) > 0.05
+    tool = tracking_errors(log, loop.dt, settle=loop.goal_start)['max_position_error_accel']
     # slip: a wheel's rim speed against its contact point's along the heading
     R, half = loop.model.wheel_radius, loop.model.wheel_gauge / 2.0
     v0, w = a['base_velocity'][:, 0], a['base_velocity'][:, 1]
     contact = np.stack([v0 - half * w, v0 + half * w], axis=1)       # [left, right]
     slip = np.abs(R * a['wheel_velocity'] - contact)[goal].max()
-    return (first_tip(log), float(a['margin'][goal].min()), float(err[goal & accel].max()),
-            float(slip), loop.follower.done)
+    return first_tip(log), float(a['margin'][goal].min()), tool, float(slip), loop.follower.done
 
 
 @pytest.mark.slow

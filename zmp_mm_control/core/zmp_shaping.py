@@ -53,7 +53,6 @@ class ZmpShaping:
         self.projected_reach = (0.0, 0.0)
         self.band_active = False        # the ZMP target was moved into the safety band
         self.stop_gate = 1.0            # share of the base motion toward an arm stop let through
-        self.traction_front = math.inf  # [m] the ZMP's x beyond which the wheels would slip
         self._arm_lower = model.limits.lower.tolist()
         self._arm_upper = model.limits.upper.tolist()
 
@@ -190,8 +189,8 @@ class ZmpShaping:
         pred_x = free_x + off_x + g00 * a_x + g01 * a_y
         pred_y = free_y + off_y + g10 * a_x + g11 * a_y
         self.predicted_zmp = (pred_x, pred_y)
-        self.traction_front = self._traction_front(com_x, float(com[2]), cfg)
-        band_x, band_y = self._inside_band(pred_x, pred_y, self.traction_front)
+        band_x, band_y = self._inside_band(pred_x, pred_y,
+                                           self._traction_front(com_x, float(com[2]), cfg))
         self.band_active = (band_x, band_y) != (pred_x, pred_y)
         if self.band_active:
             a_x, a_y = _solve2(g00, g01, g10, g11, det, band_x - off_x - free_x,
