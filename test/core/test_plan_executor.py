@@ -1,9 +1,19 @@
 """core.plan_executor: a plan waits for its start stamp, executes, is done at its end; an
-abort holds at rest where the tool was; a second plan preempts at its own stamp."""
+abort holds at rest where the tool was; a second plan preempts at its own stamp; a plan from
+rest waits until the robot has settled (or at most settle_timeout)."""
 import numpy as np
 import pytest
 
-from zmp_mm_control.core.plan_executor import ABORTED, DONE, EXECUTING, IDLE, WAITING, PlanExecutor
+from zmp_mm_control.core.plan_executor import (
+    ABORTED,
+    DONE,
+    EXECUTING,
+    IDLE,
+    SETTLING,
+    WAITING,
+    PlanExecutor,
+    settle_error,
+)
 from zmp_mm_control.core.sampled_trajectory import SampledTrajectory, sample_plan
 from zmp_mm_control.core.speed_scaling import SpeedScalingConfig, StabilitySignals
 from zmp_mm_control.core.trajectory import Limits, ReferenceSample, Waypoint, plan
@@ -13,6 +23,8 @@ DT_NS = 1_000_000
 DOWN = np.array([0.0, 1.0, 0.0, 0.0])
 LIMITS = Limits(0.25, 1.0, 50.0, 0.5, 2.0, 50.0)
 FREE = StabilitySignals()
+# the tests of timing and preemption: no wait for the robot to settle (tested at the end)
+NO_SETTLE = SpeedScalingConfig(settle_timeout=0.0)
 
 
 def line(start=(0.6, 0.0, 0.95), offset=(0.2, 0.0, 0.0)):
@@ -22,7 +34,7 @@ def line(start=(0.6, 0.0, 0.95), offset=(0.2, 0.0, 0.0)):
 
 
 def test_idle_gives_no_reference():
-    ex = PlanExecutor()
+    ex = PlanExecutor(NO_SETTLE)
     assert ex.reference(0, FREE, DT) is None
     p = ex.progress()
     assert (p.state, p.start_ns, p.plan_time, p.duration, p.speed_scaling, p.scaling_reason,
@@ -31,7 +43,7 @@ def test_idle_gives_no_reference():
 
 def test_waiting_then_executing_at_the_stamp_then_done():
     traj = line()
-    ex = PlanExecutor()
+    ex = PlanExecutor(NO_SETTLE)
     start = 5 * 10**9
     ex.receive(traj, start)
     t = 5 * 10**9 - 10 * DT_NS
@@ -76,7 +88,7 @@ def test_waiting_then_executing_at_the_stamp_then_done():
 
 def test_abort_holds_at_rest_where_the_tool_was():
     traj = line()
-    ex = PlanExecutor()
+    ex = PlanExecutor(NO_SETTLE)
     ex.receive(traj, 0)
     for k in range(400):
         ref = ex.reference(k * DT_NS, FREE, DT)
@@ -103,7 +115,7 @@ def test_abort_holds_at_rest_where_the_tool_was():
 
 
 def test_abort_discards_a_waiting_plan():
-    ex = PlanExecutor()
+    ex = PlanExecutor(NO_SETTLE)
     ex.receive(line(), 10**9)
     ex.abort('stale inputs: zmp')
     assert ex.progress().state == ABORTED
@@ -113,7 +125,7 @@ def test_abort_discards_a_waiting_plan():
 
 def test_a_second_plan_preempts_at_its_stamp():
     first, second = line(), line(offset=(0.0, 0.2, 0.1))
-    ex = PlanExecutor()
+    ex = PlanExecutor(NO_SETTLE)
     ex.receive(first, 0)
     for k in range(300):
         ex.reference(k * DT_NS, FREE, DT)
@@ -134,7 +146,7 @@ def test_a_second_plan_preempts_at_its_stamp():
 
 
 def test_progress_reports_the_scaling_and_a_stall_aborts():
-    cfg = SpeedScalingConfig(stall_timeout=0.5)
+    cfg = SpeedScalingConfig(stall_timeout=0.5, settle_timeout=0.0)
     ex = PlanExecutor(cfg)
     ex.receive(line(), 0)
     span = cfg.margin_slow - cfg.margin_stop
@@ -166,7 +178,7 @@ def test_a_late_preempting_plan_joins_at_the_plan_time_of_now():
     its start (2.75 mm behind at 0.25 m/s: a step of the reference). A late plan from rest
     starts at its beginning: the held pose, at rest (a late start, no step)."""
     first = line(offset=(0.4, 0.0, 0.0))
-    ex = PlanExecutor()
+    ex = PlanExecutor(NO_SETTLE)
     ex.receive(first, 0)
     for k in range(800):
         ex.reference(k * DT_NS, FREE, DT)
@@ -190,3 +202,88 @@ def test_a_late_preempting_plan_joins_at_the_plan_time_of_now():
     ref = ex.reference(30011 * DT_NS, FREE, DT)
     assert ex.started and ex.progress().sample_time == 0.0
     assert np.allclose(ref.position, held.position, atol=1e-12) and ref.is_at_rest()
+
+
+MOVING = StabilitySignals(base_speed=0.05)
+
+
+def run_until_started(ex, signals_at, t0_ns, limit=20_000):
+    """Ticks from t0 until the plan starts; returns (ticks, the first reference)."""
+    for k in range(limit):
+        ref = ex.reference(t0_ns + k * DT_NS, signals_at(k), DT)
+        if ex.started:
+            return k, ref
+        assert ex.progress().state == WAITING
+    raise AssertionError('the plan never started')
+
+
+def test_a_plan_from_rest_waits_until_the_robot_has_settled():
+    cfg = SpeedScalingConfig()
+    ex = PlanExecutor(cfg)
+    traj = line()
+    ex.receive(traj, 0)
+    # moving for 1 s, then calm: it starts settle_time after the calm began, not before
+    ticks, first = run_until_started(ex, lambda k: MOVING if k < 1000 else FREE, 0)
+    # (the tick that completes settle_time of calm is the first of the plan)
+    assert ticks == 1000 + round(cfg.settle_time / DT) - 1
+    assert np.allclose(first.position, traj.sample(0.0).position, atol=1e-12)
+    assert ex.progress().settle == f'settled after {(ticks + 1) * DT:.3f} s'
+    assert ex.progress().reason == ''
+
+
+@pytest.mark.parametrize('signals', [
+    StabilitySignals(zmp_settle_error=0.0031), StabilitySignals(base_speed=0.011),
+    StabilitySignals(base_yaw_rate=0.021), StabilitySignals(zmp_settle_error=float('inf'))],
+    ids=['zmp', 'speed', 'yaw_rate', 'no_zmp'])
+def test_each_unsettled_signal_holds_the_start_until_the_timeout(signals):
+    cfg = SpeedScalingConfig()
+    ex = PlanExecutor(cfg)
+    ex.receive(line(), 0)
+    seen = []
+
+    def at(k):
+        seen.append(ex.progress().reason)
+        return signals
+    ticks, _ = run_until_started(ex, at, 0)
+    # each tick's reason while it waited is the settling one (the first tick's is before it)
+    assert set(seen[1:]) == {SETTLING}
+    assert ticks == round(cfg.settle_timeout / DT) - 1
+    assert ex.progress().settle.startswith('started unsettled after 5 s')
+
+
+def test_just_within_every_bound_is_settled():
+    cfg = SpeedScalingConfig()
+    calm = StabilitySignals(zmp_settle_error=cfg.settle_zmp, base_speed=cfg.settle_speed,
+                            base_yaw_rate=cfg.settle_yaw_rate)
+    ex = PlanExecutor(cfg)
+    for k in range(400):            # calm long before the plan comes: it starts at its stamp
+        ex.reference(k * DT_NS, calm, DT)
+    ex.receive(line(), 400 * DT_NS)
+    ticks, _ = run_until_started(ex, lambda k: calm, 400 * DT_NS)
+    assert ticks == 0
+
+
+def test_a_preempting_plan_does_not_wait():
+    ex = PlanExecutor(SpeedScalingConfig())
+    ex.receive(line(), 0)
+    run_until_started(ex, lambda k: FREE, 0)
+    ex.receive(line(offset=(0.0, 0.2, 0.0)), 50 * DT_NS)
+    for k in range(1, 60):
+        ex.reference(k * DT_NS, MOVING, DT)
+        if ex.started:
+            break
+    assert ex.started and k == 50 and ex.progress().start_ns == 50 * DT_NS
+
+
+def test_settle_error_is_the_planar_distance_and_unknown_is_unsettled():
+    assert settle_error((0.203, 0.004, 0.0), (0.2, 0.0)) == pytest.approx(0.005, abs=1e-12)
+    assert settle_error(None, (0.2, 0.0)) == float('inf')
+    assert settle_error((float('nan'), 0.0), (0.2, 0.0)) == float('inf')
+    assert settle_error(None, None) == 0.0      # no shaping: the base alone decides
+
+
+def test_settle_parameters_are_checked():
+    with pytest.raises(ValueError, match='settle_timeout must be a finite number >= 0'):
+        SpeedScalingConfig(settle_timeout=-1.0).validate()
+    with pytest.raises(ValueError, match='settle_zmp must be a finite number > 0'):
+        SpeedScalingConfig(settle_zmp=0.0).validate()

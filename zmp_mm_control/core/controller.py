@@ -249,6 +249,11 @@ class WholeBodyController:
         return self.shaping.predicted_zmp
 
     @property
+    def zmp_goal(self) -> tuple | None:
+        """The ZMP the shaping holds now (base_link [m]; None without shaping)."""
+        return self.shaping.goal
+
+    @property
     def projected_reach(self) -> tuple:
         return self.shaping.projected_reach
 

@@ -155,5 +155,12 @@ SPEED_SCALING: dict[str, Param | None] = {
         ('stall_timeout', 's', 'a plan that advanced less than stall_level times this in '
          'the last stall_timeout is aborted (stalled or crawling)'),
         ('stall_level', '-', 'see stall_timeout'),
+        ('settle_zmp', 'm', 'a plan from rest waits until the observed ZMP is this close to '
+         "the shaping's target ..."),
+        ('settle_speed', 'm/s', '... the base slower than this ...'),
+        ('settle_yaw_rate', 'rad/s', '... and turning slower than this ...'),
+        ('settle_time', 's', '... for this long'),
+        ('settle_timeout', 's', 'it waits at most this long, then starts unsettled; 0: no '
+         'wait'),
     )
 }

@@ -4,16 +4,21 @@ The policy, without ROS: a plan received with its start time waits until sim tim
 then replaces the one executing (a preemption; received after its start time, it joins at the
 plan time of now); a plan done leaves the tool held at its final
 pose; ``abort(reason)`` (the plant reports a tip, the scaling stalled) stops following and holds.
+A plan from rest waits, past its start time, until the robot has settled (the speed scaling
+config's ``settle_*``): a goal sent while the ZMP still moves (after start-up, after a stop)
+would meet its first pulse off ZMP_des and start the base's slow oscillation again.
 ``reference(t, signals, dt)`` returns the tick's reference, or None: hold where the tool is.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from .speed_scaling import Plan, PlanFollower, SpeedScalingConfig, StabilitySignals
 from .trajectory import ReferenceSample
 
 IDLE, WAITING, EXECUTING, DONE, ABORTED = 'idle', 'waiting', 'executing', 'done', 'aborted'
+SETTLING = 'waiting for the robot to settle (ZMP at its target, base at rest)'
 
 
 @dataclass(frozen=True)
@@ -28,6 +33,20 @@ class PlanProgress:
     time_lost: float            # [s] sim time spent beyond plan time
     reason: str = ''            # why it was aborted
     sample_time: float = 0.0    # [s] plan time of the last reference returned (/reference)
+    settle: str = ''            # how the plan from rest started (settled after ... s, or not)
+    pending_ns: int | None = None  # the start stamp of the plan waiting to start
+
+
+def settle_error(zmp, target) -> float:
+    """[m] the observed ZMP's distance from the shaping's target (base_link, x and y): inf
+    for a ZMP not known or not finite (off the ground), 0 without a target (no shaping)."""
+    if target is None:
+        return 0.0
+    if zmp is None:
+        return math.inf
+    dx, dy = float(zmp[0]) - float(target[0]), float(zmp[1]) - float(target[1])
+    d = math.hypot(dx, dy)
+    return d if math.isfinite(d) else math.inf
 
 
 class PlanExecutor:
@@ -43,10 +62,38 @@ class PlanExecutor:
         self._halted = False       # aborted: the follower is not stepped until a plan starts
         self._sample_time = 0.0    # [s] plan time of the last reference returned
         self.started = False       # True on the tick a plan began (the caller resets loops)
+        self._calm = 0.0           # [s] the robot has been settled this long
+        self._waited = 0.0         # [s] the pending plan has waited this long past its start
+        self.settle_note = ''      # how the last plan from rest started
+
+    def _settled(self, signals: StabilitySignals, dt: float) -> bool:
+        """Counts the time the signals have been calm; True once long enough, or once the
+        pending plan has waited settle_timeout (it then starts unsettled)."""
+        cfg = self.scaling_config
+        if cfg.settle_timeout <= 0:
+            return True
+        self._waited += dt
+        if self._calm >= cfg.settle_time - 1e-9:
+            self.settle_note = f'settled after {self._waited:.3f} s'
+            return True
+        if self._waited >= cfg.settle_timeout - 1e-9:
+            self.settle_note = (f'started unsettled after {cfg.settle_timeout:g} s '
+                                f'(ZMP {signals.zmp_settle_error * 1e3:.1f} mm from its target, '
+                                f'base {signals.base_speed:.3f} m/s, '
+                                f'{signals.base_yaw_rate:.3f} rad/s)')
+            return True
+        return False
+
+    def _count_calm(self, signals: StabilitySignals, dt: float) -> None:
+        cfg = self.scaling_config
+        calm = (signals.zmp_settle_error <= cfg.settle_zmp and signals.base_speed <=
+                cfg.settle_speed and signals.base_yaw_rate <= cfg.settle_yaw_rate)
+        self._calm = self._calm + dt if calm else 0.0
 
     def receive(self, trajectory: Plan, start_ns: int) -> None:
         """A plan [Trajectory-like: duration, sample, sample_many] that starts at `start_ns`."""
         self._pending = (int(start_ns), trajectory)
+        self._waited, self.settle_note = 0.0, ''
         if self._state != EXECUTING:
             self._state = WAITING
 
@@ -63,7 +110,12 @@ class PlanExecutor:
                   ) -> ReferenceSample | None:
         """The reference for the tick at sim time t_ns, or None (hold the present pose)."""
         self.started = False
-        if self._pending is not None and t_ns >= self._pending[0]:
+        self._count_calm(signals, dt)
+        due = self._pending is not None and t_ns >= self._pending[0]
+        if due and self._state != EXECUTING and not self._settled(signals, dt):
+            due, self._reason = False, SETTLING     # what was followed goes on being held
+        if due:
+            assert self._pending is not None
             preempting = self._state == EXECUTING
             self._start_ns, trajectory = self._pending
             self._pending = None
@@ -101,4 +153,5 @@ class PlanExecutor:
             speed_scaling=f.scaling.f if f is not None else 1.0,
             scaling_reason=f.scaling.reason if f is not None else '',
             time_lost=f.scaling.time_lost if f is not None else 0.0,
-            reason=self._reason, sample_time=self._sample_time)
+            reason=self._reason, sample_time=self._sample_time, settle=self.settle_note,
+            pending_ns=None if self._pending is None else self._pending[0])

@@ -60,6 +60,13 @@ class SpeedScalingConfig:
     time_constant: float = 0.05     # [s] f's approach to its target inside those bounds
     stall_timeout: float = 10.0     # [s] the plan advanced less than stall_level times this
     stall_level: float = 0.05       # [-] in the last stall_timeout: it is stalled (a crawl too)
+    # A plan from rest waits until the robot has settled: the ZMP within settle_zmp of the
+    # shaping's target and the base slower than these, for settle_time; at most settle_timeout
+    settle_zmp: float = 0.003       # [m]
+    settle_speed: float = 0.01      # [m/s]
+    settle_yaw_rate: float = 0.02   # [rad/s]
+    settle_time: float = 0.3        # [s]
+    settle_timeout: float = 5.0     # [s] then it starts unsettled (and says so); 0: no wait
 
     def validate(self) -> None:
         for f in fields(self):
@@ -69,10 +76,11 @@ class SpeedScalingConfig:
                     raise ValueError(f'speed scaling parameter enabled must be a boolean, '
                                      f'got {v!r}')
                 continue
+            low = 'settle_timeout' == f.name     # 0 turns the wait off
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or v <= 0:
-                raise ValueError(f'speed scaling parameter {f.name} must be a finite number > 0, '
-                                 f'got {v!r}')
+                    or v < 0 or (v == 0 and not low):
+                raise ValueError(f'speed scaling parameter {f.name} must be a finite number '
+                                 f"{'>= 0' if low else '> 0'}, got {v!r}")
         for slow, stop in (('margin_stop', 'margin_slow'), ('reach_slow', 'reach_stop'),
                            ('bearing_slow', 'bearing_stop'),
                            ('joint_limit_stop', 'joint_limit_slow')):
@@ -91,6 +99,10 @@ class StabilitySignals:
     reach: float = 0.0                 # [m] projected change of the tool's reach (signed)
     bearing: float = 0.0               # [rad] projected change of its bearing (signed)
     joint_limit: float = math.inf      # [rad] least projected slack of an arm joint to a limit
+    # whether the robot has settled, for a plan that starts from rest (core/plan_executor.py):
+    zmp_settle_error: float = 0.0      # [m] observed ZMP from the shaping's target (inf: none)
+    base_speed: float = 0.0            # [m/s] |forward velocity| of the base
+    base_yaw_rate: float = 0.0         # [rad/s] |yaw rate| of the base
 
 
 def joint_limit_slack(position, velocity, lower, upper, deceleration: float) -> float:

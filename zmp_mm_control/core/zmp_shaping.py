@@ -56,6 +56,11 @@ class ZmpShaping:
         self._arm_lower = model.limits.lower.tolist()
         self._arm_upper = model.limits.upper.tolist()
 
+    @property
+    def goal(self) -> tuple | None:
+        """The ZMP it holds now, on its way to the target (base_link [m]); None when off."""
+        return None if self._v_shaped is None else self._zmp_goal
+
     def set_band(self, zmp_band: float) -> None:
         """The safety band [m] the predicted ZMP is kept inside the support polygon by."""
         self._band_box = _band_box(self._vertices, zmp_band)
