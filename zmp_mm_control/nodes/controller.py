@@ -50,7 +50,7 @@ from ..core.controller import (
 from ..core.input_sync import REPEAT, InputSync
 from ..core.model import JOINT_NAMES, RobotModel, yaw_from_quaternion
 from ..core.parameter_tables import CONTROLLER, SPEED_SCALING
-from ..core.plan_executor import EXECUTING, PlanExecutor
+from ..core.plan_executor import EXECUTING, PlanExecutor, settle_error
 from ..core.sampled_trajectory import PlanSamples, SampledTrajectory
 from ..core.speed_scaling import SpeedScalingConfig, StabilitySignals, joint_limit_slack
 from ..core.supervisor import IdleHold, OverrideWatch, StaleZmpStop, TipLatch, label
@@ -531,7 +531,10 @@ class ControllerNode(Node):
         slack = joint_limit_slack(obs.arm_position, obs.arm_velocity, lim.lower, lim.upper,
                                   cfg.joint_limit_deceleration)
         return StabilitySignals(zmp_margin=margin, reach=self.core.projected_reach[0],
-                                bearing=self.core.projected_reach[1], joint_limit=slack)
+                                bearing=self.core.projected_reach[1], joint_limit=slack,
+                                zmp_settle_error=settle_error(zmp, self.core.zmp_goal),
+                                base_speed=abs(float(obs.base_velocity[0])),
+                                base_yaw_rate=abs(float(obs.base_velocity[1])))
 
     def _safe_mode(self, obs: Observation, dt: float) -> Command:
         """After a tip: wheels braked; the arm gravity-compensated and damped ('hold') or only
@@ -630,6 +633,8 @@ class ControllerNode(Node):
             'plan_time': f'{progress.plan_time:.4f}',
             'plan_duration': f'{progress.duration:.4f}',
             'plan_reason': progress.reason,
+            'plan_pending': '' if progress.pending_ns is None else str(progress.pending_ns),
+            'plan_settle': progress.settle,
             'speed_scaling': f'{progress.speed_scaling:.4f}',
             'scaling_reason': progress.scaling_reason or 'none',
             'time_lost': f'{progress.time_lost:.4f}',

@@ -38,6 +38,7 @@ from ..core.goal_validation import (
     validate_goal,
 )
 from ..core.model import ARM_JOINTS, RobotModel, yaw_from_quaternion
+from ..core.plan_executor import SETTLING
 from ..core.sampled_trajectory import sample_plan
 from ..core.supervisor import TipLatch
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
@@ -160,6 +161,7 @@ class _ActiveGoal:
         self.start_ns = verdict.start_ns
         self.end_ns = verdict.start_ns + int(round(verdict.trajectory.duration * 1e9))
         self.started = False
+        self.settling = False      # said on /trajectory_status that it waits for the robot
 
     def sample(self, t_ns: int) -> ReferenceSample:
         return self.trajectory.sample((t_ns - self.start_ns) / 1e9)
@@ -351,6 +353,11 @@ class TrajectoryGenerator(Node):
                 # a controller that restarted does not resume a plan: it holds
                 self._abort(active, 'the controller no longer follows this plan (it '
                             'restarted?): holding', t)
+            pending = self.pending
+            if pending is not None and v.get('plan_reason') == SETTLING and \
+                    v.get('plan_pending') == str(pending.start_ns) and not pending.settling:
+                pending.settling = True      # said once: the goal waits for the robot
+                self._status(ACCEPTED, pending, Code.OK, SETTLING, stamp_ns=t)
             if start is None:
                 continue
             state = v.get('plan_state', '')
@@ -365,7 +372,9 @@ class TrajectoryGenerator(Node):
                 continue
             if not goal.started and state in ('executing', 'done'):
                 goal.started = True
-                self._status(EXECUTING, goal, Code.OK, goal.verdict.reason, stamp_ns=t)
+                settle = v.get('plan_settle', '')
+                reason = '; '.join(r for r in (goal.verdict.reason, settle) if r)
+                self._status(EXECUTING, goal, Code.OK, reason, stamp_ns=t)
             if state == 'done':
                 self._finish(goal, SUCCEEDED, 'final waypoint reached (time lost to speed '
                              f"scaling {float(v.get('time_lost', 0)):.3f} s)", t)
