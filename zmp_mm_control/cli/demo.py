@@ -47,11 +47,10 @@ def parser() -> argparse.ArgumentParser:
                          'output/<date>_<scenario>)')
     ap.add_argument('--duration', type=float, default=None, metavar='S',
                     help='stop after this much sim time [s] (default: the goal plus 1 s)')
-    ap.add_argument('--settle', type=float, default=2.0, metavar='S',
-                    help='the robot holds this long [s sim time] before the goal is sent: the '
-                         'DOBs converge and the ZMP reaches ZMP_des from where the start pose '
-                         'puts it (default: 2.0; a goal at 0.6 s met the first 1 m/s^2 peak '
-                         'with the ZMP still 9 mm off)')
+    ap.add_argument('--settle', type=float, default=0.0, metavar='S',
+                    help='hold this long [s sim time] before the goal is sent (default: 0, '
+                         'as soon as the graph is up: the controller starts a goal from rest '
+                         'only once the ZMP has settled at ZMP_des, speed_scaling.settle_*)')
     ap.add_argument('--no-stability', action='store_true',
                     help="stability controller off: the base follows the reference's "
                          'feed-forward only (eqs. 28-30 without the ZMP terms)')
