@@ -10,6 +10,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from zmp_mm_control.paths import config_path
 from zmp_mm_control.ros.common import stamp_to_ns
 
+# the settle gate off, for tests of the plan hand-over's own timing (the gate has its own test)
+NO_SETTLE = {'speed_scaling.settle_timeout': 0.0}
+
 
 def ns(msg):
     return stamp_to_ns(msg.header.stamp)
@@ -140,6 +143,7 @@ class _Feed:
             Parameter('scenario', value='paper')])
         self.controllers, self.sent, self.steps = [], [], []
         self.references, self.statuses, self.logs = [], [], []
+        self.zmp_x = 0.2           # [m] the fixed ZMP fed (base_link x), 0.2 = ZMP_des
         for i, mode in enumerate(modes):
             c = ControllerNode(context=context, cli_args=[
                 '--ros-args', '--params-file', str(config_path('controller.yaml')),
@@ -181,7 +185,7 @@ class _Feed:
         from geometry_msgs.msg import PointStamped
         zmp, com = PointStamped(), PointStamped()
         zmp.header.stamp = com.header.stamp = self.plant._js_msg.header.stamp
-        zmp.point.x, com.point.x, com.point.z = 0.2, 0.2, 0.43
+        zmp.point.x, com.point.x, com.point.z = self.zmp_x, 0.2, 0.43
         return [('_on_state', self.plant._js_msg), ('_on_odom', self.plant._odom_msg),
                 ('_on_zmp', zmp), ('_on_com', com)]
 
@@ -328,7 +332,7 @@ def test_the_plan_is_followed_and_published_as_reference(feed_context):
     """A 5 cm plan handed over on /planned_trajectory, starting 150 ms ahead (speed scaling
     off: f = 1): waiting until its stamp, then /reference each tick equal to the plan at the
     plan time reached (time_from_start), done at its end; /controller/status reports it."""
-    f = _Feed(feed_context, ['lockstep'], extra={'speed_scaling.enabled': False})
+    f = _Feed(feed_context, ['lockstep'], extra={'speed_scaling.enabled': False, **NO_SETTLE})
     (c,) = f.controllers
     for _ in range(5):
         f.step()
@@ -383,10 +387,44 @@ def test_the_plan_is_followed_and_published_as_reference(feed_context):
     f.close()
 
 
+def test_a_plan_from_rest_waits_for_the_robot_to_settle(feed_context):
+    """A ZMP fed 80 mm off ZMP_des: the plan waits past its stamp with the reason SETTLING
+    and its stamp pending on /controller/status, the tool held, and starts at its beginning
+    once settle_timeout (0.4 s here) has passed, saying it started unsettled."""
+    from zmp_mm_control.core.plan_executor import SETTLING
+    f = _Feed(feed_context, ['lockstep'], extra={'speed_scaling.enabled': False,
+                                                 'speed_scaling.settle_timeout': 0.4})
+    f.zmp_x = 0.28
+    (c,) = f.controllers
+    for _ in range(5):
+        f.step()
+    position, quaternion = f.tool()
+    traj = line_from(position, quaternion, (0.05, 0.0, 0.0))
+    start = f.plant.sim_time_ns + 50_000_000
+    c._on_plan(plan_msg(traj, start))
+    for _ in range(int(round((0.05 + 0.4 + 0.2) * 1000))):
+        f.step()
+    refs = f.references[0]
+    moving = [r for r in refs if r[3].any()]
+    # held at rest (plan time 0) until the timeout, then the plan from its beginning
+    assert moving, 'the plan never started'
+    first = moving[0][0]
+    assert start + 400_000_000 <= first <= start + 402_000_000, (first - start) / 1e9
+    assert all(r[1] == 0.0 and not r[3].any() for r in refs if r[0] < first - 1_000_000)
+    waiting = [v for st, v in f.statuses[0] if start < st < first - 1_000_000]
+    assert waiting and all(v['plan_reason'] == SETTLING and v['plan_pending'] == str(start)
+                           for v in waiting), waiting[:1]
+    after = [v for st, v in f.statuses[0] if st > first]
+    # (the fixed ZMP never follows the base, which drives off to move it: not settled)
+    assert after and after[-1]['plan_settle'].startswith(
+        'started unsettled after 0.4 s (ZMP '), after[-1]['plan_settle']
+    f.close()
+
+
 def test_a_malformed_plan_is_dropped_counted_and_logged(feed_context):
     """Plans the controller cannot follow are dropped with an error line naming what is
     wrong and counted in dropped_inputs; the plan executing goes on."""
-    f = _Feed(feed_context, ['lockstep'])
+    f = _Feed(feed_context, ['lockstep'], extra=NO_SETTLE)
     (c,) = f.controllers
     f.step()
     position, quaternion = f.tool()
@@ -429,7 +467,7 @@ def test_a_tip_reported_by_the_plant_latches_the_safe_mode(feed_context, respons
     """/plant/status tipped: the plan aborted, the wheels braked, the arm held (gravity
     compensated and damped) or limp (damped only); plans after it are ignored."""
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-    f = _Feed(feed_context, ['lockstep'], extra={'tip_response': response})
+    f = _Feed(feed_context, ['lockstep'], extra={'tip_response': response, **NO_SETTLE})
     (c,) = f.controllers
     f.step()
     position, quaternion = f.tool()
