@@ -50,9 +50,15 @@ REALTIME_1KHZ_ARGS = [arg for node, params in REALTIME_1KHZ.items()
 
 
 def start_run(graph, realtime: bool, extra: dict | None = None, skip=(), record=None,
-              remaps: dict | None = None, **options):
-    """Start the run's node graph (graph.py) as separate processes; returns the specs."""
+              remaps: dict | None = None, settle: bool = False, **options):
+    """Start the run's node graph (graph.py) as separate processes; returns the specs.
+
+    `settle` False turns the controller's settle gate off: these tests send their goal soon
+    after start-up and time their faults from it (the gate would hold it ~3 s of sim time,
+    a minute of wall at the slow real-time factors; it has tests of its own)."""
     extra = {k: dict(v) for k, v in (extra or {}).items()}
+    if not settle:
+        extra.setdefault('controller', {}).setdefault('speed_scaling.settle_timeout', 0.0)
     if realtime:
         for node, params in REALTIME_1KHZ.items():
             for name, value in params.items():

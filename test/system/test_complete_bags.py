@@ -21,12 +21,15 @@ from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from zmp_mm_control.bag.reader import BagReader
+from zmp_mm_control.core.plan_executor import SETTLING
 from zmp_mm_control.graph import GraphOptions, recorded_topics
 
 ROOT = Path(__file__).resolve().parents[2]
 # 3 s ahead: on a loaded machine the recorder's match to the goal's writer took until 1.44 s
 GOAL_STAMP_NS = 3_000_000_000
-DURATION = 3.8            # [s sim] the 5 cm goal runs from 3.0 s to ~3.45 s
+# [s sim] the 5 cm goal is due at 3.0 s; the controller starts it once the robot has settled
+# (core/plan_executor.py, ~3.5 s after start-up) and it takes ~0.45 s
+DURATION = 5.0
 DT_NS = 1_000_000
 # published on wall-clock timers: their number of messages differs from run to run
 WALL_TIMED = ('/plant/status', '/controller/status', '/zmp_observer/status', '/diagnostics')
@@ -149,10 +152,13 @@ def test_two_lockstep_runs_give_the_same_bag(ros_domain, tmp_path):
         mb, db = deduplicated(b[topic])
         sa = stamps(ma)
         if topic == '/trajectory_status':
-            # accepted (stamp: the sim time the goal arrived), executing, succeeded
+            # accepted (stamp: the sim time the goal arrived), accepted again while it waits
+            # for the robot to settle, executing, succeeded
             va = [status_values(deserialize_message(m, DiagnosticArray)) for m in ma]
             vb = [status_values(deserialize_message(m, DiagnosticArray)) for m in mb]
-            assert [v['state'] for v in va] == ['accepted', 'executing', 'succeeded'], va
+            assert [v['state'] for v in va] == ['accepted', 'accepted', 'executing',
+                                                'succeeded'], va
+            assert va[1]['reason'] == SETTLING and 'settled after' in va[2]['reason'], va
             assert va == vb
             assert ma[1:] == mb[1:]
             report.append(f'{topic}: {len(ma)} statuses equal (the accepted one stamped '
