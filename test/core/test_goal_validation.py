@@ -1,5 +1,6 @@
 """core.goal_validation: every rejection code with its reason, and accepted goals' plans."""
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -52,7 +53,6 @@ def verdict_of(g, workspace, **kw):
 
 def test_workspace_comes_from_the_urdf(workspace):
     assert workspace.shoulder_height == pytest.approx(0.60)
-    assert workspace.shoulder_forward == pytest.approx(0.20)
     assert workspace.reach == pytest.approx(0.95)      # 0.40 + 0.40 + 0.15
     assert workspace.max_height == pytest.approx(0.60 + 0.95 - 0.05)
 
@@ -79,9 +79,10 @@ TARGET = tuple(HOME + [0.2, 0.0, 0.0])
      'point 0'),
     (goal(point((0.6, 0.0, 1.6))), Code.OUT_OF_REACH_HEIGHT, 'z = 1.600 m'),
     (goal(point((0.6, 0.0, 0.01))), Code.OUT_OF_REACH_HEIGHT, 'z = 0.010 m'),
-    (goal(point((0.6, 0.95, 0.95))), Code.OUT_OF_REACH_HORIZONTAL, 'lateral offset +0.950'),
-    (goal(point((0.6, 0.0, 0.95)), point((0.6, -1.0, 0.95))), Code.OUT_OF_REACH_HORIZONTAL,
-     'point 1'),
+    (goal(point((6.0, 8.1, 0.95))), Code.OUT_OF_REACH_HORIZONTAL,
+     'point 0: 10.080 m from the base at (0.000, 0.000) m'),
+    (goal(point((0.6, 0.0, 0.95)), point((-10.5, 0.0, 0.95))), Code.OUT_OF_REACH_HORIZONTAL,
+     'point 1: 10.500 m'),
     (goal(point((1.6, 0.0, 0.95), t=1.0)), Code.INFEASIBLE_TIMING, '1 s given'),
     (goal(point(TARGET, t=1.0), stamp=NOW - 2 * 10**9), Code.STAMP_IN_PAST, 'lies in the past'),
     (goal(point(TARGET), stamp=NOW - 20 * 10**9), Code.STAMP_IN_PAST, 'lies in the past'),
@@ -110,20 +111,30 @@ def test_quaternion_tolerance_is_a_parameter(workspace):
     assert verdict_of(g, workspace, quaternion_tolerance=1e-4).code == Code.INVALID_QUATERNION
 
 
-def test_forward_motion_is_free_but_lateral_motion_spends_the_reach(workspace):
-    # 3 m forward: the base follows along its heading
-    assert verdict_of(goal(point((3.6, 0.0, 0.95))), workspace).accepted
-    # the same lateral offset with the base turned by 90 degrees is forward motion
+@pytest.mark.parametrize('target', [
+    (3.6, 0.0, 0.95),       # ahead
+    (0.6, 2.0, 0.95),       # 2 m to the left: the base turns toward it
+    (0.6, -2.0, 0.95),      # ... to the right
+    (-1.4, 0.0, 0.95),      # 2 m behind
+    (-0.9, 1.5, 0.95),      # behind to the left
+])
+def test_goals_anywhere_on_the_floor_are_in_reach(target, workspace):
+    """The base turns and drives: only the height and the distance limit bound a goal."""
+    v = verdict_of(goal(point(target)), workspace)
+    assert v.accepted, v.reason
     turned = context(base=(0.0, 0.0, math.pi / 2),
                      state=ReferenceSample.at_rest((0.0, 0.6, 0.95), DOWN))
-    assert verdict_of(goal(point((0.0, 3.6, 0.95))), workspace, ctx=turned).accepted
-    assert not verdict_of(goal(point((3.6, 0.0, 0.95))), workspace, ctx=turned).accepted
-    # lateral limit: sqrt(0.9^2 - 0.35^2 - 0.4^2) = 0.73 m from the base axis
-    ws_ok = check_workspace([Waypoint(np.array([0.6, 0.72, 0.95]), np.array(DOWN))], HOME,
-                            (0, 0, 0), workspace)
-    ws_bad = check_workspace([Waypoint(np.array([0.6, 0.74, 0.95]), np.array(DOWN))], HOME,
-                             (0, 0, 0), workspace)
-    assert ws_ok == [] and [p.code for p in ws_bad] == [Code.OUT_OF_REACH_HORIZONTAL]
+    assert verdict_of(goal(point(target)), workspace, ctx=turned).accepted
+
+
+def test_the_distance_limit_is_from_the_base_and_a_parameter(workspace):
+    near = replace(workspace, max_distance=2.0)
+    at = [Waypoint(np.array([1.0, 2.0 - 1e-3, 0.95]), np.array(DOWN))]
+    beyond = [Waypoint(np.array([1.0, 2.0 + 1e-3, 0.95]), np.array(DOWN))]
+    assert check_workspace(at, (1.0, 0.0, 0.3), near) == []
+    bad = check_workspace(beyond, (1.0, 0.0, 0.3), near)
+    assert [p.code for p in bad] == [Code.OUT_OF_REACH_HORIZONTAL]
+    assert 'within 2 m of it (workspace.max_distance)' in bad[0].reason
 
 
 def test_accepted_goal_starts_now_or_at_its_future_stamp(workspace):

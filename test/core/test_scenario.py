@@ -119,6 +119,7 @@ def test_generator_defaults_agree_with_the_node():
     assert defaults['workspace.joint_margin'] == GENERATOR_WORKSPACE['joint_margin']
     assert defaults['workspace.reach_band'] == GENERATOR_WORKSPACE['reach_band']
     assert defaults['workspace.bearing_band'] == GENERATOR_WORKSPACE['bearing_band']
+    assert defaults['workspace.max_distance'] == GENERATOR_WORKSPACE['max_distance']
     assert defaults['quaternion_tolerance'] == GENERATOR_QUATERNION_TOLERANCE
     assert defaults['blend'] == GENERATOR_BLEND
 

@@ -287,7 +287,7 @@ def test_plan_published_rejections_leave_it_alone_statuses_follow_the_controller
     plant.tick()
     plant.report(start_ns, 'executing', plan_time=0.01)
     plant.wait_status(lambda s: s['goal_id'] == '2' and s['state'] == 'executing')
-    far_lateral = home + [0.0, 1.2, 0.0]
+    too_far = home + [0.0, 10.5, 0.0]     # 1.2 m to the side is taken: the base turns
     cases = [
         (goal_msg([]), 'NO_POINTS', 'no points'),
         (goal_msg([target], names=('tool0',)), 'INVALID_JOINT_NAMES', "'tool0'"),
@@ -302,7 +302,7 @@ def test_plan_published_rejections_leave_it_alone_statuses_follow_the_controller
         (goal_msg([target], velocities=0.1), 'UNSUPPORTED_WAYPOINT_MOTION', 'point 0'),
         (goal_msg([home + [0, 0, 0.7]]), 'OUT_OF_REACH_HEIGHT', 'z = 1.650 m'),
         (goal_msg([[home[0], home[1], 0.0]]), 'OUT_OF_REACH_HEIGHT', 'z = 0.000 m'),
-        (goal_msg([far_lateral]), 'OUT_OF_REACH_HORIZONTAL', 'lateral offset +1.200 m'),
+        (goal_msg([too_far]), 'OUT_OF_REACH_HORIZONTAL', 'within 10 m of it'),
         (goal_msg([home + [1.0, 0, 0]], times=[0.5]), 'INFEASIBLE_TIMING', '0.5 s given'),
         (goal_msg([target], times=[1.0], stamp_ns=plant.t - 50 * 10**9), 'STAMP_IN_PAST',
          'lies in the past'),

@@ -12,8 +12,8 @@ one-line reason naming the culprit (point index, field, value, limit). The check
    or strictly increasing from > 0; waypoint velocities / accelerations empty (pass through) or
    zero (stop there) -- any other value is refused, the generator does not take via velocities;
 3. workspace (see :class:`Workspace`): each waypoint's height within the arm's reach, and its
-   distance from the shoulder, with the base following the end-effector along its heading,
-   within the arm's reach;
+   horizontal distance from the base within ``max_distance`` (the base turns and drives: a
+   goal anywhere on the floor is reachable);
 4. timing: the plan from the start state within the limits (a timed segment too short is
    ``INFEASIBLE_TIMING``); a stamp whose whole trajectory lies in the past is ``STAMP_IN_PAST``;
 5. joint limits (:mod:`.reachability`): every pose of the plan, sampled, reachable with each arm
@@ -96,21 +96,16 @@ class Problem:
 class Workspace:
     """What the arm can reach, from the model (see :meth:`from_model`).
 
-    The base path: the base is taken to follow the end-effector's motion along its heading at
-    the start (eq. 28 feeds the end-effector velocity projected on the heading forward to the
-    base), and not across it (a differential drive cannot move sideways; the heading controller
-    of eq. 29 turns only to correct the ZMP). So the shoulder moves with the along-heading
-    displacement of the end-effector and each waypoint must lie within ``reach - margin`` of
-    where the shoulder will then be: forward motion is free, lateral and vertical motion
-    spend the arm's reach. Along a straight segment that distance is convex, so checking the
-    waypoints checks the segments.
+    The base turns and drives (the controller's reach and bearing loops bring it after the
+    tool, turning it toward a tool that moves sideways or behind), so a waypoint is out of
+    reach only for its height or for a horizontal distance from the base beyond
+    ``max_distance``; what the arm's joints allow along the plan is check 5.
     """
     shoulder_height: float      # [m] above the ground (arm_link_2's origin at q = 0)
-    shoulder_forward: float     # [m] ahead of the base origin along the base x axis
-    shoulder_lateral: float     # [m] left of the base origin
     reach: float                # [m] shoulder to tool point, arm stretched (q = 0)
     min_height: float = 0.05    # [m] ground clearance of the tool point
     margin: float = 0.05        # [m] kept off the fully stretched (singular) arm
+    max_distance: float = 10.0  # [m] a waypoint's horizontal distance from the base, at most
     # check 5 (None: not checked): inverse kinematics within the joint limits less a margin
     joints: ReachChecker | None = field(default=None, compare=False, repr=False)
     joint_spacing: float = 0.1  # [s] of plan time between the poses check 5 samples
@@ -123,28 +118,22 @@ class Workspace:
     @classmethod
     def from_model(cls, model, min_height: float = 0.05, margin: float = 0.05,
                    joint_margin: float | None = 0.25, reach_band: float | None = 0.12,
-                   bearing_band: float | None = 0.25) -> Workspace:
+                   bearing_band: float | None = 0.25, max_distance: float = 10.0
+                   ) -> Workspace:
         q0 = np.zeros(model.model.nq)
         shoulder = model.frame_placement(q0, 'arm_link_2').translation
         tool = model.ee_placement(q0).translation
         mount = model.frame_placement(q0, 'arm_base_link').translation
         joints = (ReachChecker(model, ReachConfig(joint_margin=joint_margin))
                   if joint_margin is not None else None)
-        return cls(shoulder_height=float(shoulder[2]), shoulder_forward=float(shoulder[0]),
-                   shoulder_lateral=float(shoulder[1]),
+        return cls(shoulder_height=float(shoulder[2]),
                    reach=float(np.linalg.norm(tool - shoulder)), min_height=min_height,
-                   margin=margin, joints=joints, reach_band=reach_band,
-                   bearing_band=bearing_band, mount_x=float(mount[0]))
+                   margin=margin, max_distance=max_distance, joints=joints,
+                   reach_band=reach_band, bearing_band=bearing_band, mount_x=float(mount[0]))
 
     @property
     def max_height(self) -> float:
         return self.shoulder_height + self.reach - self.margin
-
-    def shoulder_at(self, base_x: float, base_y: float, base_yaw: float) -> np.ndarray:
-        c, s = math.cos(base_yaw), math.sin(base_yaw)
-        return np.array([base_x + c * self.shoulder_forward - s * self.shoulder_lateral,
-                         base_y + s * self.shoulder_forward + c * self.shoulder_lateral,
-                         self.shoulder_height])
 
 
 @dataclass(frozen=True)
@@ -286,15 +275,10 @@ def waypoints_of(goal: Goal, start_quaternion=None) -> tuple[list[Waypoint], boo
     return out, timed
 
 
-def check_workspace(waypoints: Sequence[Waypoint], start_position, base_pose,
-                    ws: Workspace) -> list[Problem]:
-    """Check 3 above: heights and distances from the shoulder along the base path."""
+def check_workspace(waypoints: Sequence[Waypoint], base_pose, ws: Workspace) -> list[Problem]:
+    """Check 3 above: each waypoint's height, and its horizontal distance from the base."""
     out = []
-    x, y, yaw = base_pose
-    shoulder0 = ws.shoulder_at(x, y, yaw)
-    heading = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-    p0 = np.asarray(start_position, float)
-    limit = ws.reach - ws.margin
+    x, y, _yaw = base_pose
     for i, wp in enumerate(waypoints):
         z = float(wp.position[2])
         if z < ws.min_height or z > ws.max_height:
@@ -305,17 +289,12 @@ def check_workspace(waypoints: Sequence[Waypoint], start_position, base_pose,
                 f'{ws.shoulder_height:.3f} m + reach {ws.reach:.3f} m - margin '
                 f'{ws.margin:.3f} m)'))
             continue
-        along = float((np.asarray(wp.position) - p0) @ heading)
-        shoulder = shoulder0 + along * heading
-        offset = np.asarray(wp.position, float) - shoulder
-        dist = float(np.linalg.norm(offset))
-        if dist > limit:
-            lateral = float(offset @ np.array([-heading[1], heading[0], 0.0]))
+        dist = math.hypot(float(wp.position[0]) - x, float(wp.position[1]) - y)
+        if dist > ws.max_distance:
             out.append(Problem(
                 Code.OUT_OF_REACH_HORIZONTAL,
-                f'point {i}: {dist:.3f} m from the shoulder on the base path (lateral offset '
-                f'{lateral:+.3f} m from the base heading {yaw:.3f} rad, height '
-                f'{offset[2]:+.3f} m); the arm reaches {limit:.3f} m'))
+                f'point {i}: {dist:.3f} m from the base at ({x:.3f}, {y:.3f}) m on the floor; '
+                f'goals are taken within {ws.max_distance:g} m of it (workspace.max_distance)'))
     return out
 
 
@@ -394,7 +373,7 @@ def validate_goal(goal: Goal, context: Context, limits: Limits, workspace: Works
             waypoints = [Waypoint(w.position, w.quaternion, w.stop, t - late)
                          for w, t in zip(waypoints, times, strict=True)]
         start = context.state_at(start_ns)
-        problems = check_workspace(waypoints, start.position, context.base_pose, workspace)
+        problems = check_workspace(waypoints, context.base_pose, workspace)
         if problems:
             return _reject(problems)
         try:

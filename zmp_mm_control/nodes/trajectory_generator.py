@@ -102,6 +102,10 @@ def parameter_specs() -> list[ParameterSpec]:
         ParameterSpec('workspace.reach_margin', 0.05,
                       'kept off the fully stretched arm when checking reach [m]',
                       in_range(0.0, 0.5)),
+        ParameterSpec('workspace.max_distance', 10.0,
+                      "a waypoint's horizontal distance from the base, at most (the base turns "
+                      'and drives to any other; OUT_OF_REACH_HORIZONTAL) [m]',
+                      in_range(0.1, 100.0)),
         ParameterSpec('workspace.joint_margin', 0.25,
                       'every pose of a plan must be reachable with each arm joint this far '
                       'inside its limits [rad] (OUT_OF_REACH_JOINT_LIMITS)', in_range(0.0, 1.0)),
@@ -211,7 +215,8 @@ class TrajectoryGenerator(Node):
         self._raw_reference: bytes | None = None
         self.get_logger().info(
             f'ready: limits {self._limits}, workspace: shoulder '
-            f'{self._workspace.shoulder_height:.3f} m high, reach {self._workspace.reach:.3f} m')
+            f'{self._workspace.shoulder_height:.3f} m high, reach {self._workspace.reach:.3f} m, '
+            f'goals within {self._workspace.max_distance:g} m of the base')
 
     # -- parameters -------------------------------------------------------------------------
     def _on_params(self, changed: dict) -> None:
@@ -228,6 +233,7 @@ class TrajectoryGenerator(Node):
         self._workspace = Workspace.from_model(self.model,
                                                min_height=float(p['workspace.min_height']),
                                                margin=float(p['workspace.reach_margin']),
+                                               max_distance=float(p['workspace.max_distance']),
                                                joint_margin=float(p['workspace.joint_margin']),
                                                reach_band=float(p['workspace.reach_band']),
                                                bearing_band=float(p['workspace.bearing_band']))

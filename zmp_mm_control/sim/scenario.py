@@ -37,7 +37,7 @@ from .plant_conditions import plant_conditions
 GENERATOR_LIMITS = dict(linear_velocity=0.25, linear_acceleration=1.0, linear_jerk=50.0,
                         angular_velocity=0.5, angular_acceleration=2.0, angular_jerk=50.0)
 GENERATOR_WORKSPACE = dict(min_height=0.05, margin=0.05, joint_margin=0.25, reach_band=0.12,
-                           bearing_band=0.25)
+                           bearing_band=0.25, max_distance=10.0)
 GENERATOR_QUATERNION_TOLERANCE = 1e-3
 GENERATOR_BLEND = True
 
