@@ -1,13 +1,15 @@
 """Goals beyond the paper's speed, in-process, against the plant's ground truth: lines forward,
 backward, sideways and diagonal at 0.5-1.0 m/s and 1.5-3 m/s^2, a closed loop at the
 generator's default limits that turns the base around, a loop and payload goals that stop and
-turn back at the generator's upper limits (config/scenarios/fast_*.yaml, brisk_forward.yaml,
-curve_around.yaml, payload_*.yaml). With the default controller (ZMP shaping, reach loops,
-speed scaling) each goal completes, the plant never reports a tip, the true CoP stays inside the
-support polygon at every tick, and the tool stays within 0.10 mm of the (scaled) reference
-while it accelerates (1.5x the measured; the issue's bound is 1 mm). Without the authority
-some of them are lost: no stability control tips on four, the paper's controller (eqs. 28-30,
-no shaping, no speed scaling) loses the tool on two (test_without_the_authority_*).
+turn back at the generator's upper limits, and goals anywhere on the floor: 2 m to the side, 2
+m behind and on to the right (config/scenarios/fast_*.yaml, brisk_forward.yaml,
+curve_around.yaml, payload_*.yaml, side_left_2m.yaml, behind_2m.yaml). With the default
+controller (ZMP shaping, reach loops, speed scaling) each goal completes, the plant never
+reports a tip, the true CoP stays inside the support polygon at every tick, and the tool stays
+within 0.10 mm of the (scaled) reference while it accelerates (1.5x the measured; the issue's
+bound is 1 mm). Without the authority some of them are lost: no stability control tips on four,
+the paper's controller (eqs. 28-30, no shaping, no speed scaling) loses the tool on two
+(test_without_the_authority_*).
 """
 import time
 
@@ -18,7 +20,7 @@ from zmp_mm_control.sim.scenario import first_tip, load_scenario, run_in_process
 
 SCENARIOS = ['fast_forward', 'fast_backward', 'fast_sideways', 'fast_sideways_right',
              'fast_diagonal', 'brisk_forward', 'curve_around', 'fast_loop', 'payload_reversal',
-             'payload_zigzag']
+             'payload_zigzag', 'side_left_2m', 'behind_2m']
 MARGIN_FLOOR = 0.054    # [m] true CoP at least this far inside (measured >= 80.7 mm, / 1.5)
 TOOL_BOUND = 0.10e-3    # [m] while accelerating: measured <= 0.068 mm (the issue's bound: 1 mm)
 

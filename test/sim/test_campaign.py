@@ -110,7 +110,8 @@ def test_model_errors_stay_within_the_ranges_and_build_a_plant(goals):
 
 
 def test_rejected_draws_are_drawn_again_and_counted():
-    # lateral offsets up to 1.2 m: many draws leave the arm's reach and are rejected
+    # lateral offsets up to 1.2 m: many draws need a joint beyond its margin (the tool far to
+    # the side of a base that keeps its bearing band) and are rejected
     wide = GoalRanges(lateral=1.2)
     gs = draw_goals(10, seed=3, ranges=wide)
     assert sum(g.redraws for g in gs) >= 5
