@@ -327,9 +327,11 @@ def run_soak(sim_seconds: float, composed: bool = True, distance: float = 0.2,
              hold: float = 0.3, sample_period: float = 1.0, warmup: float = 5.0,
              window: float = 60.0, progress_period: float = 30.0, bag_dir: Path | None = None,
              keep_bag: bool = False, scenario: str = 'paper', log=None,
-             wall_timeout: float | None = None) -> SoakResult:
+             wall_timeout: float | None = None, settle: bool = False) -> SoakResult:
     """Run the soak (see the module docstring); returns the figures. `wall_timeout` [s]: give
-    up (the result says so in ``dead``) if the run takes longer than that."""
+    up (the result says so in ``dead``) if the run takes longer than that. `settle` False
+    turns the controller's settle gate off: goals follow each other at once (with it each
+    waits ~3-4 s of sim time for the base to come to rest)."""
     from zmp_mm_control.core.goal_validation import goal_digest
     from zmp_mm_control.graph import GraphOptions, start_graph
     from zmp_mm_control.launch import DomainLease, ProcessGraph
@@ -369,7 +371,9 @@ def run_soak(sim_seconds: float, composed: bool = True, distance: float = 0.2,
         try:
             options = GraphOptions(scenario=scenario, realtime=False, record=str(bag),
                                    composed=composed, duration=result.sim_seconds,
-                                   extra={'recorder': {'status_period': 0.5}})
+                                   extra={'recorder': {'status_period': 0.5},
+                                          'controller': {} if settle else {
+                                              'speed_scaling.settle_timeout': 0.0}})
             start_graph(graph, options)
             procs = dict(graph.nodes)
             for name in procs:
@@ -512,6 +516,9 @@ def main(argv=None) -> int:
                    help='record to this (new) bag folder and keep it (default: a temporary '
                         'folder, removed at the end)')
     p.add_argument('--scenario', default='paper', help='plant scenario (default: %(default)s)')
+    p.add_argument('--settle', action='store_true',
+                   help="keep the controller's settle gate (each goal then waits for the base "
+                        'to come to rest; default: off, goals back to back)')
     p.add_argument('--json', type=Path, default=None, help='also write the figures as JSON')
     args = p.parse_args(argv)
     if args.sim_minutes <= 0:
@@ -520,7 +527,8 @@ def main(argv=None) -> int:
                       distance=args.distance, hold=args.hold, sample_period=args.sample_period,
                       warmup=args.warmup, window=args.window,
                       progress_period=args.progress_period, bag_dir=args.bag,
-                      keep_bag=args.bag is not None, scenario=args.scenario)
+                      keep_bag=args.bag is not None, scenario=args.scenario,
+                      settle=args.settle)
     print(result.table(), flush=True)
     if args.json:
         args.json.write_text(json.dumps(result.to_json(), indent=1, default=str))
