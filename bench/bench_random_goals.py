@@ -71,6 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='worker processes of the local cluster (default 2)')
     p.add_argument('--scheduler', metavar='ADDRESS',
                    help='a running dask scheduler (tcp://host:port) instead of a local cluster')
+    p.add_argument('--anywhere', action='store_true',
+                   help='waypoints anywhere within 3 m of the start (sides and behind too; '
+                   'sim.campaign.ANYWHERE) instead of mostly ahead')
     p.add_argument('--hold', type=float, default=2.0, help='hold before the goal [s] (2)')
     p.add_argument('--tail', type=float, default=2.0, help='run after the goal\'s end [s] (2)')
     p.add_argument('--json', type=Path, metavar='PATH',
@@ -126,13 +129,21 @@ def main(argv=None) -> int:
     from distributed import Client, LocalCluster, as_completed
     from tqdm import tqdm
 
-    from zmp_mm_control.sim.campaign import RunOptions, controller_options, draw_goal, run_goal
+    from zmp_mm_control.sim.campaign import (
+        ANYWHERE,
+        GoalRanges,
+        RunOptions,
+        controller_options,
+        draw_goal,
+        run_goal,
+    )
+    ranges = ANYWHERE if args.anywhere else GoalRanges()
     controllers = ABLATION if args.ablation else (args.controller,)
     extra = dict(args.option)
     t0 = time.perf_counter()
     goals = {}
     for i in range(args.first, args.first + args.goals):
-        g = draw_goal(args.seed, i)
+        g = draw_goal(args.seed, i, ranges)
         goals[g.name] = g
     redraws = sum(g.redraws for g in goals.values())
     durations = sorted(g.plan_duration for g in goals.values())

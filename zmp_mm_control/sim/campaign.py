@@ -83,6 +83,11 @@ class GoalRanges:
     max_draws: int = 1000                        # per goal before giving up
 
 
+#: Goals anywhere on the floor (issue "Goals anywhere on the floor"): steps and lateral offsets
+#: of up to the radius, so waypoints lie to the sides of and behind the robot as well
+ANYWHERE = GoalRanges(step_forward=3.0, lateral=3.0)
+
+
 @dataclass(frozen=True)
 class CampaignGoal:
     """One drawn goal: what the generator receives, the limits it is given, the plant's
