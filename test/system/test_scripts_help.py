@@ -30,3 +30,13 @@ def test_cli_parsers_define_what_the_issue_and_readme_promise(module, argv, expe
     mod = importlib.import_module(f'zmp_mm_control.cli.{module}')
     args = mod.parser().parse_args(argv)
     assert expected <= set(vars(args)), expected - set(vars(args))
+
+
+def test_send_goal_takes_negative_offsets():
+    """A goal behind the robot is a negative offset: '-w -0.5,0,0' is a value, not an option."""
+    from zmp_mm_control.cli.send_goal import joined_values, make_parser
+    argv = ['-w', '-0.5,0,0', '--relative', '-w', '0,-1.5,0', '--times', '-1,2', '-w', '.1,0,0']
+    args = make_parser().parse_args(joined_values(argv))
+    assert args.waypoint == ['-0.5,0,0', '0,-1.5,0', '.1,0,0'] and args.relative
+    assert args.times == '-1,2'
+    assert joined_values(['-w', '--relative']) == ['-w', '--relative']

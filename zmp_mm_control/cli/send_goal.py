@@ -158,9 +158,27 @@ def make_parser() -> argparse.ArgumentParser:
     return p
 
 
+def joined_values(argv: list[str]) -> list[str]:
+    """argv with a value that starts with '-' joined to its option (``-w -0.5,0,0`` ->
+    ``--waypoint=-0.5,0,0``): argparse takes '-0.5,0,0' for an option, and a goal behind the
+    robot is a negative offset."""
+    out, i = [], 0
+    names = {'-w': '--waypoint', '--waypoint': '--waypoint', '--times': '--times'}
+    while i < len(argv):
+        a = argv[i]
+        if a in names and i + 1 < len(argv) and argv[i + 1][:2].lstrip('-')[:1] in \
+                tuple('0123456789.'):
+            out.append(f'{names[a]}={argv[i + 1]}')
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def main(argv=None) -> int:
     parser = make_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(joined_values(list(sys.argv[1:] if argv is None else argv)))
     try:
         if args.scenario and args.waypoint:
             raise GoalSpecError('give a scenario or --waypoint, not both')
