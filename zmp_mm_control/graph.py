@@ -34,7 +34,7 @@ PUBLISHES = {
     'trajectory_generator': ('/planned_trajectory', '/planned_path', '/trajectory_status'),
     'controller': ('/joint_commands', '/reference', '/controller/ee_pose', '/controller/ee_twist',
                    '/controller/base_command', '/controller/base_acceleration',
-                   '/controller/status'),
+                   '/controller/status', '/controller/payload'),
 }
 SUBSCRIBES = {
     'plant': ('/joint_commands',),

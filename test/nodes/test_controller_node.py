@@ -421,6 +421,26 @@ def test_a_plan_from_rest_waits_for_the_robot_to_settle(feed_context):
     f.close()
 
 
+def test_the_payload_estimate_is_published_with_the_status(feed_context):
+    """/controller/payload (InertiaStamped, ee_link) at each /controller/status: the fit's
+    mass and COM, the same numbers as the status's payload_fit_* keys."""
+    f = _Feed(feed_context, ['lockstep'])
+    (c,) = f.controllers
+    payloads = []
+    c.pub_payload.publish = lambda m: payloads.append(
+        (ns(m), m.header.frame_id, m.inertia.m, (m.inertia.com.x, m.inertia.com.y,
+                                                 m.inertia.com.z)))
+    for _ in range(350):
+        f.step()
+    sts = f.statuses[0]
+    assert len(payloads) == len(sts) >= 3
+    for (stamp, frame, m, com), (st_stamp, v) in zip(payloads, sts, strict=True):
+        assert stamp == st_stamp and frame == 'ee_link'
+        assert f'{m:.3f}' == v['payload_fit_mass']
+        assert ' '.join(f'{x:.4f}' for x in com) == v['payload_fit_com']
+    f.close()
+
+
 def test_a_malformed_plan_is_dropped_counted_and_logged(feed_context):
     """Plans the controller cannot follow are dropped with an error line naming what is
     wrong and counted in dropped_inputs; the plan executing goes on."""

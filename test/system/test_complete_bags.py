@@ -31,6 +31,7 @@ GOAL_STAMP_NS = 3_000_000_000
 # (core/plan_executor.py, ~3.5 s after start-up) and it takes ~0.45 s
 DURATION = 5.0
 DT_NS = 1_000_000
+STATUS_NS = 100_000_000    # the controller's status_period
 # published on wall-clock timers: their number of messages differs from run to run
 WALL_TIMED = ('/plant/status', '/controller/status', '/zmp_observer/status', '/diagnostics')
 # published only while someone listens (the nodes skip the cost otherwise): a recorder whose
@@ -194,6 +195,9 @@ def test_two_lockstep_runs_give_the_same_bag(ros_domain, tmp_path):
             continue
         if topic in ('/markers', '/planned_trajectory', '/tf', '/tf_static'):   # no tick stamps
             pass
+        elif topic == '/controller/payload':    # with each status: every 0.1 s of sim time
+            assert sa == list(range(0, end + 1, STATUS_NS))[:len(sa)], (topic, sa[:5])
+            assert sa[-1] >= end - STATUS_NS, (topic, sa[-1])
         elif len(ma) > 2:   # the 1 kHz topics: every tick from t = 0 to the end
             assert sa == list(range(0, end + DT_NS, DT_NS))[:len(sa)], (topic, sa[:5])
             assert sa[-1] >= end - DT_NS, (topic, sa[-1])

@@ -6,7 +6,8 @@ plan the generator accepted, followed with speed scaling, core/plan_executor.py)
 control tick: ``/joint_commands`` stamped with the stamp of the state it answers, ``/reference``
 (what it tracked), ``/controller/ee_pose``, ``/controller/ee_twist``,
 ``/controller/base_command`` (v0, psi0dot), ``/controller/base_acceleration`` (their rates)
-and, every ``status_period``, ``/controller/status`` (mode, plan progress, speed scaling).
+and, every ``status_period``, ``/controller/status`` (mode, plan progress, speed scaling) and
+``/controller/payload`` (InertiaStamped in ``ee_link``: the payload the DOB sees, mass and COM).
 
 - lockstep: for each state stamp t_k the node waits until it holds every configured input
   stamped t_k, then answers once; a state re-published with the same stamp gets the same answer
@@ -28,6 +29,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (
     AccelStamped,
+    InertiaStamped,
     PointStamped,
     PoseStamped,
     Transform,
@@ -168,6 +170,10 @@ class ControllerNode(Node):
         self.pub_base_accel = self.create_publisher(AccelStamped, 'controller/base_acceleration',
                                                     STATE_QOS)
         self.pub_status = self.create_publisher(DiagnosticArray, 'controller/status', 10)
+        # the payload the DOB sees (core/payload.py's fit), at the status's rate
+        self.pub_payload = self.create_publisher(InertiaStamped, 'controller/payload', 10)
+        self._payload_msg = InertiaStamped()
+        self._payload_msg.header.frame_id = 'ee_link'
         self.pub_reference = self.create_publisher(MultiDOFJointTrajectory, 'reference',
                                                    STATE_QOS)
         self.diagnostics = Diagnostics(self, 'control loop', 'zmp_mm_control')
@@ -645,6 +651,11 @@ class ControllerNode(Node):
         arr.status = [status]
         self.pub_status.publish(arr)
         self.diagnostics.publish(arr)
+        pm = self._payload_msg
+        pm.header.stamp = header_stamp
+        pm.inertia.m = float(fit.mass)
+        pm.inertia.com.x, pm.inertia.com.y, pm.inertia.com.z = (float(x) for x in fit.com)
+        self.pub_payload.publish(pm)
 
 
 def _vec(v) -> np.ndarray:
