@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 import time
 
@@ -158,21 +159,23 @@ def make_parser() -> argparse.ArgumentParser:
     return p
 
 
+# options whose value may start with '-' (a negative offset), and their long form
+_VALUE_OPTIONS = {'-w': '--waypoint', '--waypoint': '--waypoint', '--times': '--times'}
+
+
 def joined_values(argv: list[str]) -> list[str]:
-    """argv with a value that starts with '-' joined to its option (``-w -0.5,0,0`` ->
+    """argv with a negative value joined to its option (``-w -0.5,0,0`` ->
     ``--waypoint=-0.5,0,0``): argparse takes '-0.5,0,0' for an option, and a goal behind the
     robot is a negative offset."""
     out, i = [], 0
-    names = {'-w': '--waypoint', '--waypoint': '--waypoint', '--times': '--times'}
     while i < len(argv):
         a = argv[i]
-        if a in names and i + 1 < len(argv) and argv[i + 1][:2].lstrip('-')[:1] in \
-                tuple('0123456789.'):
-            out.append(f'{names[a]}={argv[i + 1]}')
+        if a in _VALUE_OPTIONS and i + 1 < len(argv) and re.match(r'-[\d.]', argv[i + 1]):
+            out.append(f'{_VALUE_OPTIONS[a]}={argv[i + 1]}')
             i += 2
-            continue
-        out.append(a)
-        i += 1
+        else:
+            out.append(a)
+            i += 1
     return out
 
 
