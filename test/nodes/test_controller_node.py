@@ -38,7 +38,10 @@ def test_plant_and_controller_alone_make_a_working_loop(graph, probe):
     probe.subscribe('/joint_commands', JointState)
     probe.subscribe('/ground_truth/ee_pose', PoseStamped)
     probe.subscribe('/controller/status', DiagnosticArray)
-    assert probe.spin_until(lambda: len(probe.messages['/clock']) > 1500, 60), \
+    # the probe's readers match each writer on its own (DDS discovery): in CI it once heard
+    # 1500 clocks before its /joint_commands reader had matched the controller; wait for both
+    assert probe.spin_until(lambda: len(probe.messages['/clock']) > 1500
+                            and len(probe.messages['/joint_commands']) > 500, 60), \
         graph.nodes['controller'].log_text()
     assert not graph.dead()
     cmds = probe.messages['/joint_commands']
