@@ -18,7 +18,11 @@ one-line reason naming the culprit (point index, field, value, limit). The check
    ``INFEASIBLE_TIMING``); a stamp whose whole trajectory lies in the past is ``STAMP_IN_PAST``;
 5. joint limits (:mod:`.reachability`): every pose of the plan, sampled, reachable with each arm
    joint ``joint_margin`` inside its limits for some base pose (``OUT_OF_REACH_JOINT_LIMITS``);
-   a plan may lead out of a pose beyond that margin (the robot is there already), not into one.
+   a plan may lead out of a pose beyond that margin (the robot is there already), not into one;
+6. stability (:mod:`.zmp_prediction`): the ZMP the plan causes, predicted with the nominal
+   model, keeps the safety band; if not, the linear acceleration limit is lowered until it does
+   (an untimed goal is re-timed; a timed goal keeps its times with the lower acceleration, or
+   is ``UNSTABLE_TIMING``, naming the point and the predicted margin).
 
 Structural and numeric problems are all reported (one line each); the workspace and timing
 checks run only on a goal that passed them.
@@ -36,6 +40,7 @@ import numpy as np
 
 from .reachability import ReachBand, ReachChecker, ReachConfig
 from .trajectory import InfeasibleTiming, Limits, ReferenceSample, Trajectory, Waypoint, plan
+from .zmp_prediction import Prediction, StabilityLimits, predict, retime
 
 EE_JOINT = 'ee_link'
 GOAL_FRAMES = ('odom', '')
@@ -66,6 +71,7 @@ class Code(IntEnum):
     GOAL_TOO_LARGE = 15
     ROBOT_TIPPED = 16
     OUT_OF_REACH_JOINT_LIMITS = 17
+    UNSTABLE_TIMING = 18
 
 
 @dataclass(frozen=True)
@@ -142,6 +148,9 @@ class Context:
     now_ns: int                                   # sim time of the latest tick [ns]
     base_pose: tuple                              # (x [m], y [m], yaw [rad]) from /odom
     state_at: Callable[[int], ReferenceSample]    # the current reference at a sim time [ns]
+    # the nominal model's COM (x, y, z) [m] in base_link at the current state (check 6;
+    # None: not checked)
+    com: tuple | None = None
 
 
 @dataclass
@@ -153,6 +162,9 @@ class Verdict:
     start_ns: int = 0
     waypoints: list = field(default_factory=list)
     timed: bool = False
+    prediction: Prediction | None = None      # check 6's, of the plan accepted
+    # (requested, used) linear acceleration limit [m/s^2] when check 6 lowered it
+    retimed: tuple | None = None
 
     @property
     def accepted(self) -> bool:
@@ -342,8 +354,28 @@ def check_joint_limits(traj: Trajectory, base_pose, ws: Workspace) -> list[Probl
     return []
 
 
+def _point_at(traj: Trajectory, t: float) -> int:
+    """The waypoint whose segment plan time `t` [s] lies in."""
+    times = traj.waypoint_times or [traj.duration]
+    for k, tk in enumerate(times):
+        if t <= tk + 1e-9:
+            return k
+    return len(times) - 1
+
+
+def _unstable(traj: Trajectory, prediction: Prediction, slower: InfeasibleTiming | None) -> str:
+    """UNSTABLE_TIMING's reason: the point, the predicted margin, what the times would need."""
+    k = _point_at(traj, prediction.time)
+    text = f'point {k}: {prediction.describe()} with the given times'
+    if slower is not None:
+        text += (f'; at an acceleration that keeps it, segment {slower.segment} needs '
+                 f'{slower.needed:.3f} s, given {slower.given:.3f} s')
+    return text
+
+
 def validate_goal(goal: Goal, context: Context, limits: Limits, workspace: Workspace,
-                  quaternion_tolerance: float = 1e-3, blend: bool = True) -> Verdict:
+                  quaternion_tolerance: float = 1e-3, blend: bool = True,
+                  stability: StabilityLimits | None = None) -> Verdict:
     """The verdict on `goal`: accepted with its plan, or rejected with codes and reasons."""
     try:
         problems = check_structure(goal, quaternion_tolerance)
@@ -385,11 +417,37 @@ def validate_goal(goal: Goal, context: Context, limits: Limits, workspace: Works
                 Code.STAMP_IN_PAST,
                 f'header.stamp is {late:.4g} s in the past: the whole trajectory '
                 f'({traj.duration:.4g} s) lies in the past')])
+        prediction, retimed, note = None, None, ''
+        if stability is not None and context.com is not None:
+            try:
+                stable, prediction, used = retime(
+                    lambda lim: plan(start, waypoints, lim, blend=blend), limits, traj,
+                    context.com, stability)
+            except InfeasibleTiming as exc:
+                first = predict(traj, context.com, stability)
+                return _reject([Problem(Code.UNSTABLE_TIMING, _unstable(traj, first, exc))])
+            if prediction.scale <= 0:
+                note = (f'; stability not predicted: at rest the nominal ZMP is '
+                        f'{prediction.static_margin * 1e3:.1f} mm inside the polygon, '
+                        f'within the {prediction.required * 1e3:.0f} mm required')
+                prediction = predict(traj, context.com, stability)
+            else:
+                if stable is not traj:
+                    retimed = (limits.linear_acceleration, used.linear_acceleration)
+                    note = (f'; re-timed for stability: linear acceleration '
+                            f'{retimed[0]:.3g} -> {retimed[1]:.3g} m/s^2, '
+                            f'{stable.duration - traj.duration:+.3f} s')
+                    traj = stable
+                note += f'; {prediction.describe()}'
+                if not prediction.holds and timed:
+                    return _reject([Problem(Code.UNSTABLE_TIMING, _unstable(
+                        traj, prediction, None))])
         problems = check_joint_limits(traj, context.base_pose, workspace)
         if problems:
             return _reject(problems)
         return Verdict(code=Code.OK, reason=f'{len(waypoints)} waypoints, '
-                       f'{traj.duration:.3f} s{" (timed)" if timed else ""}',
-                       trajectory=traj, start_ns=start_ns, waypoints=waypoints, timed=timed)
+                       f'{traj.duration:.3f} s{" (timed)" if timed else ""}{note}',
+                       trajectory=traj, start_ns=start_ns, waypoints=waypoints, timed=timed,
+                       prediction=prediction, retimed=retimed)
     except Exception as exc:  # noqa: BLE001 -- a verdict, never an exception in the node loop
         return _reject([Problem(Code.INVALID_GOAL, f'goal could not be processed: {exc!r}')])

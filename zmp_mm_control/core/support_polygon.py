@@ -56,6 +56,11 @@ class SupportPolygon:
         d = np.asarray(point, float)[:2] - self._p0
         return self._dir[:, 0] * d[:, 1] - self._dir[:, 1] * d[:, 0]
 
+    def edge_distances_many(self, points) -> np.ndarray:
+        """(n, edges) signed distances [m] of n ground points (n, 2) to each edge line."""
+        d = np.asarray(points, float)[:, None, :2] - self._p0[None, :, :]
+        return self._dir[None, :, 0] * d[..., 1] - self._dir[None, :, 1] * d[..., 0]
+
     def margin(self, point) -> tuple[float, int]:
         """(smallest signed distance [m], index of that least-stable edge)."""
         dist = self.edge_distances(point)
