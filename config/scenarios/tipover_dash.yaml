@@ -18,6 +18,9 @@ plant:
 
 goal:
   relative: true           # positions are offsets [m] from the end-effector's current position
+  # The dash tests the controller's on-line tip-over avoidance: the generator's stability
+  # check would refuse it (UNSTABLE_TIMING: its braking leaves the traction front), so it is off.
+  stability_check: false
   limits:
     linear_velocity: 1.0       # [m/s]
     linear_acceleration: 2.75  # [m/s^2]

@@ -7,8 +7,9 @@ curve_around.yaml, payload_*.yaml, side_left_2m.yaml, behind_2m.yaml). With the 
 controller (ZMP shaping, reach loops, speed scaling) each goal completes, the plant never
 reports a tip, the true CoP stays inside the support polygon at every tick, and the tool stays
 within 0.10 mm of the (scaled) reference while it accelerates (1.5x the measured; the issue's
-bound is 1 mm). Without the authority some of them are lost: no stability control tips on four,
-the paper's controller (eqs. 28-30, no shaping, no speed scaling) loses the tool on two
+bound is 1 mm). Without the authority (and without the generator's stability check, which
+re-times the goals too fast for its prediction) some of them are lost: no stability control tips
+on three, the paper's controller (eqs. 28-30, no shaping, no speed scaling) loses the tool on two
 (test_without_the_authority_*).
 """
 import time
@@ -68,7 +69,7 @@ LOST_BY_THE_PAPER = {'fast_loop': 1.0, 'fast_diagonal': 1.4e-3}   # [m] more tha
 @pytest.mark.slow
 @pytest.mark.parametrize('name', TIPPED_WITHOUT_STABILITY)
 def test_without_the_authority_no_stability_control_tips(name):
-    r = _run(name, stability=False)
+    r = _run(name, stability=False, stability_check=False)
     print(f"\n{name}, no stability control: tip {r['tip']}, least true margin "
           f"{r['margin'] * 1e3:.1f} mm")
     assert r['tip'] is not None
@@ -77,7 +78,7 @@ def test_without_the_authority_no_stability_control_tips(name):
 @pytest.mark.slow
 @pytest.mark.parametrize('name', sorted(LOST_BY_THE_PAPER))
 def test_without_the_authority_the_paper_controller_loses_the_tool(name):
-    r = _run(name, zmp_shaping=False, speed_scaling=False)
+    r = _run(name, zmp_shaping=False, speed_scaling=False, stability_check=False)
     print(f"\n{name}, the paper's controller: tool {r['err_accel'] * 1e3:.2f} mm accelerating, "
           f"least true margin {r['margin'] * 1e3:.1f} mm")
     assert r['err_accel'] > LOST_BY_THE_PAPER[name]

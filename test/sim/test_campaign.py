@@ -45,7 +45,7 @@ def test_same_seed_and_index_give_the_same_goal_whatever_else_is_drawn(goals):
 def test_every_goal_is_accepted_by_the_generators_validation(goals):
     for g in goals:
         verdict = validate(g.to_goal(), g.limits, g.start_position, g.start_quaternion,
-                           g.base_pose)
+                           g.base_pose, g.arm_positions)
         assert verdict.accepted, (g.name, verdict.code, verdict.reason)
         assert verdict.trajectory.duration == pytest.approx(g.plan_duration, abs=1e-12)
 
@@ -55,7 +55,7 @@ def test_every_goal_is_accepted_by_the_generators_validation(goals):
 def test_any_seed_draws_an_accepted_goal(seed, index):
     g = draw_goal(seed, index)
     verdict = validate(g.to_goal(), g.limits, g.start_position, g.start_quaternion,
-                       g.base_pose)
+                       g.base_pose, g.arm_positions)
     assert verdict.accepted, (g.name, verdict.reason)
 
 
@@ -117,7 +117,7 @@ def test_rejected_draws_are_drawn_again_and_counted():
     assert sum(g.redraws for g in gs) >= 5
     for g in gs:
         assert validate(g.to_goal(), g.limits, g.start_position, g.start_quaternion,
-                        g.base_pose).accepted
+                        g.base_pose, g.arm_positions).accepted
     # heights above the arm's reach (1.5 m): never accepted, the error names the goal
     with pytest.raises(RuntimeError, match=r'goal 3:0: no draw accepted in 5 .*OUT_OF_REACH'):
         draw_goal(3, 0, GoalRanges(height=(1.6, 1.7), max_draws=5))

@@ -98,7 +98,7 @@ def record_in_process(scenario: str | Scenario = 'paper', hold: float = 1.0, tai
         quats = []
         log = _run(loop, held, hold, None, 0.0, quats)
         now = loop.state.t
-        trajectory = plan_goal(sc, loop, held, now)
+        trajectory = plan_goal(sc, loop, held, now).trajectory
         _run(loop, trajectory, trajectory.duration + tail, log, now, quats)
         out = log.arrays()
         n = len(out['t'])

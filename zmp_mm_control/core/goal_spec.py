@@ -29,6 +29,9 @@ class GoalSpec:
     waypoints: list = field(default_factory=list)
     limits: dict = field(default_factory=dict)
     relative: bool = False
+    # the generator's stability check (its parameter stability.check) for this goal; None:
+    # leave the generator's setting
+    stability_check: bool | None = None
 
 
 def _floats(value, n_allowed, what) -> tuple:
@@ -45,10 +48,15 @@ def goal_spec_from_dict(goal: dict, source: str = 'scenario') -> GoalSpec:
     """The ``goal:`` section of a scenario (docs/scenarios.md)."""
     if not isinstance(goal, dict):
         raise GoalSpecError(f"{source}: 'goal' must be a mapping")
-    unknown = set(goal) - {'waypoints', 'limits', 'relative'}
+    unknown = set(goal) - {'waypoints', 'limits', 'relative', 'stability_check'}
     if unknown:
         raise GoalSpecError(f"{source}: unknown keys in 'goal': {sorted(unknown)}")
     spec = GoalSpec(relative=bool(goal.get('relative', False)))
+    check = goal.get('stability_check')
+    if check is not None and not isinstance(check, bool):
+        raise GoalSpecError(f"{source}: 'goal.stability_check' must be true or false, "
+                            f'got {check!r}')
+    spec.stability_check = check
     limits = goal.get('limits') or {}
     if not isinstance(limits, dict):
         raise GoalSpecError(f"{source}: 'goal.limits' must be a mapping")

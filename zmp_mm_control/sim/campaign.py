@@ -22,6 +22,7 @@ import numpy as np
 from ..core.goal_validation import Context, Goal, GoalPoint, Workspace, validate_goal
 from ..core.stability import StabilityGains
 from ..core.trajectory import Limits, ReferenceSample, hold, quat_from_rotvec, quat_multiply
+from ..core.zmp_prediction import StabilityLimits, com_in_base
 from .closed_loop import ClosedLoop
 from .model_errors import ModelErrors
 from .scenario import GENERATOR_BLEND, GENERATOR_QUATERNION_TOLERANCE, GENERATOR_WORKSPACE
@@ -147,6 +148,11 @@ class GoalResult:
     sim_time: float                  # [s] simulated in all
     wall_time: float                 # [s]
     detail: str = ''
+    # the generator's stability check (core/zmp_prediction.py): the acceleration limit asked
+    # for and planned with [m/s^2] (equal: not re-timed) and the predicted least margin [m]
+    asked_acceleration: float = math.nan
+    planned_acceleration: float = math.nan
+    predicted_margin: float = math.nan
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -156,9 +162,15 @@ class GoalResult:
 # Drawing goals
 # ---------------------------------------------------------------------------------------------
 @functools.lru_cache(maxsize=1)
+@functools.lru_cache(maxsize=1)
 def _model():
     from ..core.model import RobotModel
     return RobotModel.from_urdf()
+
+
+@functools.lru_cache(maxsize=1)
+def _stability() -> StabilityLimits:
+    return StabilityLimits.from_model(_model())
 
 
 @functools.lru_cache(maxsize=8)
@@ -178,15 +190,15 @@ def generator_workspace() -> Workspace:
 
 
 def validate(goal: Goal, limits: Limits, start_position, start_quaternion, base_pose,
-             now: float = 0.0):
+             arm_positions, now: float = 0.0):
     """The generator node's verdict on `goal` received at sim time `now` [s] while it holds
-    the start pose (``nodes.trajectory_generator._on_goal``)."""
+    the start pose with the arm at `arm_positions` (``nodes.trajectory_generator._on_goal``)."""
     sample = ReferenceSample.at_rest(start_position, start_quaternion)
     context = Context(now_ns=int(round(now * 1e9)), base_pose=tuple(base_pose),
-                      state_at=lambda _t: sample)
+                      state_at=lambda _t: sample, com=com_in_base(_model(), arm_positions))
     return validate_goal(goal, context, limits, generator_workspace(),
                          quaternion_tolerance=GENERATOR_QUATERNION_TOLERANCE,
-                         blend=GENERATOR_BLEND)
+                         blend=GENERATOR_BLEND, stability=_stability())
 
 
 def _uniform(rng: np.random.Generator, bounds) -> float:
@@ -274,7 +286,7 @@ def draw_goal(seed: int, index: int, ranges: GoalRanges = GoalRanges(),
                             model_errors=errors, redraws=redraws, plan_duration=math.nan,
                             path_length=math.nan, start_position=p0, start_quaternion=q0,
                             arm_positions=tuple(arm_positions), base_pose=tuple(base_pose))
-        verdict = validate(goal.to_goal(), limits, p0, q0, base_pose)
+        verdict = validate(goal.to_goal(), limits, p0, q0, base_pose, arm_positions)
         if verdict.accepted:
             pts = np.vstack([p0, np.asarray(positions)])
             length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
@@ -399,10 +411,14 @@ def run_goal(goal: CampaignGoal, options: RunOptions | dict | None = None,
             now = loop.state.t
             q, _ = loop.world.model_configuration(loop.state)
             verdict = validate(goal.to_goal(), goal.limits, start.position, start.quaternion,
-                               (q[0], q[1], q[2]), now)
+                               (q[0], q[1], q[2]), q[3:3 + 7], now)
             if not verdict.accepted:
                 outcome, detail = 'rejected', f'{verdict.code.name}: {verdict.reason}'
             else:
+                asked = goal.limits.linear_acceleration
+                result.update(asked_acceleration=asked, planned_acceleration=(
+                    verdict.retimed[1] if verdict.retimed else asked), predicted_margin=(
+                    verdict.prediction.margin if verdict.prediction else math.nan))
                 outcome, detail = _run_plan(loop, log, verdict.trajectory, now, opts, result)
         arrays = log.arrays()
         _measure(arrays, result, getattr(loop, 'goal_start', math.inf))
@@ -485,7 +501,11 @@ def summarize(results: list[GoalResult]) -> dict:
     outcomes: dict = {}
     for r in results:
         outcomes[r.outcome] = outcomes.get(r.outcome, 0) + 1
+    retimed = [r for r in results if r.planned_acceleration < r.asked_acceleration]
     return dict(goals=len(results), falls=sum(r.fell for r in results), outcomes=outcomes,
+                retimed=len(retimed),
+                retime_factor=dist(r.planned_acceleration / r.asked_acceleration
+                                   for r in retimed),
                 completion_ratio=dist(r.completion_ratio for r in results),
                 min_margin=dist((r.min_margin for r in results), qs=(0, 10, 50)),
                 max_error_accel=dist(r.max_error_accel for r in results),

@@ -20,11 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from ..core.goal_spec import GoalSpec, GoalSpecError, goal_spec_from_dict
-from ..core.goal_validation import Context, Goal, GoalPoint, Workspace, validate_goal
+from ..core.goal_validation import Context, Goal, GoalPoint, Verdict, Workspace, validate_goal
 from ..core.stability import StabilityGains
 from ..core.trajectory import Limits, Trajectory
 from ..core.trajectory import hold as hold_trajectory
 from ..core.zmp_dob import ZmpObserverParams
+from ..core.zmp_prediction import StabilityLimits, com_in_base
 from ..paths import scenario_path
 from .closed_loop import ClosedLoop, LoopLog
 from .disturbances import Disturbances
@@ -125,27 +126,34 @@ def goal_of(spec: GoalSpec, position, quaternion) -> Goal:
     return Goal(joint_names=('ee_link',), frame_id='odom', stamp_ns=0, points=tuple(points))
 
 
-def plan_goal(scenario: Scenario, loop: ClosedLoop, start: Trajectory, now: float
-              ) -> Trajectory:
-    """The generator's plan of the scenario's goal received at sim time `now` [s], while its
-    reference is `start` (a hold): validated as the node validates it."""
+def plan_goal(scenario: Scenario, loop: ClosedLoop, start: Trajectory, now: float,
+              stability_check: bool | None = None) -> Verdict:
+    """The generator's verdict on the scenario's goal received at sim time `now` [s], while its
+    reference is `start` (a hold): validated as the node validates it (accepted: its
+    ``trajectory`` is the plan; rejected: ScenarioError). `stability_check`: the generator's
+    stability.check (None: the scenario's ``goal.stability_check``, on unless it says false)."""
+    if stability_check is None:
+        stability_check = scenario.goal.stability_check is not False
     sample = start.sample(0.0)
     goal = goal_of(scenario.goal, sample.position, sample.quaternion)
     q, _ = loop.world.model_configuration(loop.state)
     workspace = Workspace.from_model(loop.model, **GENERATOR_WORKSPACE)
     context = Context(now_ns=int(round(now * 1e9)), base_pose=(q[0], q[1], q[2]),
-                      state_at=lambda _t: sample)
+                      state_at=lambda _t: sample, com=com_in_base(loop.model, q[3:3 + 7]))
     verdict = validate_goal(goal, context, scenario.limits(), workspace,
                             quaternion_tolerance=GENERATOR_QUATERNION_TOLERANCE,
-                            blend=GENERATOR_BLEND)
+                            blend=GENERATOR_BLEND,
+                            stability=(StabilityLimits.from_model(loop.model)
+                                       if stability_check else None))
     if not verdict.accepted:
         raise ScenarioError(f'{scenario.path}: goal rejected: {verdict.code.name}: '
                             f'{verdict.reason}')
-    return verdict.trajectory
+    return verdict
 
 
 def run_in_process(scenario: Scenario, stability: bool | StabilityGains = True, dob: bool = True,
                    hold: float = 1.0, tail: float = 1.0, seconds: float | None = None,
+                   stability_check: bool | None = None,
                    **closed_loop_kwargs) -> tuple[ClosedLoop, LoopLog]:
     """Run `scenario` in the ClosedLoop: hold `hold` [s] (the DOB settles), the goal, `tail`
     [s] more. Returns the loop (open: ``close()`` it) and its log (every tick from t = 0).
@@ -156,9 +164,11 @@ def run_in_process(scenario: Scenario, stability: bool | StabilityGains = True, 
     False: the classic ZMP of eqs. 9-10 (``ZmpObserverParams(zmp_form='classic')``).
     seconds: stop after this much sim time in all [s] (a piece of a long scenario); None:
     hold + the goal + tail.
+    stability_check: the generator's stability check (``plan_goal``; None: the scenario's).
     ``closed_loop_kwargs`` go to ``ClosedLoop`` (plant, controller, observer, ...; the
     scenario's disturbances unless ``disturbances`` is given).
-    The goal's time 0 is sim time ``loop.goal_start`` [s]; its plan is ``loop.trajectory``.
+    The goal's time 0 is sim time ``loop.goal_start`` [s]; its plan is ``loop.trajectory``, the
+    generator's verdict (its stability prediction, re-timing) ``loop.verdict``.
     """
     if not (math.isfinite(hold) and hold >= 0 and math.isfinite(tail) and tail >= 0):
         raise ValueError(f'hold and tail must be finite and >= 0 [s], got {hold}, {tail}')
@@ -177,7 +187,8 @@ def run_in_process(scenario: Scenario, stability: bool | StabilityGains = True, 
         held = hold_trajectory(start.position, start.quaternion)
         log = loop.run(held, hold if seconds is None else min(hold, seconds))
         now = loop.state.t
-        trajectory = plan_goal(scenario, loop, held, now)
+        loop.verdict = plan_goal(scenario, loop, held, now, stability_check)
+        trajectory = loop.verdict.trajectory
         loop.goal_start, loop.trajectory = now, trajectory
         if seconds is None:     # until the plan is done (speed scaling may stretch it), then tail
             loop.run(trajectory, None, log=log, start_time=now, tail=tail,
