@@ -509,3 +509,43 @@ def test_send_goal_paper_is_accepted_and_its_plan_ends_at_the_final_waypoint(gra
     assert accels.max() <= 1.0 + 1e-9
     assert 25.0 < float(st['duration']) < 35.0   # about 30 s, like the paper's run
     assert t[-1] == pytest.approx(float(st['duration']), abs=1e-6)
+
+
+def test_a_goal_too_fast_is_re_timed_and_one_timed_too_tightly_is_unstable_timing(graph,
+                                                                                   probe):
+    from zmp_mm_control.core.zmp_prediction import StabilityLimits, com_in_base
+    graph.start('trajectory_generator', params=PARAMS)
+    plant = FakePlant(probe)
+    plant.connect()
+    plant.start()
+    plant.hold = ReferenceSample.at_rest(home_pose(), home_quat())
+    fast = ('-w', '1.5,0,0', '--relative', '--limit', 'linear_velocity=1.0',
+            '--limit', 'linear_acceleration=3.0')
+    code, out = run_send_goal(probe, plant, *fast)
+    assert code == 0 and 're-timed for stability: linear acceleration 3 -> ' in out, out
+    st = plant.wait_status(lambda s: s['state'] == 'accepted')
+    # what the core check gives for this start (test/core/test_zmp_prediction.py checks that
+    # against a hand computation): the node used the joint states it was sent
+    model = RobotModel.from_urdf()
+    com = com_in_base(model, HOME)
+    stab = StabilityLimits.from_model(model)
+    k = stab.traction_coefficient * com[2] / 0.45
+    bound = 9.81 * ((com[0] + k * 0.45) / (1 + k) - stab.model_margin - com[0]) / com[2]
+    retimed = float(st['retimed_acceleration'])
+    assert 0.95 * bound <= retimed <= bound, (retimed, bound)
+    assert float(st['predicted_traction']) >= stab.model_margin - 1e-4
+    assert float(st['predicted_margin']) > stab.band + stab.model_margin
+    msg = plant.wait_plan(int(round(float(st['start_time']) * 1e9)))
+    _, _, _, _, a = plan_arrays(msg)
+    assert np.linalg.norm(a, axis=1).max() <= retimed + 1e-6
+    # the same goal timed too tightly: refused, naming the point and the predicted margin
+    code, out = run_send_goal(probe, plant, *fast, '--times', '2.0')
+    assert code == 1 and 'UNSTABLE_TIMING' in out and 'point 0: predicted ZMP margin' in out, out
+    assert plant.wait_status(lambda s: s['code'] == 'UNSTABLE_TIMING')['state'] == 'rejected'
+    # with the check off (stability.check false) it is taken at 3 m/s^2
+    code, out = run_send_goal(probe, plant, *fast, '--times', '2.0', '--stability-check', 'off')
+    assert code == 0 and 'stability check: off' in out, out
+    st = plant.wait_status(lambda s: s['state'] == 'accepted' and s['timed'] == 'true')
+    assert 'retimed_acceleration' not in st and 'predicted_margin' not in st
+    _, _, _, _, a = plan_arrays(plant.wait_plan(int(round(float(st['start_time']) * 1e9))))
+    assert np.linalg.norm(a, axis=1).max() == pytest.approx(3.0, abs=1e-6)

@@ -145,7 +145,12 @@ def make_parser() -> argparse.ArgumentParser:
                    help=f'set a generator limit before sending ({", ".join(LIMIT_NAMES)}); '
                         'overrides the scenario\'s')
     p.add_argument('--keep-limits', action='store_true',
-                   help="do not apply the scenario's limits to the generator")
+                   help="do not apply the scenario's limits (and stability_check) to the "
+                        'generator')
+    p.add_argument('--stability-check', choices=('on', 'off'),
+                   help="the generator's stability check (parameter stability.check: the "
+                        'predicted ZMP keeps the safety band, re-timing or UNSTABLE_TIMING) for '
+                        "this goal; default: the scenario's setting (on), or left as it is")
     p.add_argument('--node', default='trajectory_generator',
                    help='the generator node name, for its set_parameters service '
                         '(default: %(default)s)')
@@ -195,6 +200,11 @@ def main(argv=None) -> int:
             raise GoalSpecError('nothing to send: give a scenario or --waypoint')
         if args.keep_limits:
             spec.limits = {}
+            spec.stability_check = None
+        elif args.scenario and spec.stability_check is None:
+            spec.stability_check = True        # a scenario says how its goal is checked
+        if args.stability_check:
+            spec.stability_check = args.stability_check == 'on'
         spec.limits.update(parse_limits(args.limit))
     except GoalSpecError as exc:
         print(f'send_goal: {exc}', file=sys.stderr)
@@ -245,7 +255,7 @@ def _send(spec: GoalSpec, args) -> int:
             print('send_goal: no trajectory_generator subscribes /goal_trajectory '
                   f'(ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})', file=sys.stderr)
             return EXIT_TIMEOUT
-        if spec.limits:
+        if spec.limits or spec.stability_check is not None:
             client = node.create_client(SetParameters, f'{args.node}/set_parameters')
             if not spin_until(client.service_is_ready):
                 print(f'send_goal: no service {args.node}/set_parameters', file=sys.stderr)
@@ -253,6 +263,9 @@ def _send(spec: GoalSpec, args) -> int:
             request = SetParameters.Request()
             request.parameters = [Parameter(f'limits.{k}', Parameter.Type.DOUBLE, v)
                                   .to_parameter_msg() for k, v in spec.limits.items()]
+            if spec.stability_check is not None:
+                request.parameters.append(Parameter('stability.check', Parameter.Type.BOOL,
+                                                    spec.stability_check).to_parameter_msg())
             future = client.call_async(request)
             if not spin_until(future.done):
                 print('send_goal: set_parameters timed out', file=sys.stderr)
@@ -261,7 +274,10 @@ def _send(spec: GoalSpec, args) -> int:
                 if not result.successful:
                     print(f'send_goal: limit refused: {result.reason}', file=sys.stderr)
                     return EXIT_LIMITS
-            print('limits: ' + ', '.join(f'{k}={v:g}' for k, v in spec.limits.items()))
+            if spec.limits:
+                print('limits: ' + ', '.join(f'{k}={v:g}' for k, v in spec.limits.items()))
+            if spec.stability_check is not None:
+                print(f'stability check: {"on" if spec.stability_check else "off"}')
         need_pose = spec.relative or spec.waypoints[0].orientation is None
         position = orientation = None
         if need_pose:

@@ -42,6 +42,7 @@ from ..core.plan_executor import SETTLING
 from ..core.sampled_trajectory import sample_plan
 from ..core.supervisor import TipLatch
 from ..core.trajectory import Limits, ReferenceSample, Trajectory, hold
+from ..core.zmp_prediction import StabilityLimits, com_in_base
 from ..ros.common import (
     CLOCK_QOS,
     LATCHED_QOS,
@@ -117,6 +118,19 @@ def parameter_specs() -> list[ParameterSpec]:
         ParameterSpec('workspace.bearing_band', 0.25,
                       "... and the tool's bearing from the heading within this [rad]",
                       in_range(0.0, 3.2)),
+        ParameterSpec('stability.check', True,
+                      "the plan's ZMP, predicted with the nominal model, must keep the safety "
+                      'band: an untimed goal is re-timed, a timed one that cannot is '
+                      'UNSTABLE_TIMING (docs/zmp_prediction.md) [-]', is_bool),
+        ParameterSpec('stability.band', StabilityLimits.band,
+                      "the predicted ZMP this far inside the support polygon's edges, plus "
+                      "model_margin (the controller's zmp_band) [m]", in_range(0.0, 0.2)),
+        ParameterSpec('stability.model_margin', StabilityLimits.model_margin,
+                      'kept besides the band and behind the traction front for what the rigid '
+                      'model does not know [m]', in_range(0.0, 0.2)),
+        ParameterSpec('stability.traction_coefficient', StabilityLimits.traction_coefficient,
+                      "wheel-floor friction the braking prediction counts on (the controller's "
+                      'traction_coefficient; 0: no traction front) [-]', in_range(0.0, 2.0)),
         ParameterSpec('quaternion_tolerance', 1e-3,
                       'accepted | |q| - 1 | of goal orientations [-]', in_range(1e-9, 0.1)),
         ParameterSpec('blend', True,
@@ -237,6 +251,15 @@ class TrajectoryGenerator(Node):
                                                joint_margin=float(p['workspace.joint_margin']),
                                                reach_band=float(p['workspace.reach_band']),
                                                bearing_band=float(p['workspace.bearing_band']))
+        self._stability = None
+        if p['stability.check']:
+            self._stability = StabilityLimits.from_model(
+                self.model, band=float(p['stability.band']),
+                model_margin=float(p['stability.model_margin']),
+                traction_coefficient=float(p['stability.traction_coefficient']))
+            problems = self._stability.problems()
+            if problems:
+                raise ParameterError('; '.join(problems))
         self._quat_tol = float(p['quaternion_tolerance'])
         self._blend = bool(p['blend'])
         self._plan_spacing = float(p['plan_spacing'])
@@ -446,9 +469,12 @@ class TrajectoryGenerator(Node):
                               'yet: the current end-effector pose is unknown',
                               problems=[Problem(Code.NO_STATE, 'no state')])
         else:
-            ctx = Context(now_ns=now, base_pose=self.base_pose, state_at=self._source_at)
+            com = com_in_base(self.model, [self.joint_positions[n] for n in ARM_JOINTS])
+            ctx = Context(now_ns=now, base_pose=self.base_pose, state_at=self._source_at,
+                          com=com)
             verdict = validate_goal(goal, ctx, self._limits, self._workspace,
-                                    quaternion_tolerance=self._quat_tol, blend=self._blend)
+                                    quaternion_tolerance=self._quat_tol, blend=self._blend,
+                                    stability=self._stability)
         if not verdict.accepted:
             self.get_logger().error(
                 f'goal {goal_id} rejected: {verdict.code.name}: {verdict.reason}')
@@ -486,6 +512,14 @@ class TrajectoryGenerator(Node):
                           duration=f'{traj.duration:.6f}',
                           waypoints=str(len(traj.waypoints)),
                           timed=str(goal.verdict.timed).lower())
+            pred = goal.verdict.prediction
+            if pred is not None:
+                # check 6 (core/zmp_prediction.py): the predicted least margins [m]
+                values.update(predicted_margin=f'{pred.margin:.4f}',
+                              predicted_traction=f'{pred.traction:.4f}',
+                              predicted_time=f'{pred.time:.3f}')
+            if goal.verdict.retimed is not None:
+                values.update(retimed_acceleration=f'{goal.verdict.retimed[1]:.4f}')
         st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         arr = DiagnosticArray()
         arr.header.stamp = ns_to_stamp(stamp_ns)
