@@ -5,8 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from zmp_mm_control.core.goal_validation import Code, Context, Goal, GoalPoint, Workspace, \
-    validate_goal
+from zmp_mm_control.core.goal_validation import (
+    Code,
+    Context,
+    Goal,
+    GoalPoint,
+    Workspace,
+    validate_goal,
+)
 from zmp_mm_control.core.model import RobotModel
 from zmp_mm_control.core.trajectory import Limits, ReferenceSample, Waypoint, plan
 from zmp_mm_control.core.zmp_prediction import (
