@@ -140,18 +140,19 @@ def test_a_timed_goal_keeps_its_times_or_is_unstable_timing(workspace, stability
     ctx = Context(now_ns=NOW, base_pose=(0.0, 0.0, 0.0),
                   state_at=lambda t: ReferenceSample.at_rest(HOME, np.array(DOWN)), com=com)
     bound = _front_bound(com, stability)
-    # 1.5 m at 1 m/s needs 1.5 + 1 / a s: 1.83 s at 3 m/s^2, ~2.14 s at the bound
+    # 1.5 m at 1 m/s needs 1.5 + 1 / a s: 1.83 s at 3 m/s^2, ~2.23 s at the bound
     tight = _timed(ctx, workspace, stability, 2.0)
     assert tight.code == Code.UNSTABLE_TIMING, tight.reason
     assert tight.reason.startswith('point 0: predicted ZMP margin ')
     assert 'behind the traction front' in tight.reason and 'with the given times' in tight.reason
-    assert 'segment 0 needs 2.1' in tight.reason and 'given 2.000 s' in tight.reason
+    assert 'segment 0 needs 2.2' in tight.reason and 'given 2.000 s' in tight.reason
     loose = _timed(ctx, workspace, stability, 2.5)
     assert loose.accepted and loose.timed, loose.reason
     assert loose.trajectory.duration == pytest.approx(2.5)
+    assert 'm/s^2, within its times; predicted ZMP margin' in loose.reason
     assert loose.prediction.holds and loose.retimed[1] <= bound
     # the minimum duration at the re-timed acceleration is what the reason said was needed
-    assert 1.5 + 1.0 / loose.retimed[1] == pytest.approx(2.14, abs=0.03)
+    assert 1.5 + 1.0 / loose.retimed[1] == pytest.approx(2.25, abs=0.03)
 
 
 def test_slow_goals_are_left_alone(workspace, stability, com):
@@ -164,11 +165,11 @@ def test_slow_goals_are_left_alone(workspace, stability, com):
     plain = validate_goal(g, ctx, slow, workspace)
     assert v.accepted and v.retimed is None and v.prediction.holds
     assert v.trajectory.duration == plain.trajectory.duration
-    assert 'predicted ZMP margin' in v.reason and 'required 60 mm' in v.reason
+    assert 'predicted ZMP margin' in v.reason and 'required 70 mm' in v.reason
 
 
 def test_a_start_outside_the_requirement_is_not_rated(workspace, stability):
-    # the nominal COM 30 mm from the axle: no timing keeps 60 mm, so the check says so and
+    # the nominal COM 30 mm from the axle: no timing keeps 70 mm, so the check says so and
     # leaves the goal to the controller's speed scaling rather than strand the robot
     ctx = Context(now_ns=NOW, base_pose=(0.0, 0.0, 0.0),
                   state_at=lambda t: ReferenceSample.at_rest(HOME, np.array(DOWN)),

@@ -10,7 +10,7 @@ from zmp_mm_control.sim.campaign import draw_goal, run_goal
 
 SEED = 1
 #: The first 20 goals of seed 1 whose plan lasts at most MAX_PLAN seconds.
-#: (37 and 99 left it when the generator's stability check re-timed them: 2.52 and 2.66 s)
+#: (37 and 99 left it when the generator's stability check re-timed them: 2.59 and 2.74 s)
 GOALS = (15, 19, 21, 25, 36, 52, 58, 69, 77, 113, 120, 130, 141, 144, 147, 149, 157, 165, 179,
          192)
 MAX_PLAN = 2.5          # [s]

@@ -434,9 +434,10 @@ def validate_goal(goal: Goal, context: Context, limits: Limits, workspace: Works
             else:
                 if stable is not traj:
                     retimed = (limits.linear_acceleration, used.linear_acceleration)
+                    change = ('within its times' if timed else
+                              f'{stable.duration - traj.duration:+.3f} s')
                     note = (f'; re-timed for stability: linear acceleration '
-                            f'{retimed[0]:.3g} -> {retimed[1]:.3g} m/s^2, '
-                            f'{stable.duration - traj.duration:+.3f} s')
+                            f'{retimed[0]:.3g} -> {retimed[1]:.3g} m/s^2, {change}')
                     traj = stable
                 note += f'; {prediction.describe()}'
                 if not prediction.holds and timed:

@@ -36,7 +36,9 @@ class StabilityLimits:
     """What a plan's predicted ZMP must keep (defaults: the controller's band and grip)."""
     polygon: SupportPolygon
     band: float = ControllerConfig.zmp_band                   # [m] the controller's
-    model_margin: float = 0.02          # [m] for what the rigid model does not know
+    # [m] for what the rigid model does not know: the true CoP's least margin came within 12 mm
+    # of the prediction's with the default controller, 27 mm with the paper's (docs/...)
+    model_margin: float = 0.03
     traction_coefficient: float = ControllerConfig.traction_coefficient   # [-] (0: no front)
     spacing: float = 0.01               # [s] between the plan samples checked
 
@@ -76,6 +78,7 @@ class Prediction:
     scale: float           # [-] largest factor on the accelerations keeping the requirement
     required: float        # [m] band + model_margin (the polygon's); model_margin (the front)
     peak_acceleration: float  # [m/s^2] largest horizontal acceleration sampled
+    front: float = math.inf   # [m] base_link x of the traction front (inf: none)
 
     @property
     def holds(self) -> bool:
@@ -143,7 +146,7 @@ def predict(plan, com, limits: StabilityLimits) -> Prediction:
     return Prediction(margin=float(margins.min()), traction=float(traction.min()),
                       time=float(times[i]), static_margin=float(static.min()),
                       scale=float(max(lam.min(), 0.0)), required=required,
-                      peak_acceleration=float(accel.max()))
+                      peak_acceleration=float(accel.max()), front=float(front))
 
 
 #: Re-timing: a few plans at most (each lowers the acceleration limit by the prediction's
