@@ -22,10 +22,16 @@ import numpy as np
 from ..core.goal_validation import Context, Goal, GoalPoint, Workspace, validate_goal
 from ..core.stability import StabilityGains
 from ..core.trajectory import Limits, ReferenceSample, hold, quat_from_rotvec, quat_multiply
-from ..core.zmp_prediction import StabilityLimits, com_in_base
+from ..core.zmp_prediction import com_in_base
 from .closed_loop import ClosedLoop
 from .model_errors import ModelErrors
-from .scenario import GENERATOR_BLEND, GENERATOR_QUATERNION_TOLERANCE, GENERATOR_WORKSPACE
+from .scenario import (
+    GENERATOR_BLEND,
+    GENERATOR_QUATERNION_TOLERANCE,
+    GENERATOR_WORKSPACE,
+    nominal_model,
+    nominal_stability,
+)
 
 #: The paper's start pose (config/scenarios/paper.yaml): arm_joint_1..7 [rad], base x, y, yaw.
 START_ARM = (0.0, 0.032, 0.0, 1.286, 0.0, 1.824, 0.0)
@@ -162,23 +168,12 @@ class GoalResult:
 # Drawing goals
 # ---------------------------------------------------------------------------------------------
 @functools.lru_cache(maxsize=1)
-@functools.lru_cache(maxsize=1)
-def _model():
-    from ..core.model import RobotModel
-    return RobotModel.from_urdf()
-
-
-@functools.lru_cache(maxsize=1)
-def _stability() -> StabilityLimits:
-    return StabilityLimits.from_model(_model())
-
-
 @functools.lru_cache(maxsize=8)
 def start_pose(arm_positions=START_ARM, base_pose=START_BASE) -> tuple:
     """The tool's position and quaternion [x, y, z, w] at the start (the nominal model's
     forward kinematics: what the generator holds and plans from)."""
     import pinocchio as pin
-    model = _model()
+    model = nominal_model()
     q = model.configuration(base_pose, list(arm_positions))
     placement = model.ee_placement(q)
     return (tuple(float(x) for x in placement.translation),
@@ -186,7 +181,7 @@ def start_pose(arm_positions=START_ARM, base_pose=START_BASE) -> tuple:
 
 
 def generator_workspace() -> Workspace:
-    return Workspace.from_model(_model(), **GENERATOR_WORKSPACE)
+    return Workspace.from_model(nominal_model(), **GENERATOR_WORKSPACE)
 
 
 def validate(goal: Goal, limits: Limits, start_position, start_quaternion, base_pose,
@@ -195,10 +190,10 @@ def validate(goal: Goal, limits: Limits, start_position, start_quaternion, base_
     the start pose with the arm at `arm_positions` (``nodes.trajectory_generator._on_goal``)."""
     sample = ReferenceSample.at_rest(start_position, start_quaternion)
     context = Context(now_ns=int(round(now * 1e9)), base_pose=tuple(base_pose),
-                      state_at=lambda _t: sample, com=com_in_base(_model(), arm_positions))
+                      state_at=lambda _t: sample, com=com_in_base(nominal_model(), arm_positions))
     return validate_goal(goal, context, limits, generator_workspace(),
                          quaternion_tolerance=GENERATOR_QUATERNION_TOLERANCE,
-                         blend=GENERATOR_BLEND, stability=_stability())
+                         blend=GENERATOR_BLEND, stability=nominal_stability())
 
 
 def _uniform(rng: np.random.Generator, bounds) -> float:

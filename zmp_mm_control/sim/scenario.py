@@ -13,6 +13,7 @@ generator's hold reference.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -21,6 +22,7 @@ import numpy as np
 
 from ..core.goal_spec import GoalSpec, GoalSpecError, goal_spec_from_dict
 from ..core.goal_validation import Context, Goal, GoalPoint, Verdict, Workspace, validate_goal
+from ..core.model import RobotModel
 from ..core.stability import StabilityGains
 from ..core.trajectory import Limits, Trajectory
 from ..core.trajectory import hold as hold_trajectory
@@ -126,6 +128,18 @@ def goal_of(spec: GoalSpec, position, quaternion) -> Goal:
     return Goal(joint_names=('ee_link',), frame_id='odom', stamp_ns=0, points=tuple(points))
 
 
+@functools.lru_cache(maxsize=1)
+def nominal_model() -> RobotModel:
+    """The generator's model: the URDF's, without what the controller learns (its payload)."""
+    return RobotModel.from_urdf()
+
+
+@functools.lru_cache(maxsize=1)
+def nominal_stability() -> StabilityLimits:
+    """The generator's stability check with its defaults."""
+    return StabilityLimits.from_model(nominal_model())
+
+
 def plan_goal(scenario: Scenario, loop: ClosedLoop, start: Trajectory, now: float,
               stability_check: bool | None = None) -> Verdict:
     """The generator's verdict on the scenario's goal received at sim time `now` [s], while its
@@ -139,12 +153,11 @@ def plan_goal(scenario: Scenario, loop: ClosedLoop, start: Trajectory, now: floa
     q, _ = loop.world.model_configuration(loop.state)
     workspace = Workspace.from_model(loop.model, **GENERATOR_WORKSPACE)
     context = Context(now_ns=int(round(now * 1e9)), base_pose=(q[0], q[1], q[2]),
-                      state_at=lambda _t: sample, com=com_in_base(loop.model, q[3:3 + 7]))
+                      state_at=lambda _t: sample, com=com_in_base(nominal_model(), q[3:3 + 7]))
     verdict = validate_goal(goal, context, scenario.limits(), workspace,
                             quaternion_tolerance=GENERATOR_QUATERNION_TOLERANCE,
                             blend=GENERATOR_BLEND,
-                            stability=(StabilityLimits.from_model(loop.model)
-                                       if stability_check else None))
+                            stability=(nominal_stability() if stability_check else None))
     if not verdict.accepted:
         raise ScenarioError(f'{scenario.path}: goal rejected: {verdict.code.name}: '
                             f'{verdict.reason}')
