@@ -37,7 +37,7 @@ def test_the_paper_bounds_hold_on_the_bag(paper):
           f"{m['zmp_dob_vs_cop_moving_max']:.2f} mm max, {m['zmp_dob_vs_cop_rms']:.2f} RMS "
           f"(classic {m['zmp_classic_vs_cop_rms']:.1f}); base vs its command "
           f"{m['base_velocity_error_max']:.4f} m/s; true-CoP margin "
-          f"{m['true_cop_margin_min']:.0f} mm")
+          f"{m['true_cop_margin_min']:.0f} mm (predicted {m['predicted_margin_min']:.0f})")
     assert m['tipped'] is False
     assert m['ee_position_error_accel_max'] < 1.5 * 0.035      # [mm] fig. 7: < 1
     assert m['ee_position_error_const_max'] < 1.5 * 0.034
@@ -51,6 +51,10 @@ def test_the_paper_bounds_hold_on_the_bag(paper):
     # with the shaping the base follows its own reference, not eq. 28's v0_cmd (fig. 12)
     assert m['base_velocity_error_max'] < 1.5 * 0.0007         # [m/s]
     assert m['true_cop_margin_min'] > 192.9 / 1.5              # [mm] ground truth
+    # the generator's prediction (the rigid robot, nominal model: 144 mm in-process, the arm
+    # as the goal arrived) is the paper's controller's; ZMP shaping beats it by ~48 mm
+    assert 130.0 < m['predicted_margin_min'] < 160.0
+    assert m['true_cop_margin_min'] > m['predicted_margin_min'] + 48.0 / 1.5
 
 
 def test_the_zmp_angle_stays_within_0_02_rad(paper):

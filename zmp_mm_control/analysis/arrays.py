@@ -64,13 +64,15 @@ TOPICS = {
     'controller_status': '/controller/status',
     'plant_status': '/plant/status',
     'joint_states': '/joint_states',
+    'trajectory_status': '/trajectory_status',
 }
 
 # What the metrics and figures read (the CLI loads only these: /joint_states, the controller's
 # belief and status are not used, and reading them costs time on long runs).
 ANALYSIS_TOPICS = tuple(TOPICS[k] for k in (
     'ee_ground_truth', 'reference', 'cop', 'zmp', 'zmp_classic', 'com', 'support_polygon',
-    'stability', 'odom', 'base_command', 'plant_status', 'controller_status'))
+    'stability', 'odom', 'base_command', 'plant_status', 'controller_status',
+    'trajectory_status'))
 
 
 @dataclass

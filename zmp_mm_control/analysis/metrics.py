@@ -490,6 +490,28 @@ def speed_scaling_metrics(run: Run) -> list[Metric]:
                       samples=len(lost))]
 
 
+def prediction_metric(run: Run) -> Metric:
+    """The least ZMP margin the generator predicted for the goals it accepted (nominal model,
+    core/zmp_prediction.py; its belief before the run, beside the true CoP's)."""
+    key, label = 'predicted_margin_min', 'Stability margin the generator predicted, min'
+    st = run.trajectory_status
+    if st is None:
+        return _unavailable(key, label, 'mm', _missing(run, 'trajectory_status'))
+    accepted = [i for i, s in enumerate(st.status_value('state')) if s == 'accepted']
+    margins = [float(v) for i in accepted
+               if (v := st.status_value('predicted_margin')[i]) is not None]
+    if not margins:
+        return _unavailable(key, label, 'mm', 'no accepted goal carries a predicted_margin '
+                            '(stability.check off?)')
+    m = Metric(key, label, 'mm', min(margins) * 1000.0, samples=len(margins),
+               paper_applies=False)
+    retimed = sorted({float(v) for i in accepted
+                      if (v := st.status_value('retimed_acceleration')[i]) is not None})
+    if retimed:
+        m.details['retimed_acceleration'] = ', '.join(f'{a:.3g} m/s^2' for a in retimed)
+    return m
+
+
 def _unavailable(key, label, unit, reason) -> Metric:
     return Metric(key, label, unit, None, reason or 'unavailable')
 
@@ -686,6 +708,7 @@ def compute_metrics(run: Run, settings: Settings = Settings(),
             i = np.flatnonzero(ok)[int(np.argmin(margin[ok]))]
             m.details['at_s'] = float((d.zmp_true.t_ns[i] - d.t0_ns) * 1e-9)
         add(m)
+    add(prediction_metric(whole))     # the goals accepted, also before the window
     st = run.stability
     margin = st.value('margin') if st is not None else None
     label = "Stability margin of the estimate (/stability: the observer's /zmp), min"
