@@ -102,6 +102,11 @@ def print_summary(name: str, results: list, goals: dict) -> dict:
     for label, d, scale, digits in rows:
         print(f'{label:34}' + ''.join(f'{_fmt(d[k], scale, digits):>10}'
                                       for k in ('p50', 'p90', 'p100')))
+    rf = s['retime_factor']
+    print(f'{"re-timed (stability check): " + str(s["retimed"]) + " goals":34}'
+          f'{"median":>10}{"p90":>10}{"max":>10}')
+    print(f'{"  planned / asked acceleration [-]":34}' + ''.join(
+        f'{_fmt(rf[k], 1.0, 3):>10}' for k in ('p50', 'p90', 'p100')))
     m = s['min_margin']
     print(f'{"":34}{"min":>10}{"p10":>10}{"median":>10}')
     print(f'{"least true-CoP margin [mm]":34}' + ''.join(

@@ -8,6 +8,7 @@
     scripts/bench soak -- --sim-minutes 3 # bench/soak.py: long runs, only when named
     scripts/bench random_goals -- --goals 200 --seed 1   # the random-goal campaign, when named
     scripts/bench pushes -- --json /tmp/pushes.json      # push recovery, when named
+    scripts/bench prediction                           # predicted vs true ZMP margin, when named
 
 Benchmarks print figures and assert nothing (the machines are shared and noisy: read medians and
 ratios). Each runs in its own process with this interpreter; the exit status is non-zero if any
@@ -24,7 +25,7 @@ from pathlib import Path
 BENCH_DIR = Path(__file__).resolve().parents[2] / 'bench'
 # Long runs (minutes to an hour): run only when named, never by a bare `scripts/bench`.
 ON_REQUEST = {'soak': 'soak.py', 'random_goals': 'bench_random_goals.py',
-              'pushes': 'bench_pushes.py'}
+              'pushes': 'bench_pushes.py', 'prediction': 'bench_prediction.py'}
 
 
 def discover(bench_dir: Path = BENCH_DIR) -> dict[str, Path]:
@@ -57,7 +58,7 @@ def main(argv=None) -> int:
         '(e.g. scripts/bench plant -- --help).', formatter_class=argparse.RawTextHelpFormatter)
     parser.add_argument('names', nargs='*', metavar='NAME',
                         help='benchmarks to run (bench/bench_NAME.py, or soak: bench/soak.py); '
-                        'default: all but soak, random_goals and pushes')
+                        'default: all but soak, random_goals, pushes and prediction')
     parser.add_argument('--list', action='store_true', help='list the benchmarks and exit')
     args = parser.parse_args(argv)
     if not BENCH_DIR.is_dir():
