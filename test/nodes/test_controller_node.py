@@ -46,12 +46,18 @@ def test_plant_and_controller_alone_make_a_working_loop(graph, probe):
     assert not graph.dead()
     cmds = probe.messages['/joint_commands']
     assert cmds and all(len(c.effort) == 9 for c in cmds)
-    # every command answers a state: its stamp is one the clock published (from the first
-    # /clock the probe heard: it may match the controller's publisher before the plant's; up
-    # to the last it took: commands taken after it answer clocks still queued)
-    clock = {stamp_to_ns(c.clock) for c in probe.messages['/clock']}
-    answered = {ns(c) for c in cmds[:-1] if min(clock) <= ns(c) <= max(clock)}
-    assert answered and answered <= clock
+    # every command answers a state: its stamp is one the clock published. Compared over the
+    # longest stretch of /clock the probe took without a gap (its reader drops the oldest
+    # when it falls 1000 behind on a loaded machine), from the first /clock it heard (it may
+    # match the controller's publisher before the plant's) to the last (commands taken after
+    # it answer clocks still queued)
+    stamps = sorted({stamp_to_ns(c.clock) for c in probe.messages['/clock']})
+    step = int(np.median(np.diff(stamps)))
+    gaps = [0] + [i + 1 for i, d in enumerate(np.diff(stamps)) if d != step] + [len(stamps)]
+    lo, hi = max(zip(gaps[:-1], gaps[1:], strict=True), key=lambda r: r[1] - r[0])
+    clock = set(stamps[lo:hi])
+    answered = {ns(c) for c in cmds[:-1] if stamps[lo] <= ns(c) <= stamps[hi - 1]}
+    assert len(clock) > 100 and answered and answered <= clock, (len(clock), len(answered))
     poses = probe.messages['/ground_truth/ee_pose']
     p = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in poses])
     assert np.linalg.norm(p[-1] - p[0]) < 1e-3           # holds the tool within 1 mm
