@@ -33,6 +33,7 @@ import logging
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # run from a checkout
@@ -74,6 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--anywhere', action='store_true',
                    help='waypoints anywhere within 3 m of the start (sides and behind too; '
                    'sim.campaign.ANYWHERE) instead of mostly ahead')
+    p.add_argument('--disturbed', action='store_true',
+                   help='half the goals pushed once (2-7.5 N s at the tool or 5-25 N s at the '
+                   'base, any direction), a third handed 0.5-3 kg more at the tool, while they '
+                   'run (sim.campaign.DISTURBED); the goals themselves stay the same')
     p.add_argument('--hold', type=float, default=2.0, help='hold before the goal [s] (2)')
     p.add_argument('--tail', type=float, default=2.0, help='run after the goal\'s end [s] (2)')
     p.add_argument('--json', type=Path, metavar='PATH',
@@ -136,6 +141,7 @@ def main(argv=None) -> int:
 
     from zmp_mm_control.sim.campaign import (
         ANYWHERE,
+        DISTURBED,
         GoalRanges,
         RunOptions,
         controller_options,
@@ -143,6 +149,8 @@ def main(argv=None) -> int:
         run_goal,
     )
     ranges = ANYWHERE if args.anywhere else GoalRanges()
+    if args.disturbed:
+        ranges = replace(ranges, **DISTURBED)
     controllers = ABLATION if args.ablation else (args.controller,)
     extra = dict(args.option)
     t0 = time.perf_counter()

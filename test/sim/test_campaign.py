@@ -248,3 +248,35 @@ def test_a_stalled_plan_is_aborted_and_the_pose_held_as_the_node_does():
     assert loop.held is not None and loop.held.duration == 0.0     # a hold, not the plan
     # aborted at the first chunk boundary at or after the stall, then held for the tail
     assert 1.0 + opts.tail - 1e-6 <= loop.state.t <= 1.0 + opts.chunk + opts.tail + 1e-6
+
+
+def test_disturbances_leave_the_goals_as_drawn_and_stay_within_their_ranges(goals):
+    from dataclasses import replace
+
+    from zmp_mm_control.sim.campaign import DISTURBED
+    from zmp_mm_control.sim.disturbances import Payload, Push
+    assert all(not g.disturbances for g in goals)       # off by default
+    ranges = replace(RANGES, **DISTURBED)
+    disturbed = draw_goals(N, seed=1, ranges=ranges)
+    pushes = payloads = 0
+    for g, d in zip(goals, disturbed, strict=True):
+        # the same goal: its waypoints, limits and errors come from the goal's own stream
+        assert replace(d, disturbances=g.disturbances) == g
+        for e in d.disturbances:
+            lo, hi = (t * d.plan_duration for t in ranges.disturbance_window)
+            assert lo <= e.time <= hi
+            if isinstance(e, Push):
+                pushes += 1
+                size = math.hypot(*e.impulse[:2])
+                bounds = ranges.push_tool if e.at == 'tool' else ranges.push_base
+                assert bounds[0] <= size <= bounds[1] and e.impulse[2] == 0.0
+            else:
+                assert isinstance(e, Payload)
+                payloads += 1
+                added = e.mass - d.model_errors.payload_mass
+                assert ranges.pickup_mass[0] <= added <= ranges.pickup_mass[1]
+        moved = d.disturbances_from(2.0)
+        assert [e.time for e in moved] == [e.time + 2.0 for e in d.disturbances]
+    # about half pushed, a third handed a payload (30 goals: binomial, 4 sigma)
+    assert 15 - 11 <= pushes <= 15 + 11 and 10 - 10 < payloads <= 10 + 10
+    assert 'push ' in ' '.join(g.describe() for g in disturbed)

@@ -24,6 +24,7 @@ from ..core.stability import StabilityGains
 from ..core.trajectory import Limits, ReferenceSample, hold, quat_from_rotvec, quat_multiply
 from ..core.zmp_prediction import com_in_base
 from .closed_loop import ClosedLoop
+from .disturbances import Disturbances, Payload, Push
 from .model_errors import ModelErrors
 from .scenario import (
     GENERATOR_BLEND,
@@ -88,11 +89,22 @@ class GoalRanges:
     payload_offset_z: tuple = (0.0, 0.1)         # [m] along the tool axis
     payload_radius: float = 0.05                 # [m]
     max_draws: int = 1000                        # per goal before giving up
+    # disturbances while the goal runs (drawn from their own stream: the goals stay the same),
+    # at a uniform share of the plan's duration; impulses within what the default survived
+    # (docs/disturbances.md: 10 N s at the tool, 35 at the base, in every direction)
+    p_push: float = 0.0                          # one horizontal push, direction uniform
+    push_tool: tuple = (2.0, 7.5)                # [N s] at the tool (half of the pushes)
+    push_base: tuple = (5.0, 25.0)               # [N s] at the base
+    p_pickup: float = 0.0                        # a payload picked up, 5 cm beyond the tool
+    pickup_mass: tuple = (0.5, 3.0)              # [kg]
+    disturbance_window: tuple = (0.1, 0.9)       # share of the plan's duration
 
 
 #: Goals anywhere on the floor (issue "Goals anywhere on the floor"): steps and lateral offsets
 #: of up to the radius, so waypoints lie to the sides of and behind the robot as well
 ANYWHERE = GoalRanges(step_forward=3.0, lateral=3.0)
+#: ... and pushed (half the goals) or handed a payload (a third) while they run
+DISTURBED = {'p_push': 0.5, 'p_pickup': 0.3}
 
 
 @dataclass(frozen=True)
@@ -113,6 +125,8 @@ class CampaignGoal:
     start_quaternion: tuple
     arm_positions: tuple = START_ARM
     base_pose: tuple = START_BASE
+    # pushes and payloads, their times [s] from the goal's start (``disturbances_from``)
+    disturbances: Disturbances = Disturbances()
 
     @property
     def name(self) -> str:
@@ -134,7 +148,17 @@ class CampaignGoal:
         return (f'goal {self.name}: {len(self.positions)} waypoints, {self.path_length:.2f} m, '
                 f'{self.plan_duration:.2f} s at {lim.linear_velocity:.2f} m/s, '
                 f'{lim.linear_acceleration:.2f} m/s^2; offsets [m] {ends}; payload '
-                f'{self.model_errors.payload_mass:.2f} kg')
+                f'{self.model_errors.payload_mass:.2f} kg' + ''.join(
+                    f'; push {_norm(e.impulse):.1f} N s at the {e.at} at +{e.time:.2f} s'
+                    if isinstance(e, Push) else
+                    f'; picks up {e.mass - self.model_errors.payload_mass:.2f} kg at '
+                    f'+{e.time:.2f} s'
+                    for e in self.disturbances))
+
+    def disturbances_from(self, goal_start: float) -> Disturbances:
+        """The goal's disturbances at sim times, the goal starting at `goal_start` [s]."""
+        return Disturbances(tuple(replace(e, time=e.time + goal_start)
+                                  for e in self.disturbances))
 
 
 @dataclass
@@ -167,7 +191,6 @@ class GoalResult:
 # ---------------------------------------------------------------------------------------------
 # Drawing goals
 # ---------------------------------------------------------------------------------------------
-@functools.lru_cache(maxsize=1)
 @functools.lru_cache(maxsize=8)
 def start_pose(arm_positions=START_ARM, base_pose=START_BASE) -> tuple:
     """The tool's position and quaternion [x, y, z, w] at the start (the nominal model's
@@ -285,10 +308,39 @@ def draw_goal(seed: int, index: int, ranges: GoalRanges = GoalRanges(),
         if verdict.accepted:
             pts = np.vstack([p0, np.asarray(positions)])
             length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-            return replace(goal, plan_duration=float(verdict.trajectory.duration),
-                           path_length=length)
+            duration = float(verdict.trajectory.duration)
+            return replace(goal, plan_duration=duration, path_length=length,
+                           disturbances=draw_disturbances(seed, index, duration, ranges,
+                                                          errors))
     raise RuntimeError(f'goal {seed}:{index}: no draw accepted in {ranges.max_draws} '
                        f'(last: {verdict.code.name}: {verdict.reason})')
+
+
+def draw_disturbances(seed: int, index: int, duration: float, r: GoalRanges,
+                      errors: ModelErrors) -> Disturbances:
+    """Goal `index`'s push and payload (ranges ``p_push`` ...), times [s] from its start, from
+    a stream of their own: the goal's waypoints and limits are those drawn without them. The
+    payload picked up is added to the one the model errors hold (the plant's replaces it)."""
+    rng = np.random.default_rng([int(seed), int(index), 7])
+    events: list = []
+    lo, hi = r.disturbance_window
+    if rng.uniform() < r.p_push:
+        at = 'tool' if rng.uniform() < 0.5 else 'base'
+        size = _uniform(rng, r.push_tool if at == 'tool' else r.push_base)
+        angle = rng.uniform(-math.pi, math.pi)
+        events.append(Push(time=float(rng.uniform(lo, hi) * duration), at=at, impulse=(
+            size * math.cos(angle), size * math.sin(angle), 0.0)))
+    if rng.uniform() < r.p_pickup:
+        m0, c0 = errors.payload_mass, np.asarray(errors.payload_offset, float)
+        m = _uniform(rng, r.pickup_mass)
+        com = (m0 * c0 + m * np.array([0.0, 0.0, 0.05])) / (m0 + m)
+        events.append(Payload(time=float(rng.uniform(lo, hi) * duration), mass=m0 + m,
+                              offset=tuple(float(x) for x in com)))
+    return Disturbances(tuple(events))
+
+
+def _norm(v) -> float:
+    return math.sqrt(sum(float(x) ** 2 for x in v))
 
 
 def draw_goals(n: int, seed: int, ranges: GoalRanges = GoalRanges(), first: int = 0
@@ -395,6 +447,7 @@ def run_goal(goal: CampaignGoal, options: RunOptions | dict | None = None,
     loop = None
     try:
         loop = ClosedLoop(goal.arm_positions, goal.model_errors, base_xy_yaw=goal.base_pose,
+                          disturbances=goal.disturbances_from(opts.hold),
                           **closed_loop_kwargs(opts.controller_options))
         start = loop.start_sample()
         held = hold(start.position, start.quaternion)
