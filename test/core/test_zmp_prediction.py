@@ -14,6 +14,7 @@ from zmp_mm_control.core.goal_validation import (
     validate_goal,
 )
 from zmp_mm_control.core.model import RobotModel
+from zmp_mm_control.core.reachability import HOME_ARM
 from zmp_mm_control.core.trajectory import Limits, ReferenceSample, Waypoint, plan
 from zmp_mm_control.core.zmp_prediction import (
     GRAVITY,
@@ -23,7 +24,7 @@ from zmp_mm_control.core.zmp_prediction import (
     predict,
 )
 
-PAPER_ARM = (0.0, 0.032, 0.0, 1.286, 0.0, 1.824, 0.0)
+PAPER_ARM = tuple(HOME_ARM)
 DOWN = (0.0, 1.0, 0.0, 0.0)
 HOME = np.array([0.6, 0.0, 0.95])
 FAST = Limits(1.0, 3.0, 50.0, 0.5, 2.0, 50.0)
@@ -48,6 +49,12 @@ def workspace(model):
 @pytest.fixture(scope='module')
 def com(model):
     return com_in_base(model, PAPER_ARM)
+
+
+def _context(com):
+    """The generator holding the paper's start pose, base at the origin, COM at `com`."""
+    return Context(now_ns=NOW, base_pose=(0.0, 0.0, 0.0),
+                   state_at=lambda t: ReferenceSample.at_rest(HOME, np.array(DOWN)), com=com)
 
 
 def _rigid_zmp_x(model, arm, a_x):
@@ -110,8 +117,7 @@ def test_prediction_of_a_line_is_the_hand_computation(com, stability):
 
 
 def test_an_untimed_fast_goal_is_re_timed_to_the_hand_bound(workspace, stability, com):
-    ctx = Context(now_ns=NOW, base_pose=(0.0, 0.0, 0.0),
-                  state_at=lambda t: ReferenceSample.at_rest(HOME, np.array(DOWN)), com=com)
+    ctx = _context(com)
     g = Goal(('ee_link',), 'odom', 0, (GoalPoint(positions=(tuple(HOME + [1.5, 0, 0]),),
                                                  quaternions=(DOWN,)),))
     v = validate_goal(g, ctx, FAST, workspace, stability=stability)
@@ -137,8 +143,7 @@ def _timed(ctx, workspace, stability, t):
 
 
 def test_a_timed_goal_keeps_its_times_or_is_unstable_timing(workspace, stability, com):
-    ctx = Context(now_ns=NOW, base_pose=(0.0, 0.0, 0.0),
-                  state_at=lambda t: ReferenceSample.at_rest(HOME, np.array(DOWN)), com=com)
+    ctx = _context(com)
     bound = _front_bound(com, stability)
     # 1.5 m at 1 m/s needs 1.5 + 1 / a s: 1.83 s at 3 m/s^2, ~2.23 s at the bound
     tight = _timed(ctx, workspace, stability, 2.0)
@@ -156,8 +161,7 @@ def test_a_timed_goal_keeps_its_times_or_is_unstable_timing(workspace, stability
 
 
 def test_slow_goals_are_left_alone(workspace, stability, com):
-    ctx = Context(now_ns=NOW, base_pose=(0.0, 0.0, 0.0),
-                  state_at=lambda t: ReferenceSample.at_rest(HOME, np.array(DOWN)), com=com)
+    ctx = _context(com)
     g = Goal(('ee_link',), 'odom', 0, (GoalPoint(positions=(tuple(HOME + [0.5, 0.3, 0]),),
                                                  quaternions=(DOWN,)),))
     slow = Limits(0.25, 1.0, 50.0, 0.5, 2.0, 50.0)
@@ -171,9 +175,7 @@ def test_slow_goals_are_left_alone(workspace, stability, com):
 def test_a_start_outside_the_requirement_is_not_rated(workspace, stability):
     # the nominal COM 30 mm from the axle: no timing keeps 70 mm, so the check says so and
     # leaves the goal to the controller's speed scaling rather than strand the robot
-    ctx = Context(now_ns=NOW, base_pose=(0.0, 0.0, 0.0),
-                  state_at=lambda t: ReferenceSample.at_rest(HOME, np.array(DOWN)),
-                  com=(0.03, 0.0, 0.435))
+    ctx = _context((0.03, 0.0, 0.435))
     g = Goal(('ee_link',), 'odom', 0, (GoalPoint(positions=(tuple(HOME + [0.5, 0, 0]),),
                                                  quaternions=(DOWN,)),))
     v = validate_goal(g, ctx, FAST, workspace, stability=stability)
