@@ -537,7 +537,7 @@ def test_a_goal_too_fast_is_re_timed_and_one_timed_too_tightly_is_unstable_timin
     assert float(st['predicted_margin']) > stab.band + stab.model_margin
     msg = plant.wait_plan(int(round(float(st['start_time']) * 1e9)))
     _, _, _, _, a = plan_arrays(msg)
-    assert np.linalg.norm(a, axis=1).max() <= retimed + 1e-6
+    assert np.linalg.norm(a, axis=1).max() <= retimed + 1e-4     # the status: 4 decimals
     # the same goal timed too tightly: refused, naming the point and the predicted margin
     code, out = run_send_goal(probe, plant, *fast, '--times', '2.0')
     assert code == 1 and 'UNSTABLE_TIMING' in out and 'point 0: predicted ZMP margin' in out, out
