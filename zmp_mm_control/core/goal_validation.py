@@ -426,11 +426,10 @@ def validate_goal(goal: Goal, context: Context, limits: Limits, workspace: Works
             except InfeasibleTiming as exc:
                 first = predict(traj, context.com, stability)
                 return _reject([Problem(Code.UNSTABLE_TIMING, _unstable(traj, first, exc))])
-            if prediction.scale <= 0:
+            if prediction.scale <= 0:       # the start itself: retime kept the first plan
                 note = (f'; stability not predicted: at rest the nominal ZMP is '
                         f'{prediction.static_margin * 1e3:.1f} mm inside the polygon, '
                         f'within the {prediction.required * 1e3:.0f} mm required')
-                prediction = predict(traj, context.com, stability)
             else:
                 if stable is not traj:
                     retimed = (limits.linear_acceleration, used.linear_acceleration)

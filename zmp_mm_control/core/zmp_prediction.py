@@ -26,6 +26,7 @@ import numpy as np
 from .controller import ControllerConfig
 from .support_polygon import SupportPolygon, support_polygon_from_urdf
 from .trajectory import Limits
+from .zmp_shaping import traction_front
 
 GRAVITY = 9.81          # [m/s^2]
 _SLOW = 1e-6            # [m/s] below this the path's direction is the acceleration's
@@ -59,13 +60,9 @@ class StabilityLimits:
 
     def traction_front(self, com) -> float:
         """[m] base_link x the ZMP may reach before the wheels slip (inf without a front)."""
-        mu, h = self.traction_coefficient, float(com[2])
-        if mu <= 0 or h <= 0:
-            return math.inf
-        x_w = float(self.polygon.vertices[:, 0].min())      # the wheels' axle
-        x_c = float(self.polygon.vertices[:, 0].max())      # the casters'
-        k = mu * h / (x_c - x_w)
-        return (float(com[0]) + k * x_c) / (1.0 + k)
+        x = self.polygon.vertices[:, 0]                     # wheels' axle .. casters'
+        return traction_front(float(com[0]), float(com[2]), self.traction_coefficient,
+                              float(x.min()), float(x.max()))
 
 
 @dataclass(frozen=True)

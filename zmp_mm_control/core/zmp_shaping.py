@@ -277,16 +277,7 @@ class ZmpShaping:
                 (x * vy - y * vx) / (reach * reach), height, twist[2])
 
     def _traction_front(self, com_x: float, com_z: float, cfg: ControllerConfig) -> float:
-        """[m] base_link x the ZMP may reach before the wheels slip. The casters roll freely, so
-        the wheels carry all the horizontal force, ``W (x - x_com) / h`` with the ZMP at x,
-        on their axle's share of the load, ``W (x_c - x) / L``: within ``mu`` that puts x
-        behind ``(x_com + k x_c) / (1 + k)``, ``k = mu h / L`` (docs/zmp.md)."""
-        mu = cfg.traction_coefficient
-        if mu <= 0 or com_z <= 0:
-            return math.inf
-        x_w, x_c = self._axles
-        k = mu * com_z / (x_c - x_w)
-        return (com_x + k * x_c) / (1.0 + k)
+        return traction_front(com_x, com_z, cfg.traction_coefficient, *self._axles)
 
     def _inside_band(self, x: float, y: float, front: float = math.inf
                      ) -> tuple[float, float]:
@@ -385,6 +376,19 @@ REVERSE_BEARING_ON, REVERSE_BEARING_OFF = 0.5, 0.9
 # winds it there, all of it this close; joints moving less than STOP_GATE_WINDING per unit of
 # base motion [rad/m, rad/rad] are left alone
 STOP_GATE_FROM, STOP_GATE_FULL, STOP_GATE_WINDING = 0.25, 0.05, 0.2
+
+
+def traction_front(com_x: float, com_z: float, mu: float, x_wheels: float,
+                   x_casters: float) -> float:
+    """[m] base_link x the ZMP may reach before the wheels slip (inf: mu or the COM's height
+    0). The casters roll freely, so the wheels carry all the horizontal force,
+    ``W (x - x_com) / h`` with the ZMP at x, on their axle's share of the load,
+    ``W (x_c - x) / L``: within ``mu`` that puts x behind ``(x_com + k x_c) / (1 + k)``,
+    ``k = mu h / L`` (docs/zmp.md)."""
+    if mu <= 0 or com_z <= 0:
+        return math.inf
+    k = mu * com_z / (x_casters - x_wheels)
+    return (com_x + k * x_casters) / (1.0 + k)
 
 
 def _reverse_heading(velocity, yaw: float, cfg: ControllerConfig) -> tuple[float, float]:
