@@ -8,7 +8,12 @@ import pytest
 
 from zmp_mm_control.core.controller import ControllerConfig
 from zmp_mm_control.core.model import RobotModel
-from zmp_mm_control.core.zmp_shaping import _ArmGeometry, _reverse_heading
+from zmp_mm_control.core.zmp_shaping import (
+    REACH_RADIAL_FULL,
+    _ArmGeometry,
+    _radial_share,
+    _reverse_heading,
+)
 
 MODEL = RobotModel.from_urdf()
 ARM = _ArmGeometry.of(MODEL)
@@ -64,3 +69,18 @@ def test_reverse_heading_weights_motion_toward_the_base_back():
     assert 0.0 < weight < 1.0
     assert _reverse_heading((-0.3, 0.0), 0.0, ControllerConfig(reverse_heading_gain=0.0)) \
         == (0.0, 0.0)
+
+
+@pytest.mark.parametrize('bearing_deg', [0, 30, 60, 71, 80, 89, 91, 100, 120, 150, 180, -45,
+                                         -100, -170])
+def test_the_reach_loop_drives_the_way_that_shortens_the_reach(bearing_deg):
+    # the tool fixed in odom at a bearing from the arm's mount: driving the base forward by
+    # eps changes the reach by d, by geometry; the loop's forward share has the sign of -d
+    # (positive: driving forward shortens it), full where |d / eps| >= REACH_RADIAL_FULL
+    b, reach, eps = math.radians(bearing_deg), 0.7, 1e-6
+    tool = np.array([math.cos(b), math.sin(b)]) * reach
+    d = np.linalg.norm(tool - [eps, 0.0]) - reach
+    share = _radial_share(b)
+    assert share == pytest.approx(max(-1.0, min(1.0, -d / eps / REACH_RADIAL_FULL)), abs=1e-5)
+    if abs(d / eps) >= REACH_RADIAL_FULL:
+        assert abs(share) == 1.0 and share * d < 0

@@ -9,7 +9,13 @@ import pytest
 from zmp_mm_control.core.controller import ControllerConfig
 from zmp_mm_control.core.stability import StabilityGains
 from zmp_mm_control.core.trajectory import Limits
-from zmp_mm_control.sim.campaign import RunOptions, draw_goal, run_goal
+from zmp_mm_control.sim.campaign import (
+    ANYWHERE,
+    RunOptions,
+    controller_options,
+    draw_goal,
+    run_goal,
+)
 from zmp_mm_control.sim.closed_loop import ClosedLoop, straight_line
 from zmp_mm_control.sim.scenario import GENERATOR_LIMITS, first_tip, load_scenario
 
@@ -63,3 +69,19 @@ def test_reversing_keeps_the_heading_instead_of_turning_round():
     off = _run((-2.5, 0.15, 0.0), {'linear_velocity': 0.3}, reverse_heading_gain=0.0)
     print(f"without: |yaw| up to {np.abs(off['yaw']).max():.2f} rad")
     assert np.abs(off['yaw']).max() > 1.7     # measured 2.63 rad: turned round
+
+
+@pytest.mark.slow
+def test_a_tool_wound_round_behind_the_base_is_held_not_chased():
+    # random goal 1:34 of the anywhere campaign (seed 1): a 6-point tour, 15.8 m at 0.67 m/s.
+    # The base falls behind; the plan is held with the tool wound 110-155 degrees round. At
+    # f3e3441 the reach loop drove forward from a tool behind the mount (longer reach, more
+    # drive) and the bearing loop chased it into the arm's stops: tipped at 24.3 s. Now the
+    # base holds still, and the held plan is aborted as stalled, upright.
+    goal = draw_goal(1, 34, ANYWHERE)
+    r = run_goal(goal, RunOptions(controller_options=controller_options('default')))
+    print(f"\n1:34: {r.outcome} ({r.detail[:60]}), margin {r.min_margin * 1e3:.1f} mm, "
+          f"tool {r.max_error * 1e3:.2f} mm")
+    assert not r.fell and r.outcome == 'aborted' and 'bearing' in r.detail
+    assert r.min_margin > 0.080               # measured 119.8 mm
+    assert r.max_error < 0.15e-3              # measured 0.10 mm

@@ -185,9 +185,13 @@ class ZmpShaping:
             a_heading = cfg.reverse_yaw_damping * (cfg.reverse_heading_gain * heading_error - v_y)
             a_y += (a_heading - a_y) * reverse
             a_x = (target_x - off_x - free_x - g01 * a_y) / g00
-        a_x += _reach_acceleration(projected[0], reach_rate, cfg.reach_deadband, cfg)
-        a_y += (1.0 - reverse) * _reach_acceleration(projected[1], bearing_rate,
-                                                     cfg.bearing_deadband, cfg)
+        a_x += _radial_share(bearing) * _reach_acceleration(projected[0], reach_rate,
+                                                            cfg.reach_deadband, cfg)
+        # a tool that far round is one the base failed to follow (the plan is held from
+        # bearing_stop on): turning after it wound the arm into its stops and tipped the robot
+        pursuit = (1.0 - reverse) * ramp_down(abs(projected[1]), *BEARING_GIVE_UP)
+        a_y += pursuit * _reach_acceleration(projected[1], bearing_rate, cfg.bearing_deadband,
+                                             cfg)
         # the bearing a reversing base leaves to the arm does not slow the task either
         self.projected_reach = (projected[0], (1.0 - reverse) * projected[1])
         a_x, a_y = self._stop_gate(obs, rd, a_x, a_y, v_x, v_y, cfg)
@@ -351,6 +355,15 @@ def _projected(error: float, rate: float, cfg: ControllerConfig) -> float:
     return error + rate * abs(rate) / (2.0 * cfg.reach_deceleration)
 
 
+def _radial_share(bearing: float) -> float:
+    """The sign and share of the reach loop's forward acceleration at a tool `bearing` [rad]:
+    driving forward shortens the reach by ``cos(bearing)`` per metre, so a tool behind the
+    mount's lateral line needs the base driven the other way (driving at it ran away), and a
+    tool abeam none; full within REACH_RADIAL_FULL of the heading's axis."""
+    c = math.cos(bearing) / REACH_RADIAL_FULL
+    return min(max(c, -1.0), 1.0)
+
+
 def _reach_acceleration(projected: float, rate: float, deadband: float,
                         cfg: ControllerConfig) -> float:
     """The reach loop's base acceleration for a projected reach or bearing change [m or rad]
@@ -372,6 +385,12 @@ REVERSE_FROM, REVERSE_FULL = 0.7, 0.9
 #: [rad] projected bearing change up to which the reverse heading loop has its weight, and
 #: beyond which it has none (the bearing loop turns the base toward the tool again)
 REVERSE_BEARING_ON, REVERSE_BEARING_OFF = 0.5, 0.9
+#: [rad] projected bearing change beyond which the bearing loop fades out, and has gone: the
+#: base holds still under a held plan, which is then aborted as stalled
+BEARING_GIVE_UP = (1.2, 1.6)
+#: cos of the tool's bearing from the base's axis down to which the reach loop acts in full
+#: (about 72 degrees); nearer abeam it fades to 0, and beyond it acts backwards
+REACH_RADIAL_FULL = 0.3
 # The stop gate: an arm joint this close to a stop [rad] starts to take the base motion that
 # winds it there, all of it this close; joints moving less than STOP_GATE_WINDING per unit of
 # base motion [rad/m, rad/rad] are left alone
