@@ -117,7 +117,7 @@ class _Status:
 
 def run_graph(composed: bool, duration: float, work: Path, profile: Path | None,
               timeout: float, realtime: bool = False) -> dict:
-    from zmp_mm_control.graph import GraphOptions, start_graph
+    from zmp_mm_control.graph import RT_PRIORITY, GraphOptions, start_graph
     from zmp_mm_control.launch import DomainLease, ProcessGraph
     name = ('realtime_' if realtime else '') + ('composed' if composed else 'separate')
     timing_dir = work / f'timing_{name}'
@@ -131,7 +131,8 @@ def run_graph(composed: bool, duration: float, work: Path, profile: Path | None,
             graph = ProcessGraph(lease.domain_id, work / f'logs_{name}')
             try:
                 start_graph(graph, GraphOptions(scenario='paper', duration=duration,
-                                                composed=composed, realtime=realtime))
+                                                composed=composed, realtime=realtime,
+                                                rt_priority=RT_PRIORITY))
                 pids = {n: p.pid for n, p in graph.nodes.items()}
                 first = last = None
                 cpu0 = cpu1 = None

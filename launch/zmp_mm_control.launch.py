@@ -20,8 +20,9 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
-from zmp_mm_control.graph import RESPAWNABLE, GraphOptions, node_specs
+from zmp_mm_control.graph import RESPAWNABLE, RT_PRIORITY, GraphOptions, node_specs
 from zmp_mm_control.paths import scenario_path
+from zmp_mm_control.scheduling import RT_PRIORITY_ENV
 
 PACKAGE = 'zmp_mm_control'
 # name, default, description: the options of scripts/start
@@ -30,6 +31,8 @@ ARGUMENTS = (
                           "'none' for none"),
     ('realtime', 'false', 'the plant steps on the wall clock (default: lockstep)'),
     ('realtime_factor', '', "realtime: the plant's realtime_factor ('' = its default, 1.0)"),
+    ('rt_priority', str(RT_PRIORITY), 'realtime: SCHED_FIFO priority of the plant, ZMP observer '
+                                      'and controller (0: normal scheduling)'),
     ('stability', 'true', 'the stability controller (false: --no-stability)'),
     ('dob', 'true', 'the DOB-corrected ZMP (false: --no-dob, the classic ZMP)'),
     ('shaping', 'true', "the ZMP shaping (false: --no-shaping, the paper's eqs. 28-30)"),
@@ -61,7 +64,8 @@ def graph_options(values: dict) -> GraphOptions:
                         dob=_flag(values['dob'], 'dob'),
                         zmp_shaping=_flag(values['shaping'], 'shaping'),
                         duration=float(values['duration']) if values['duration'] else None,
-                        record=values['record'] or None, extra=extra)
+                        record=values['record'] or None, extra=extra,
+                        rt_priority=int(values['rt_priority']))
 
 
 def _nodes(context):
@@ -72,7 +76,9 @@ def _nodes(context):
         node = Node(package=PACKAGE, executable=spec.executable, name=spec.executable,
                     output='screen',
                     parameters=[*(str(p) for p in spec.params_files), dict(spec.params)],
-                    respawn=respawn and spec.executable in RESPAWNABLE, respawn_delay=1.0)
+                    respawn=respawn and spec.executable in RESPAWNABLE, respawn_delay=1.0,
+                    additional_env=({RT_PRIORITY_ENV: str(spec.rt_priority)}
+                                    if spec.rt_priority else None))
         actions.append(node)
         if spec.executable == 'plant':
             actions.append(RegisterEventHandler(OnProcessExit(

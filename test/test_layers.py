@@ -9,7 +9,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / 'zmp_mm_control'
 
 # lower rank = lower layer; a module may import only from a strictly lower rank
 RANK = {
-    'paths': 0, 'core': 1, 'sim': 2, 'ros': 2, 'view': 2, 'bag': 3, 'testing': 3,
+    'paths': 0, 'scheduling': 0, 'core': 1, 'sim': 2, 'ros': 2, 'view': 2, 'bag': 3, 'testing': 3,
     'analysis': 4, 'nodes': 5, 'launch': 5, 'graph': 6, 'cli': 7, '__init__': 8,
 }
 CORE_THIRD_PARTY = {'numpy', 'pinocchio'}

@@ -6,7 +6,7 @@ overrides the options imply.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .launch import NodeProcess, ProcessGraph, ros_args
@@ -66,6 +66,7 @@ class GraphOptions:
     composed: bool = False             # every node in one process, one executor (nodes/composed.py)
     view: bool = False                 # live 3D view for Foxglove (nodes/viewer.py, docs/view.md)
     view_port: int = 8765
+    rt_priority: int = 0               # realtime: SCHED_FIFO priority of the loop's nodes (0: none)
     extra: dict = field(default_factory=dict)   # node -> parameter overrides (tests, tuning)
 
 
@@ -74,6 +75,12 @@ class GraphOptions:
 # queues absorb its lag; the generator only plans goals)
 BACKGROUND = ('recorder', 'viewer', 'trajectory_generator')
 BACKGROUND_NICE = 10
+# realtime: the loop's nodes (the plant's state -> observer -> controller -> plant chain) run
+# under SCHED_FIFO at this priority when the launcher asks (scripts/start --realtime does, as
+# ros2_control's controller manager runs its loop; docs/speed.md), so no other process delays
+# a tick; the nodes fall back to normal scheduling with a warning where it is not permitted
+LOOP = ('plant', 'zmp_observer', 'controller')
+RT_PRIORITY = 50
 
 
 @dataclass(frozen=True)
@@ -82,6 +89,7 @@ class NodeSpec:
     params: dict
     params_files: tuple
     nice: int = 0          # > 0: a background process (lower CPU priority)
+    rt_priority: int = 0   # > 0: its threads under SCHED_FIFO at this priority (realtime)
 
 
 def node_specs(options: GraphOptions) -> list[NodeSpec]:
@@ -115,7 +123,8 @@ def node_specs(options: GraphOptions) -> list[NodeSpec]:
         params = {**params, **options.extra.get(name, {})}
         path = config_path(f'{name}.yaml')
         nice = BACKGROUND_NICE if mode == 'realtime' and name in BACKGROUND else 0
-        specs.append(NodeSpec(name, params, (path,) if path.exists() else (), nice))
+        rt = options.rt_priority if mode == 'realtime' and name in LOOP else 0
+        specs.append(NodeSpec(name, params, (path,) if path.exists() else (), nice, rt))
     return specs
 
 
@@ -149,8 +158,7 @@ def gate_without(specs: list[NodeSpec], late: tuple) -> list[NodeSpec]:
             kept = [item for item in spec.params['start_gate'].split()
                     if item.partition(':')[0] not in late
                     and not (item.startswith('recorder:') and item.partition(':')[2] in theirs)]
-            spec = NodeSpec(spec.executable, {**spec.params, 'start_gate': ' '.join(kept)},
-                            spec.params_files)
+            spec = replace(spec, params={**spec.params, 'start_gate': ' '.join(kept)})
         out.append(spec)
     return out
 
@@ -178,7 +186,7 @@ def start_graph(graph: ProcessGraph, options: GraphOptions) -> list[NodeSpec]:
 
 def start_spec(graph: ProcessGraph, spec: NodeSpec) -> NodeProcess:
     return graph.start(spec.executable, params=spec.params, params_files=spec.params_files,
-                       nice=spec.nice)
+                       nice=spec.nice, rt_priority=spec.rt_priority)
 
 
 def _separate(spec: NodeSpec) -> bool:
@@ -191,5 +199,6 @@ def start_composed(graph: ProcessGraph, specs: list[NodeSpec]) -> NodeProcess:
     for spec in specs:
         if _separate(spec):
             start_spec(graph, spec)
-    return graph.start(COMPOSED, extra_args=composed_args(
-        [s for s in specs if not _separate(s)]))
+    inside = [s for s in specs if not _separate(s)]
+    return graph.start(COMPOSED, extra_args=composed_args(inside),
+                       rt_priority=max((s.rt_priority for s in inside), default=0))

@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from .scheduling import RT_PRIORITY_ENV, lower_autogroup
+
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'zmp_mm_control_domains'
 # Fast DDS maps a domain id to UDP ports; ids up to 232 are valid. 0 is left to the user.
 DOMAIN_RANGE = range(10, 230)
@@ -143,9 +145,10 @@ def start_node(executable: str, domain_id: int, log_dir: str | Path,
                params: dict | None = None, params_files: Iterable[str | Path] = (),
                remaps: dict | None = None, name: str | None = None,
                extra_args: Iterable[str] = (), env: dict | None = None,
-               nice: int = 0) -> NodeProcess:
+               nice: int = 0, rt_priority: int = 0) -> NodeProcess:
     """Start ``zmp_mm_control.nodes.<executable>`` with this interpreter in its own process
-    (`nice` > 0: at that lower CPU priority, as a background task).
+    (`nice` > 0: at that lower CPU priority, as a background task; `rt_priority` > 0: its
+    threads under SCHED_FIFO at that priority, set by the node itself, ``ros/runtime.py``).
 
     `executable` is a console_scripts name (``plant``, ``controller`` ...) or a module path
     (``package.module``) for test helpers.
@@ -158,10 +161,15 @@ def start_node(executable: str, domain_id: int, log_dir: str | Path,
     log = open(log_path, 'w')
     cmd = [sys.executable, '-m', module, *extra_args,
            *ros_args(params, params_files, remaps)]
+    env = ros_environment(domain_id, env)
+    env.pop(RT_PRIORITY_ENV, None)
+    if rt_priority > 0:
+        env[RT_PRIORITY_ENV] = str(int(rt_priority))
     popen = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                             env=ros_environment(domain_id, env), start_new_session=True)
+                             env=env, start_new_session=True)
     if nice > 0:
         os.setpriority(os.PRIO_PROCESS, popen.pid, os.getpriority(os.PRIO_PROCESS, 0) + nice)
+        lower_autogroup(popen.pid, nice)
     return NodeProcess(name=name, popen=popen, log_path=log_path, _log=log)
 
 

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from zmp_mm_control.graph import RESPAWNABLE, GraphOptions, node_specs
+from zmp_mm_control.graph import LOOP, RESPAWNABLE, RT_PRIORITY, GraphOptions, node_specs
 from zmp_mm_control.paths import scenario_path
+from zmp_mm_control.scheduling import RT_PRIORITY_ENV
 
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCH_FILE = ROOT / 'launch' / 'zmp_mm_control.launch.py'
@@ -75,7 +76,10 @@ def _run(module, **overrides):
      GraphOptions(scenario=str(scenario_path('tipover')), stability=False, dob=False,
                   zmp_shaping=False, record='bags/x', duration=12.5)),
     ({'realtime': 'true', 'realtime_factor': '0.5', 'scenario': 'none', 'respawn': 'true'},
-     GraphOptions(scenario='', realtime=True, extra={'plant': {'realtime_factor': 0.5}})),
+     GraphOptions(scenario='', realtime=True, extra={'plant': {'realtime_factor': 0.5}},
+                  rt_priority=RT_PRIORITY)),
+    ({'realtime': 'true', 'rt_priority': '0'}, GraphOptions(scenario=str(scenario_path('paper')),
+                                                            realtime=True)),
 ])
 def test_the_launch_file_starts_graph_py_s_nodes(monkeypatch, arguments, options):
     module = _load(monkeypatch)
@@ -89,6 +93,11 @@ def test_the_launch_file_starts_graph_py_s_nodes(monkeypatch, arguments, options
         assert kw['package'] == 'zmp_mm_control' and kw['name'] == spec.executable
         assert kw['parameters'] == [*(str(p) for p in spec.params_files), spec.params]
         assert kw['respawn'] == (respawn and spec.executable in RESPAWNABLE)
+        # realtime: the loop's nodes under SCHED_FIFO, set by the node from its environment
+        assert kw['additional_env'] == ({RT_PRIORITY_ENV: str(spec.rt_priority)}
+                                        if spec.rt_priority else None)
+    fifo = {s.executable for s in specs if s.rt_priority}
+    assert fifo == (set(LOOP) if options.realtime and options.rt_priority else set())
     # the plant's exit shuts the launch down
     handlers = [a for a in actions if type(a).__name__ == 'RegisterEventHandler']
     assert len(handlers) == 1
@@ -101,7 +110,7 @@ def test_the_launch_file_declares_start_s_options_and_is_installed(monkeypatch):
     module = _load(monkeypatch)
     declared = {name for name, _, _ in module.ARGUMENTS}
     assert {'scenario', 'realtime', 'stability', 'dob', 'shaping', 'record', 'duration',
-            'gui', 'respawn', 'realtime_factor'} == declared
+            'gui', 'respawn', 'realtime_factor', 'rt_priority'} == declared
     with pytest.raises(ValueError, match='stability'):
         _run(module, stability='maybe')
     # it imports only what a colcon workspace has: launch, launch_ros and this package

@@ -29,7 +29,7 @@ from datetime import datetime
 from pathlib import Path
 
 from zmp_mm_control.cli.watch import GraphWatcher
-from zmp_mm_control.graph import COMPOSED, GraphOptions, start_graph
+from zmp_mm_control.graph import COMPOSED, RT_PRIORITY, GraphOptions, start_graph
 from zmp_mm_control.launch import DomainLease, ProcessGraph, ros_environment
 from zmp_mm_control.view import view_url
 
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
                            stability=not args.no_stability, dob=not args.no_dob,
                            zmp_shaping=not args.no_shaping,
                            record=str(bag), composed=args.composed, view=args.view,
-                           view_port=args.view_port)
+                           view_port=args.view_port, rt_priority=RT_PRIORITY)
     failure, total, goal_end = None, args.duration, None
     with DomainLease() as lease:
         print(f'demo: scenario {scenario.stem}, stability {"off" if args.no_stability else "on"}'

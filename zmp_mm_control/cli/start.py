@@ -43,6 +43,7 @@ from zmp_mm_control.graph import (
     COMPOSED,
     GRAPH_NODES,
     RESPAWNABLE,
+    RT_PRIORITY,
     GraphOptions,
     NodeSpec,
     node_specs,
@@ -75,6 +76,11 @@ def parser() -> argparse.ArgumentParser:
                     help='record every topic to a rosbag2 MCAP bag in DIR (must not exist)')
     ap.add_argument('--realtime', action='store_true',
                     help='the plant steps on the wall clock (default: lockstep)')
+    ap.add_argument('--rt-priority', type=int, default=RT_PRIORITY, metavar='P',
+                    help='realtime: the SCHED_FIFO priority (1-99) of the plant, the ZMP '
+                         'observer and the controller, as ros2_control runs its loop; 0: '
+                         'normal scheduling. Refused without an rtprio limit or CAP_SYS_NICE '
+                         '(the nodes say so and run on) (default: %(default)s)')
     ap.add_argument('--gui', action='store_true', help='PyBullet GUI (needs a display)')
     ap.add_argument('--duration', type=float, default=None, metavar='S',
                     help='the plant stops stepping at this sim time [s] (braked) and the run '
@@ -234,6 +240,9 @@ def main(argv=None) -> int:
     if args.duration is not None and not args.duration >= 0:
         print('scripts/start: --duration must be >= 0 [s]', file=sys.stderr)
         return 2
+    if not 0 <= args.rt_priority <= 99:
+        print('scripts/start: --rt-priority must be in 0..99', file=sys.stderr)
+        return 2
     if args.realtime_factor is not None and not (args.realtime_factor > 0
                                                  and args.realtime_factor < float('inf')):
         print('scripts/start: --realtime-factor must be a finite number > 0', file=sys.stderr)
@@ -285,7 +294,8 @@ def main(argv=None) -> int:
                                stability=not args.no_stability, dob=not args.no_dob,
                                zmp_shaping=not args.no_shaping, duration=args.duration,
                                record=args.record, composed=args.composed, extra=extra,
-                               view=args.view, view_port=args.view_port)
+                               view=args.view, view_port=args.view_port,
+                               rt_priority=args.rt_priority)
         specs = node_specs(options)
         supervisor = Supervisor(graph, specs, args.respawn, args.realtime)
         if options.composed:

@@ -155,7 +155,9 @@ def main(argv=None) -> int:
     from ..ros.common import ParameterError, attach_timing, drop_qos_event_handlers, spin_profiled
     from ..ros.runtime import freeze_heap
     from ..ros.time_source import share_time_source
+    from ..scheduling import apply_rt_priority
 
+    apply_rt_priority()      # before the middleware's threads: they inherit it
     rclpy.init(args=['composed', *global_args])
     built, timings = [], []
     code = 0

@@ -3,7 +3,7 @@
 Environment switches (read here and in ``profiling.py``, ``nodes/composed.py``):
 ``ZMP_EXECUTOR`` (lean | single | events, default lean), ``ZMP_QOS_EVENTS=1`` (keep rclpy's QoS
 event handlers), ``ZMP_TIMING_DIR``, ``ZMP_PROFILE`` (profiling.py), ``ZMP_COMPOSED_EXECUTOR``
-(the composed process's executor).
+(the composed process's executor), ``ZMP_RT_PRIORITY`` (``scheduling.py``).
 """
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from ..scheduling import apply_rt_priority
 from .lean_executor import LeanExecutor
 from .params import ParameterError
 from .profiling import attach_timing, spin_profiled
@@ -57,6 +58,7 @@ def run_node(make_node: Callable[[], Node], executor_factory=None, args=None) ->
 
     Returns the exit code: 0 on a clean stop, 2 on a refused parameter (message on stderr).
     """
+    apply_rt_priority()      # before the middleware's threads: they inherit it
     rclpy.init(args=args if args is not None else sys.argv)
     # rclpy's own handlers (SignalHandlerOptions.ALL) turn SIGINT and SIGTERM into a context
     # shutdown: spin() then raises ExternalShutdownException and cleanup below runs.
