@@ -44,8 +44,11 @@ SUBSCRIBES = {
     'controller': ('/joint_states', '/odom', '/planned_trajectory', '/zmp', '/com',
                    '/plant/status'),
 }
-# Nodes that run in a process of their own in a composed run too (the viewer must not slow it).
+# Nodes that run in a process of their own in a composed run too (the viewer must not slow it),
+# and in realtime these as well: a goal's planning or a bag chunk's write in the loop's thread
+# stalled it past the plant's watchdog
 SEPARATE = ('viewer',)
+REALTIME_SEPARATE = ('recorder', 'trajectory_generator')
 # Every node a graph may hold (scripts/start --param names one of these).
 GRAPH_NODES = ('plant', 'zmp_observer', 'trajectory_generator', 'controller', 'recorder',
                'viewer')
@@ -71,9 +74,10 @@ class GraphOptions:
 
 
 # realtime: the nodes off the 1 kHz loop run at a lower CPU priority, so that on two cores the
-# plant, the observer and the controller are never queued behind them (the recorder's reliable
-# queues absorb its lag; the generator only plans goals)
-BACKGROUND = ('recorder', 'viewer', 'trajectory_generator')
+# plant, the observer and the controller are never queued behind them (the generator only
+# plans goals). Not the recorder: niced with its autogroup it fell more than its writers'
+# history (4 s) behind when a node joined the graph, and lost 40 % of the states
+BACKGROUND = ('viewer', 'trajectory_generator')
 BACKGROUND_NICE = 10
 # realtime: the loop's nodes (the plant's state -> observer -> controller -> plant chain) run
 # under SCHED_FIFO at this priority when the launcher asks (scripts/start --realtime does, as
@@ -90,6 +94,7 @@ class NodeSpec:
     params_files: tuple
     nice: int = 0          # > 0: a background process (lower CPU priority)
     rt_priority: int = 0   # > 0: its threads under SCHED_FIFO at this priority (realtime)
+    own_process: bool = False   # composed: in a process of its own all the same
 
 
 def node_specs(options: GraphOptions) -> list[NodeSpec]:
@@ -124,7 +129,8 @@ def node_specs(options: GraphOptions) -> list[NodeSpec]:
         path = config_path(f'{name}.yaml')
         nice = BACKGROUND_NICE if mode == 'realtime' and name in BACKGROUND else 0
         rt = options.rt_priority if mode == 'realtime' and name in LOOP else 0
-        specs.append(NodeSpec(name, params, (path,) if path.exists() else (), nice, rt))
+        own = name in SEPARATE or (mode == 'realtime' and name in REALTIME_SEPARATE)
+        specs.append(NodeSpec(name, params, (path,) if path.exists() else (), nice, rt, own))
     return specs
 
 
@@ -189,16 +195,10 @@ def start_spec(graph: ProcessGraph, spec: NodeSpec) -> NodeProcess:
                        nice=spec.nice, rt_priority=spec.rt_priority)
 
 
-def _separate(spec: NodeSpec) -> bool:
-    # in realtime the background nodes too: a goal's planning or a bag chunk's write in the
-    # loop's thread stalled it past the plant's watchdog
-    return spec.executable in SEPARATE or spec.nice > 0
-
-
 def start_composed(graph: ProcessGraph, specs: list[NodeSpec]) -> NodeProcess:
     for spec in specs:
-        if _separate(spec):
+        if spec.own_process:
             start_spec(graph, spec)
-    inside = [s for s in specs if not _separate(s)]
+    inside = [s for s in specs if not s.own_process]
     return graph.start(COMPOSED, extra_args=composed_args(inside),
                        rt_priority=max((s.rt_priority for s in inside), default=0))

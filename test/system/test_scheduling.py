@@ -67,9 +67,12 @@ def test_realtime_puts_the_loop_under_fifo_and_nothing_else():
                                         view=True, rt_priority=RT_PRIORITY))
         fifo = {s.executable: s.rt_priority for s in specs if s.rt_priority}
         niced = {s.executable for s in specs if s.nice}
+        own = {s.executable for s in specs if s.own_process}     # out of a composed process
+        assert own == ({'viewer', 'recorder', 'trajectory_generator'} if realtime
+                       else {'viewer'})
         if realtime:
             assert fifo == dict.fromkeys(LOOP, RT_PRIORITY)
-            assert niced == {'recorder', 'viewer', 'trajectory_generator'}
+            assert niced == {'viewer', 'trajectory_generator'}      # not the recorder
         else:       # lockstep: nothing changes (the loop waits for its inputs anyway)
             assert fifo == {} and niced == set()
     assert not any(s.rt_priority for s in node_specs(GraphOptions(realtime=True)))
