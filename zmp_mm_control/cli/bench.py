@@ -25,7 +25,8 @@ from pathlib import Path
 BENCH_DIR = Path(__file__).resolve().parents[2] / 'bench'
 # Long runs (minutes to an hour): run only when named, never by a bare `scripts/bench`.
 ON_REQUEST = {'soak': 'soak.py', 'random_goals': 'bench_random_goals.py',
-              'pushes': 'bench_pushes.py', 'prediction': 'bench_prediction.py'}
+              'pushes': 'bench_pushes.py', 'prediction': 'bench_prediction.py',
+              'faults': 'bench_faults.py'}
 
 
 def discover(bench_dir: Path = BENCH_DIR) -> dict[str, Path]:
