@@ -2,8 +2,16 @@
 import os
 
 import pytest
+from hypothesis import settings
 
 from zmp_mm_control.launch import DomainLease, ProcessGraph
+
+# Property tests draw the same examples in every run, so that a run passes or fails on the
+# code, not on the draw (a counterexample an exploring run finds becomes a case of its own, as
+# in test/core/test_trajectory.py). HYPOTHESIS_PROFILE=explore draws afresh.
+settings.register_profile('deterministic', derandomize=True)
+settings.register_profile('explore', derandomize=False)
+settings.load_profile(os.environ.get('HYPOTHESIS_PROFILE', 'deterministic'))
 
 
 @pytest.fixture

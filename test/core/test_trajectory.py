@@ -269,6 +269,41 @@ def test_preemption_with_lowered_limits_ramps_down_then_keeps_them(lim, first, s
     """Limits lowered below the preempted motion: the braking first ramps the acceleration
     down at the new jerk limit (|a| may exceed the new a_max only then, shrinking at j_max),
     then everything keeps the new limits; the new plan is still exact at its waypoints."""
+    _check_lowered_preemption(lim, first, second, frac, lower)
+
+
+def _wp(position, quaternion, stop=False):
+    return Waypoint(np.array(position, float), np.array(quaternion, float), stop=stop)
+
+
+_TURNED = (0.0, 0.96891242, 0.24740396, 0.0)
+_HALF = (-0.47942554, 0.87758256, 0.0, 0.0)
+# Found by Hypothesis in a CI run on 2026-12-25 (code unchanged since f54ca2f): braking an
+# orientation in motion to lowered limits, the angular acceleration leaves the bound of a
+# ramp-down at the new jerk limit (0.81 rad/s^2 from a limit of 0.25 at 1.25 rad/s^3) and its
+# jerk reaches 1.7208 of 1.71875 rad/s^3. Open: core/trajectory.py's braking profile.
+_FOUND = [
+    (Limits(0.375, 2.0, 5.0, 0.75, 4.0, 5.0),
+     [_wp((0, 0, 0), (0.0, 0.84777686, 0.47436222, -0.23718111)), _wp((0.5, 0, 0), _TURNED),
+      _wp((-0.375, 0, -0.25), _TURNED), _wp((0.125, 0, 0.25), _TURNED, stop=True)],
+     0.2265625, 0.34375),
+    (Limits(0.375, 1.0, 5.0, 1.0, 1.0, 5.0),
+     [_wp((0, 0, 0.5), (-0.47436222, 0.84777686, 0.0, -0.23718111)), _wp((0, 0.5, 0), _HALF),
+      _wp((0, 0, -0.5), _HALF), _wp((0, 0, 0), _HALF, stop=True)],
+     0.25, 0.25),
+]
+
+
+@pytest.mark.xfail(strict=True, reason='open: the braking of an orientation in motion to '
+                   'lowered limits overshoots their ramp-down (found by Hypothesis, see _FOUND)')
+@pytest.mark.parametrize('case', range(len(_FOUND)))
+def test_preemption_with_lowered_limits_found_cases(case):
+    lim, first, frac, lower = _FOUND[case]
+    _check_lowered_preemption(lim, first, [_wp((0, 0, 0), (0, 1, 0, 0), stop=True)], frac,
+                              lower)
+
+
+def _check_lowered_preemption(lim, first, second, frac, lower):
     a = plan(START, first, lim)
     state = a.sample(a.duration * frac)
     low = Limits(*(lower * getattr(lim, f) for f in (
