@@ -39,6 +39,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 
 from zmp_mm_control.bag.reader import BagReader  # noqa: E402
 from zmp_mm_control.launch import DomainLease  # noqa: E402
+from zmp_mm_control.ros.stamps import stamp_to_ns  # noqa: E402
 from zmp_mm_control.testing import RosProbe  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,7 +54,7 @@ def _values(msg) -> dict:
 
 
 def _stamp(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    return stamp_to_ns(msg.header.stamp) * 1e-9
 
 
 def run_fault(fault: str, work: Path, duration: float, kill_after: float) -> dict:
